@@ -1,0 +1,45 @@
+"""Loading a robot (model + servo map) and a scene, with the paths resolved the way users expect."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import planner
+import retarget
+
+__all__ = ["CONFIG_DIR", "RobotConfig", "default_robot_path", "load_robot_config", "shipped_scene"]
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+SHIPPED_SCENES = ("light_switch", "point_over", "pour_table")
+SHIPPED_ROBOTS = ("bw_humanoid", "bw_upper", "op3")
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    robot: planner.Robot
+    servo_map: retarget.ServoMap
+
+
+def default_robot_path() -> Path:
+    return CONFIG_DIR / "robots" / "bw_humanoid.toml"
+
+
+def _resolve(kind: str, name_or_path: str | Path, shipped: tuple[str, ...]) -> Path:
+    p = Path(name_or_path)
+    if p.suffix == "" and str(name_or_path) in shipped:
+        return CONFIG_DIR / kind / f"{name_or_path}.toml"
+    return p
+
+
+def shipped_scene(name_or_path: str | Path) -> Path:
+    """A scene path; the bare names of shipped scenes (``light_switch``...) also work."""
+    return _resolve("scenes", name_or_path, SHIPPED_SCENES)
+
+
+def load_robot_config(name_or_path: str | Path) -> RobotConfig:
+    """Robot model and servo map from one robot TOML (bare shipped names work too)."""
+    path = _resolve("robots", name_or_path, SHIPPED_ROBOTS)
+    robot = planner.load_robot(path)
+    limits = {j.name: (j.lower, j.upper) for j in robot.tree.joints}
+    return RobotConfig(robot, retarget.load_servo_map(path, limits))

@@ -1,0 +1,103 @@
+"""Pictures of a robot in a scene: a perspective view plus front, side and top projections."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.collections import PolyCollection
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+import planner
+
+__all__ = ["render_scene"]
+
+# View name -> (horizontal axis, vertical axis, label) of the world frame.
+_VIEWS = (("front (looking -X)", 1, 2, "y [m]", "z [m]"), ("side (looking +Y)", 0, 2, "x [m]", "z [m]"),
+          ("top (looking -Z)", 0, 1, "x [m]", "y [m]"))
+_ROBOT_COLOR = "#1f5fa8"
+_OBSTACLE_COLOR = "#b0723a"
+_TARGET_COLOR = "#d62728"
+_PATH_COLOR = "#2ca02c"
+_POINTS_PER_METRE = 260.0  # capsule radius -> matplotlib line width
+
+
+def _robot_segments(robot: planner.Robot, q: np.ndarray, base: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    poses = robot.tree.fk(q, base)
+    a, b = robot.capsules.world_segments(poses)
+    return a, b, robot.capsules.radius_m
+
+
+def render_scene(path: Path, robot: planner.Robot, q: np.ndarray, base: np.ndarray, scene: planner.Scene,
+                 hand_path: np.ndarray | None = None, title: str = "", extra_configs: Sequence[np.ndarray] = ()) -> Path:
+    """Draw the robot (capsules), obstacles, target and an optional hand path; save a PNG."""
+    fig = plt.figure(figsize=(13, 10))
+    a, b, r = _robot_segments(robot, q, base)
+    meshes = [o.render_mesh() for o in scene.obstacles]
+    target = scene.target.position_in_world_m
+    everything = np.concatenate([a, b, target[None]] + [v for v, _ in meshes])
+    lo, hi = everything.min(axis=0), everything.max(axis=0)
+    centre, half = 0.5 * (lo + hi), 0.5 * float((hi - lo).max()) + 0.05
+
+    ax3 = fig.add_subplot(2, 2, 1, projection="3d")
+    for verts, faces in meshes:
+        if faces.shape[0]:
+            step = max(1, faces.shape[0] // 1500)
+            ax3.add_collection3d(Poly3DCollection(verts[faces[::step]], facecolor=_OBSTACLE_COLOR, alpha=0.35,
+                                                  edgecolor="none"))
+        else:
+            ax3.scatter(*verts[::3].T, s=1, c=_OBSTACLE_COLOR)
+    for extra in extra_configs:
+        ea, eb, _ = _robot_segments(robot, extra, base)
+        for i in range(ea.shape[0]):
+            ax3.plot(*np.stack([ea[i], eb[i]]).T, color="0.6", lw=1)
+    for i in range(a.shape[0]):
+        ax3.plot(*np.stack([a[i], b[i]]).T, color=_ROBOT_COLOR, lw=max(1.0, r[i] * _POINTS_PER_METRE * 0.5),
+                 solid_capstyle="round")
+    ax3.scatter(*target, color=_TARGET_COLOR, s=60, marker="*", depthshade=False)
+    if hand_path is not None:
+        ax3.plot(*hand_path.T, color=_PATH_COLOR, lw=2)
+    ax3.set_xlim(centre[0] - half, centre[0] + half)
+    ax3.set_ylim(centre[1] - half, centre[1] + half)
+    ax3.set_zlim(max(0.0, centre[2] - half), max(0.0, centre[2] - half) + 2 * half)
+    ax3.set_xlabel("x [m]")
+    ax3.set_ylabel("y [m]")
+    ax3.set_zlabel("z [m]")
+    ax3.set_title("perspective")
+    ax3.view_init(elev=22, azim=-130)
+
+    for k, (name, h, v, hl, vl) in enumerate(_VIEWS):
+        ax = fig.add_subplot(2, 2, k + 2)
+        for verts, faces in meshes:
+            if faces.shape[0]:
+                step = max(1, faces.shape[0] // 3000)
+                ax.add_collection(PolyCollection(verts[faces[::step]][:, :, [h, v]], facecolor=_OBSTACLE_COLOR,
+                                                 alpha=0.25, edgecolor="none"))
+            else:
+                ax.scatter(verts[:, h], verts[:, v], s=1, c=_OBSTACLE_COLOR)
+        for i in range(a.shape[0]):
+            ax.plot([a[i, h], b[i, h]], [a[i, v], b[i, v]], color=_ROBOT_COLOR,
+                    lw=max(1.0, r[i] * _POINTS_PER_METRE), solid_capstyle="round", alpha=0.85)
+        ax.scatter([target[h]], [target[v]], color=_TARGET_COLOR, s=90, marker="*", zorder=5, label="target")
+        if hand_path is not None:
+            ax.plot(hand_path[:, h], hand_path[:, v], color=_PATH_COLOR, lw=2, label="hand path")
+        ax.set_xlim(centre[h] - half, centre[h] + half)
+        ax.set_ylim(centre[v] - half, centre[v] + half)
+        ax.set_aspect("equal")
+        ax.set_xlabel(hl)
+        ax.set_ylabel(vl)
+        ax.set_title(name)
+        ax.grid(alpha=0.3)
+        if k == 0:
+            ax.legend(loc="upper right", fontsize=8)
+    fig.suptitle(title or f"{scene.name}: {scene.description}")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path

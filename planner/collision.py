@@ -1,0 +1,343 @@
+"""Collision checking of robot capsules against a scene, and self-collision.
+
+Two checkers share one interface:
+
+* the **fast** checker (:meth:`CollisionChecker.collides`, ``collides_batch``,
+  ``clearance``) runs in compiled code: primitives use analytic signed distances,
+  meshes and point clouds a signed-distance grid baked once in the obstacle's own
+  frame. It is conservative: grid interpolation error is added as a margin, so it may
+  report a collision a few millimetres early but never misses one that the grid sees.
+* the **exact** checker (``exact_clearance``, ``exact_collides``) queries every
+  obstacle's exact distance (open3d ``RaycastingScene`` for meshes) along each capsule
+  axis and refines the minimum; it is for final verification.
+
+Clearance is the smallest (distance to obstacle minus capsule radius) over the checked
+capsules; negative means penetration.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .errors import CollisionError
+from .geometry import box_sdf, cylinder_sdf, segment_segment_distance
+from .kinematics import _fk_into
+from .obstacles import BoxObstacle, CylinderObstacle, Obstacle, SdfGrid, SphereObstacle
+from .robot import Robot
+
+__all__ = ["CollisionChecker", "ObstacleSet"]
+
+KIND_BOX, KIND_SPHERE, KIND_CYLINDER, KIND_GRID = 0, 1, 2, 3
+# Samples along a capsule axis are at most this far apart (m) before refinement.
+_SAMPLE_SPACING_M = 0.01
+# Iterations of the ternary refinement around the closest sample.
+_REFINE_ITERATIONS = 14
+# Spacing of the exact checker's samples along a capsule axis (m).
+_EXACT_SPACING_M = 0.002
+
+
+@njit(cache=True)
+def _sdf_local(kind, k, x, y, z, param, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band):  # pragma: no cover
+    if kind == 0:
+        return box_sdf(x, y, z, param[k, 0], param[k, 1], param[k, 2])
+    if kind == 1:
+        return math.sqrt(x * x + y * y + z * z) - param[k, 0]
+    if kind == 2:
+        return cylinder_sdf(x, y, z, param[k, 0], param[k, 1])
+    g = gidx[k]
+    h = g_cell[g]
+    ux = (x - g_origin[g, 0]) / h
+    uy = (y - g_origin[g, 1]) / h
+    uz = (z - g_origin[g, 2]) / h
+    nx, ny, nz = g_dims[g, 0], g_dims[g, 1], g_dims[g, 2]
+    if ux < 0.0 or uy < 0.0 or uz < 0.0 or ux > nx - 1 or uy > ny - 1 or uz > nz - 1:
+        return g_band[g]
+    ix = min(int(ux), nx - 2)
+    iy = min(int(uy), ny - 2)
+    iz = min(int(uz), nz - 2)
+    fx, fy, fz = ux - ix, uy - iy, uz - iz
+    base = g_off[g]
+    s_y = nz
+    s_x = ny * nz
+    i000 = base + ix * s_x + iy * s_y + iz
+    c00 = g_data[i000] * (1 - fz) + g_data[i000 + 1] * fz
+    c01 = g_data[i000 + s_y] * (1 - fz) + g_data[i000 + s_y + 1] * fz
+    c10 = g_data[i000 + s_x] * (1 - fz) + g_data[i000 + s_x + 1] * fz
+    c11 = g_data[i000 + s_x + s_y] * (1 - fz) + g_data[i000 + s_x + s_y + 1] * fz
+    c0 = c00 * (1 - fy) + c01 * fy
+    c1 = c10 * (1 - fy) + c11 * fy
+    return c0 * (1 - fx) + c1 * fx
+
+
+@njit(cache=True)
+def _segment_obstacle_clearance(ax, ay, az, bx, by, bz, radius, k, kind, param, margin, gidx, g_origin, g_cell,
+                                g_dims, g_off, g_data, g_band, stop_below):  # pragma: no cover
+    """min over the segment of sdf - radius - margin (sampled, then refined near the minimum)."""
+    dx, dy, dz = bx - ax, by - ay, bz - az
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    n = int(math.ceil(length / _SAMPLE_SPACING_M)) + 1
+    best = 1e9
+    best_t = 0.0
+    for i in range(n):
+        t = 0.0 if n == 1 else i / (n - 1)
+        d = _sdf_local(kind, k, ax + t * dx, ay + t * dy, az + t * dz, param, gidx, g_origin, g_cell, g_dims, g_off,
+                       g_data, g_band)
+        if d < best:
+            best = d
+            best_t = t
+    c = best - radius - margin
+    if c < stop_below or n == 1:
+        return c
+    step = 1.0 / (n - 1)
+    if c < 0.5 * length / (n - 1):  # within the Lipschitz band: refine
+        lo = max(best_t - step, 0.0)
+        hi = min(best_t + step, 1.0)
+        for _ in range(_REFINE_ITERATIONS):
+            m1 = lo + (hi - lo) / 3.0
+            m2 = hi - (hi - lo) / 3.0
+            d1 = _sdf_local(kind, k, ax + m1 * dx, ay + m1 * dy, az + m1 * dz, param, gidx, g_origin, g_cell, g_dims,
+                            g_off, g_data, g_band)
+            d2 = _sdf_local(kind, k, ax + m2 * dx, ay + m2 * dy, az + m2 * dz, param, gidx, g_origin, g_cell, g_dims,
+                            g_off, g_data, g_band)
+            if d1 < d2:
+                hi = m2
+                if d1 < best:
+                    best = d1
+            else:
+                lo = m1
+                if d2 < best:
+                    best = d2
+        c = best - radius - margin
+    return c
+
+
+@njit(cache=True)
+def _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, o_kind, o_inv, o_param, o_center, o_radius,
+                        o_margin, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band, pairs,
+                        stop_below):  # pragma: no cover
+    best = 1e9
+    nc = env_caps.shape[0]
+    wa = np.empty((cap_link.shape[0], 3))
+    wb = np.empty((cap_link.shape[0], 3))
+    for c in range(cap_link.shape[0]):
+        T = poses[cap_link[c]]
+        for r in range(3):
+            wa[c, r] = T[r, 0] * cap_a[c, 0] + T[r, 1] * cap_a[c, 1] + T[r, 2] * cap_a[c, 2] + T[r, 3]
+            wb[c, r] = T[r, 0] * cap_b[c, 0] + T[r, 1] * cap_b[c, 1] + T[r, 2] * cap_b[c, 2] + T[r, 3]
+    for ci in range(nc):
+        c = env_caps[ci]
+        for k in range(o_kind.shape[0]):
+            # bounding-sphere rejection
+            mx = 0.5 * (wa[c, 0] + wb[c, 0]) - o_center[k, 0]
+            my = 0.5 * (wa[c, 1] + wb[c, 1]) - o_center[k, 1]
+            mz = 0.5 * (wa[c, 2] + wb[c, 2]) - o_center[k, 2]
+            hx = 0.5 * (wb[c, 0] - wa[c, 0])
+            hy = 0.5 * (wb[c, 1] - wa[c, 1])
+            hz = 0.5 * (wb[c, 2] - wa[c, 2])
+            lower = math.sqrt(mx * mx + my * my + mz * mz) - math.sqrt(hx * hx + hy * hy + hz * hz) - o_radius[k]
+            lower -= cap_r[c] + o_margin[k]
+            if lower >= best or lower > 0.5:
+                if lower < best:
+                    best = lower
+                continue
+            M = o_inv[k]
+            ax = M[0, 0] * wa[c, 0] + M[0, 1] * wa[c, 1] + M[0, 2] * wa[c, 2] + M[0, 3]
+            ay = M[1, 0] * wa[c, 0] + M[1, 1] * wa[c, 1] + M[1, 2] * wa[c, 2] + M[1, 3]
+            az = M[2, 0] * wa[c, 0] + M[2, 1] * wa[c, 1] + M[2, 2] * wa[c, 2] + M[2, 3]
+            bx = M[0, 0] * wb[c, 0] + M[0, 1] * wb[c, 1] + M[0, 2] * wb[c, 2] + M[0, 3]
+            by = M[1, 0] * wb[c, 0] + M[1, 1] * wb[c, 1] + M[1, 2] * wb[c, 2] + M[1, 3]
+            bz = M[2, 0] * wb[c, 0] + M[2, 1] * wb[c, 1] + M[2, 2] * wb[c, 2] + M[2, 3]
+            d = _segment_obstacle_clearance(ax, ay, az, bx, by, bz, cap_r[c], k, o_kind[k], o_param, o_margin[k],
+                                            gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band, stop_below)
+            if d < best:
+                best = d
+            if best < stop_below:
+                return best
+    for p in range(pairs.shape[0]):
+        i = pairs[p, 0]
+        j = pairs[p, 1]
+        d = segment_segment_distance(wa[i], wb[i], wa[j], wb[j]) - cap_r[i] - cap_r[j]
+        if d < best:
+            best = d
+        if best < stop_below:
+            return best
+    return best
+
+
+@njit(cache=True)
+def _clearance_batch(Q, base, parent, jtype, qidx, origin, axis, n_links, cap_link, cap_a, cap_b, cap_r, env_caps,
+                     o_kind, o_inv, o_param, o_center, o_radius, o_margin, gidx, g_origin, g_cell, g_dims, g_off,
+                     g_data, g_band, pairs, stop_below, out):  # pragma: no cover
+    poses = np.empty((n_links, 4, 4))
+    for i in range(Q.shape[0]):
+        _fk_into(Q[i], base, parent, jtype, qidx, origin, axis, poses)
+        out[i] = _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, o_kind, o_inv, o_param, o_center,
+                                     o_radius, o_margin, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band, pairs,
+                                     stop_below)
+
+
+@dataclass(frozen=True)
+class ObstacleSet:
+    """Obstacles packed into flat arrays for the compiled checker (see :meth:`from_obstacles`)."""
+
+    obstacles: tuple[Obstacle, ...]
+    kind: np.ndarray
+    world_to_local: np.ndarray
+    param: np.ndarray
+    center: np.ndarray
+    radius: np.ndarray
+    margin: np.ndarray
+    grid_index: np.ndarray
+    grid_origin: np.ndarray
+    grid_cell: np.ndarray
+    grid_dims: np.ndarray
+    grid_offset: np.ndarray
+    grid_data: np.ndarray
+    grid_band: np.ndarray
+
+    @staticmethod
+    def from_obstacles(obstacles: Sequence[Obstacle], grids: dict[int, SdfGrid] | None = None) -> ObstacleSet:
+        """Pack obstacles; meshes and clouds are baked to grids unless ``grids`` (by position) gives them."""
+        grids = dict(grids or {})
+        n = len(obstacles)
+        kind = np.zeros(n, np.int64)
+        inv = np.zeros((n, 4, 4))
+        param = np.zeros((n, 3))
+        center = np.zeros((n, 3))
+        radius = np.zeros(n)
+        margin = np.zeros(n)
+        gidx = np.full(n, -1, np.int64)
+        g_list: list[SdfGrid] = []
+        for k, o in enumerate(obstacles):
+            inv[k] = o.world_to_local
+            center[k], radius[k] = o.bounding_sphere()
+            if isinstance(o, BoxObstacle):
+                kind[k], param[k] = KIND_BOX, 0.5 * o.size_m
+            elif isinstance(o, SphereObstacle):
+                kind[k], param[k, 0] = KIND_SPHERE, o.radius_m
+            elif isinstance(o, CylinderObstacle):
+                kind[k], param[k, :2] = KIND_CYLINDER, (o.radius_m, 0.5 * o.height_m)
+            else:
+                grid = grids.get(k) or o.bake()
+                kind[k], gidx[k] = KIND_GRID, len(g_list)
+                margin[k] = grid.error_bound_m
+                g_list.append(grid)
+        g_dims = np.array([g.values.shape for g in g_list], dtype=np.int64).reshape(-1, 3)
+        sizes = [g.values.size for g in g_list]
+        offsets = np.cumsum([0] + sizes[:-1]).astype(np.int64) if g_list else np.zeros(0, np.int64)
+        data = np.concatenate([g.values.ravel() for g in g_list]) if g_list else np.zeros(1)
+        return ObstacleSet(tuple(obstacles), kind, inv, param, center, radius, margin, gidx,
+                           np.array([g.origin for g in g_list]).reshape(-1, 3), np.array([g.cell_m for g in g_list]),
+                           g_dims, offsets, data, np.array([g.band_m for g in g_list]))
+
+
+class CollisionChecker:
+    """Checks a robot at a fixed base pose against obstacles (and itself).
+
+    Args:
+        robot: the robot.
+        obstacles: the scene's obstacles (or a prepacked :class:`ObstacleSet`).
+        base_pose: world pose of the robot's root link (4x4).
+        links: names of the links whose capsules are checked against the obstacles
+            (default: every link with a capsule).
+        self_collision: also check non-adjacent capsule pairs of the robot.
+    """
+
+    def __init__(self, robot: Robot, obstacles: Sequence[Obstacle] | ObstacleSet, base_pose: np.ndarray | None = None,
+                 links: Sequence[str] | None = None, self_collision: bool = True) -> None:
+        self.robot = robot
+        self.obstacle_set = obstacles if isinstance(obstacles, ObstacleSet) else ObstacleSet.from_obstacles(obstacles)
+        self.base_pose = np.ascontiguousarray(np.eye(4) if base_pose is None else base_pose, dtype=np.float64)
+        if self.base_pose.shape != (4, 4):
+            raise CollisionError(f"base_pose must be a 4x4 transform, got shape {self.base_pose.shape}")
+        caps = robot.capsules
+        if links is None:
+            env = np.arange(len(caps), dtype=np.int64)
+        else:
+            wanted = {robot.tree.link_index(n) for n in links}
+            env = np.array([c for c in range(len(caps)) if int(caps.link[c]) in wanted], dtype=np.int64)
+        self.env_capsules = env
+        self.self_collision = self_collision
+        pairs = robot.self_collision_pairs if self_collision else np.zeros((0, 2), np.int64)
+        if links is not None:  # only the pairs in which a checked capsule takes part
+            pairs = pairs[np.isin(pairs, env).any(axis=1)]
+        self._pairs = np.ascontiguousarray(pairs)
+
+    def at(self, base_pose: np.ndarray) -> CollisionChecker:
+        """The same checker with the robot placed elsewhere (obstacles are not re-baked)."""
+        other = object.__new__(CollisionChecker)
+        other.__dict__.update(self.__dict__)
+        other.base_pose = np.ascontiguousarray(base_pose, dtype=np.float64)
+        return other
+
+    # -- fast, compiled ---------------------------------------------------------------------
+    def _run(self, Q: np.ndarray, stop_below: float) -> np.ndarray:
+        tree, caps, o = self.robot.tree, self.robot.capsules, self.obstacle_set
+        Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=np.float64)
+        if Q.shape[1] != tree.n_q:
+            raise CollisionError(f"configurations have {Q.shape[1]} values; the robot has {tree.n_q} joints")
+        out = np.empty(Q.shape[0])
+        _clearance_batch(Q, self.base_pose, tree.parent_link, tree.joint_type, tree.q_index, tree.origin, tree.axis,
+                         tree.n_links, caps.link, caps.a_in_link, caps.b_in_link, caps.radius_m, self.env_capsules,
+                         o.kind, o.world_to_local, o.param, o.center, o.radius, o.margin, o.grid_index, o.grid_origin,
+                         o.grid_cell, o.grid_dims, o.grid_offset, o.grid_data, o.grid_band, self._pairs, stop_below, out)
+        return out
+
+    def collides(self, q: np.ndarray) -> bool:
+        """True when configuration ``q`` touches an obstacle or itself (fast checker)."""
+        return bool(self._run(q, 0.0)[0] < 0.0)
+
+    def collides_batch(self, Q: np.ndarray) -> np.ndarray:
+        """Boolean (N,) for configurations (N, n_q)."""
+        return self._run(Q, 0.0) < 0.0
+
+    def clearance(self, Q: np.ndarray) -> np.ndarray:
+        """Smallest clearance (m) per configuration; negative when colliding (fast checker)."""
+        return self._run(Q, -math.inf)
+
+    # -- exact -----------------------------------------------------------------------
+    def exact_clearance(self, Q: np.ndarray) -> np.ndarray:
+        """Smallest clearance per configuration from exact distance queries."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        tree, caps = self.robot.tree, self.robot.capsules
+        poses = tree.fk_batch(Q, self.base_pose)
+        a, b = caps.world_segments(poses)  # (N, C, 3)
+        n = Q.shape[0]
+        best = np.full(n, np.inf)
+        env = self.env_capsules
+        if env.size and self.obstacle_set.obstacles:
+            ea, eb, er = a[:, env], b[:, env], caps.radius_m[env]
+            length = np.linalg.norm(eb - ea, axis=-1).max()
+            s = max(int(math.ceil(length / _EXACT_SPACING_M)) + 1, 2)
+            t = np.linspace(0.0, 1.0, s)
+            pts = ea[:, :, None, :] + t[None, None, :, None] * (eb - ea)[:, :, None, :]  # (N, E, S, 3)
+            for obstacle in self.obstacle_set.obstacles:
+                d = obstacle.signed_distance(pts.reshape(-1, 3)).reshape(pts.shape[:3])
+                i_best = d.argmin(axis=2)
+                lo = np.clip(t[np.maximum(i_best - 1, 0)], 0.0, 1.0)
+                hi = np.clip(t[np.minimum(i_best + 1, s - 1)], 0.0, 1.0)
+                dmin = d.min(axis=2)
+                for _ in range(_REFINE_ITERATIONS):
+                    m1, m2 = lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0
+                    p1 = ea + m1[..., None] * (eb - ea)
+                    p2 = ea + m2[..., None] * (eb - ea)
+                    d1 = obstacle.signed_distance(p1.reshape(-1, 3)).reshape(m1.shape)
+                    d2 = obstacle.signed_distance(p2.reshape(-1, 3)).reshape(m2.shape)
+                    left = d1 < d2
+                    hi = np.where(left, m2, hi)
+                    lo = np.where(left, lo, m1)
+                    dmin = np.minimum(dmin, np.minimum(d1, d2))
+                best = np.minimum(best, (dmin - er[None, :]).min(axis=1))
+        for i, j in self._pairs:
+            for k in range(n):
+                d = segment_segment_distance(a[k, i], b[k, i], a[k, j], b[k, j]) - caps.radius_m[i] - caps.radius_m[j]
+                best[k] = min(best[k], d)
+        return best
+
+    def exact_collides(self, Q: np.ndarray) -> np.ndarray:
+        return self.exact_clearance(Q) < 0.0

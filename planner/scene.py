@@ -1,0 +1,166 @@
+"""Scenes: obstacles, the action target and the robot's start placement, from TOML.
+
+Format (all lengths in metres, angles in degrees where the key says ``_deg``)::
+
+    [scene]
+    name = "light_switch"
+    robot = "../robots/bw_humanoid.toml"      # optional default robot
+
+    [start]                                    # where the robot stands at first
+    xy_m = [0.0, 0.0]
+    yaw_deg = 0.0
+
+    [target]
+    action = "press"                           # point | reach | press | pour
+    position_m = [0.6, 0.0, 0.42]
+    orientation_rpy_deg = [0, 0, 0]            # optional
+    arm = "right"                              # optional
+
+    [[obstacle]]
+    name = "wall"
+    type = "box"                               # box | sphere | cylinder | mesh | pointcloud
+    size_m = [0.05, 1.0, 0.8]
+    xyz_m = [0.7, 0.0, 0.4]
+    rpy_deg = [0, 0, 0]
+
+Mesh obstacles take ``file`` (OBJ/STL/PLY) and an optional ``scale``; point clouds take
+``file`` (PLY/PCD) and ``point_radius_m``. Files are relative to the scene file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .config_fields import Fields, load_toml
+from .obstacles import (
+    CLOUD_SUFFIXES,
+    MESH_SUFFIXES,
+    OBSTACLE_KINDS,
+    BoxObstacle,
+    CylinderObstacle,
+    MeshObstacle,
+    Obstacle,
+    PointCloudObstacle,
+    SphereObstacle,
+    load_mesh_file,
+    load_point_cloud_file,
+)
+from .transforms import make_transform
+
+__all__ = ["ACTIONS", "Placement", "Scene", "Target", "load_scene"]
+
+ACTIONS = ("point", "reach", "press", "pour")
+
+
+@dataclass(frozen=True)
+class Target:
+    action: str
+    position_in_world_m: np.ndarray
+    orientation_in_world: np.ndarray | None = None  # 3x3 rotation, when given
+    arm: str | None = None
+
+
+@dataclass(frozen=True)
+class Placement:
+    """The robot's root on the floor: position (m) and heading (rad) about world Z."""
+
+    x_m: float
+    y_m: float
+    yaw_rad: float
+
+
+@dataclass(frozen=True)
+class Scene:
+    name: str
+    obstacles: tuple[Obstacle, ...]
+    target: Target
+    start: Placement
+    robot_path: Path | None = None
+    description: str = ""
+    source: Path | None = None
+
+    @property
+    def triangle_count(self) -> int:
+        return sum(o.triangle_count for o in self.obstacles)
+
+    def obstacle(self, name: str) -> Obstacle:
+        for o in self.obstacles:
+            if o.name == name:
+                return o
+        raise KeyError(name)
+
+
+def _pose(f: Fields) -> np.ndarray:
+    xyz = f.vector("xyz_m", 3, (0.0, 0.0, 0.0))
+    rpy = np.radians(f.vector("rpy_deg", 3, (0.0, 0.0, 0.0)))
+    return make_transform(xyz, rpy)
+
+
+def _obstacle(f: Fields, index: int) -> Obstacle:
+    kind = f.string("type", choices=OBSTACLE_KINDS)
+    name = f.string("name", f"obstacle{index}")
+    common = ["name", "type", "xyz_m", "rpy_deg"]
+    pose = _pose(f)
+    if kind == "box":
+        f.reject_unknown(common + ["size_m"])
+        return BoxObstacle(name, pose, f.vector("size_m", 3, positive=True))
+    if kind == "sphere":
+        f.reject_unknown(common + ["radius_m"])
+        return SphereObstacle(name, pose, f.number("radius_m", positive=True))
+    if kind == "cylinder":
+        f.reject_unknown(common + ["radius_m", "height_m"])
+        return CylinderObstacle(name, pose, f.number("radius_m", positive=True), f.number("height_m", positive=True))
+    path = f.file("file")
+    if kind == "mesh":
+        f.reject_unknown(common + ["file", "scale"])
+        if path.suffix.lower() not in MESH_SUFFIXES:
+            raise f.error("file", "a mesh file (" + ", ".join(MESH_SUFFIXES) + ")", path.name)
+        scale = f.number("scale", 1.0, positive=True)
+        vertices, triangles = load_mesh_file(path)
+        if triangles.shape[0] == 0:
+            raise f.error("file", "a mesh with at least one triangle", f"{path.name}: empty or unreadable")
+        if not np.all(np.isfinite(vertices)):
+            raise f.error("file", "a mesh with finite vertex coordinates", f"{path.name}: NaN or inf")
+        return MeshObstacle(name, pose, vertices * scale, triangles, path)
+    f.reject_unknown(common + ["file", "point_radius_m"])
+    if path.suffix.lower() not in CLOUD_SUFFIXES:
+        raise f.error("file", "a point-cloud file (" + ", ".join(CLOUD_SUFFIXES) + ")", path.name)
+    points = load_point_cloud_file(path)
+    if points.shape[0] == 0:
+        raise f.error("file", "a point cloud with at least one point", f"{path.name}: empty or unreadable")
+    if not np.all(np.isfinite(points)):
+        raise f.error("file", "a point cloud with finite coordinates", f"{path.name}: NaN or inf")
+    return PointCloudObstacle(name, pose, points, f.number("point_radius_m", 0.005, positive=True), path)
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Load a scene TOML. Raises :class:`~planner.errors.ConfigError` naming file and field on bad input."""
+    p = Path(path)
+    root = Fields(load_toml(p), p)
+    root.reject_unknown(["scene", "start", "target", "obstacle"])
+    sf = root.table("scene")
+    sf.reject_unknown(["name", "description", "robot"])
+    robot_path = sf.file("robot") if sf.has("robot") else None
+    start = Placement(0.0, 0.0, 0.0)
+    if root.has("start"):
+        st = root.table("start")
+        st.reject_unknown(["xy_m", "yaw_deg"])
+        xy = st.vector("xy_m", 2, (0.0, 0.0))
+        start = Placement(float(xy[0]), float(xy[1]), float(np.radians(st.number("yaw_deg", 0.0))))
+    tf = root.table("target")
+    tf.reject_unknown(["action", "position_m", "orientation_rpy_deg", "arm"])
+    orientation = None
+    if tf.has("orientation_rpy_deg"):
+        orientation = make_transform(None, np.radians(tf.vector("orientation_rpy_deg", 3)))[:3, :3]
+    target = Target(tf.string("action", choices=ACTIONS), tf.vector("position_m", 3), orientation,
+                    tf.string("arm") if tf.has("arm") else None)
+    obstacles = tuple(_obstacle(f, i) for i, f in enumerate(root.tables("obstacle", [])))
+    names = [o.name for o in obstacles]
+    for i, n in enumerate(names):
+        if n in names[:i]:
+            raise root.error(f"obstacle[{i}].name", "unique obstacle names", n)
+    name = sf.string("name")
+    return Scene(name, obstacles, target, start, robot_path, sf.string("description", name), p)

@@ -1,0 +1,46 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import planner
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIGS = ROOT / "configs"
+ROBOTS = CONFIGS / "robots"
+SCENES = CONFIGS / "scenes"
+SHARED = ROOT.parent / "shared"
+
+
+@pytest.fixture(scope="session")
+def humanoid() -> planner.Robot:
+    return planner.load_robot(ROBOTS / "bw_humanoid.toml")
+
+
+@pytest.fixture()
+def rng() -> np.random.Generator:
+    return np.random.default_rng(20111)
+
+
+PROBE_URDF = """<?xml version="1.0"?>
+<robot name="probe">
+  <link name="world"/>
+  <link name="px"/><link name="py"/>
+  <link name="ball"><inertial><mass value="0.1"/></inertial>
+    <collision><geometry><sphere radius="{radius}"/></geometry></collision></link>
+  <joint name="x" type="prismatic"><parent link="world"/><child link="px"/><axis xyz="1 0 0"/>
+    <limit lower="-5" upper="5" velocity="1"/></joint>
+  <joint name="y" type="prismatic"><parent link="px"/><child link="py"/><axis xyz="0 1 0"/>
+    <limit lower="-5" upper="5" velocity="1"/></joint>
+  <joint name="z" type="prismatic"><parent link="py"/><child link="ball"/><axis xyz="0 0 1"/>
+    <limit lower="-5" upper="5" velocity="1"/></joint>
+</robot>
+"""
+
+
+def probe_robot(radius_m: float = 0.02) -> planner.Robot:
+    """A free-floating sphere (three prismatic joints) for collision tests with known geometry."""
+    model = planner.parse_urdf_string(PROBE_URDF.format(radius=radius_m))
+    return planner.Robot("probe", model, {}, None, {}, 0.0, None)

@@ -1,0 +1,141 @@
+"""Collision checks against primitives, meshes, point clouds and the robot itself."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import planner
+from tests.conftest import probe_robot
+
+RADIUS_M = 0.02
+
+
+def _box() -> planner.BoxObstacle:
+    # a box whose +x face is the plane x = 0.5
+    return planner.BoxObstacle("box", planner.make_transform(np.array([0.4, 0.1, 0.3]), np.array([0.0, 0.0, 0.0])),
+                               np.array([0.2, 0.4, 0.6]))
+
+
+@pytest.mark.parametrize("exact", [False, True])
+def test_sphere_one_millimetre_inside_and_outside_a_box_face(exact: bool) -> None:
+    probe = probe_robot(RADIUS_M)
+    checker = planner.CollisionChecker(probe, [_box()])
+    inside = np.array([0.5 + RADIUS_M - 0.001, 0.1, 0.3])
+    outside = np.array([0.5 + RADIUS_M + 0.001, 0.1, 0.3])
+    fn = checker.exact_collides if exact else checker.collides_batch
+    assert fn(inside[None])[0]
+    assert not fn(outside[None])[0]
+    np.testing.assert_allclose(checker.clearance(np.stack([inside, outside])), [-0.001, 0.001], atol=1e-9)
+
+
+def test_rotated_box_and_cylinder_and_sphere() -> None:
+    probe = probe_robot(RADIUS_M)
+    yaw = planner.make_transform(np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, np.pi / 4]))
+    box = planner.BoxObstacle("rot", yaw, np.array([0.2, 0.2, 0.2]))
+    corner_dir = np.array([np.cos(np.pi / 4) - np.sin(np.pi / 4), np.sin(np.pi / 4) + np.cos(np.pi / 4), 0.0])
+    # along the box's local +x axis the face is 0.1 away
+    local_x = yaw[:3, 0]
+    assert corner_dir is not None
+    cyl = planner.CylinderObstacle("cyl", planner.make_transform(np.array([0.0, 1.0, 0.0])), 0.05, 0.4)
+    ball = planner.SphereObstacle("ball", planner.make_transform(np.array([0.0, -1.0, 0.0])), 0.1)
+    checker = planner.CollisionChecker(probe, [box, cyl, ball])
+    Q = np.stack([
+        np.array([1.0, 0.0, 0.0]) + local_x * (0.1 + RADIUS_M - 0.001),
+        np.array([1.0, 0.0, 0.0]) + local_x * (0.1 + RADIUS_M + 0.001),
+        [0.05 + RADIUS_M - 0.001, 1.0, 0.1], [0.05 + RADIUS_M + 0.001, 1.0, 0.1],
+        [0.0, 1.0, 0.2 + RADIUS_M - 0.001], [0.0, 1.0, 0.2 + RADIUS_M + 0.001],
+        [0.0, -1.0 + 0.1 + RADIUS_M - 0.001, 0.0], [0.0, -1.0 + 0.1 + RADIUS_M + 0.001, 0.0],
+    ])
+    expected = [True, False] * 4
+    assert list(checker.collides_batch(Q)) == expected
+    assert list(checker.exact_collides(Q)) == expected
+
+
+def _cube_mesh(centre: np.ndarray, half_m: float) -> planner.MeshObstacle:
+    v = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float) * half_m
+    f = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1], [2, 3, 7], [2, 7, 6],
+                  [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    return planner.MeshObstacle("cube", planner.make_transform(centre), v, f)
+
+
+def test_mesh_obstacle_deep_inside_and_near_a_face() -> None:
+    probe = probe_robot(RADIUS_M)
+    mesh = _cube_mesh(np.array([0.0, 0.0, 0.5]), 0.15)
+    assert mesh.watertight
+    checker = planner.CollisionChecker(probe, [mesh])
+    deep = np.array([0.0, 0.0, 0.5])  # centre far inside: needs the signed distance
+    near_in = np.array([0.15 + RADIUS_M - 0.001, 0.0, 0.5])
+    far_out = np.array([0.15 + RADIUS_M + 0.010, 0.0, 0.5])
+    Q = np.stack([deep, near_in, far_out])
+    assert list(checker.exact_collides(Q)) == [True, True, False]
+    assert list(checker.collides_batch(Q)) == [True, True, False]
+    # the fast checker is conservative: never free where the exact one collides
+    rng = np.random.default_rng(5)
+    R = rng.uniform(-0.3, 0.3, size=(400, 3)) + np.array([0.0, 0.0, 0.5])
+    exact = checker.exact_collides(R)
+    fast = checker.collides_batch(R)
+    assert not np.any(exact & ~fast)
+    # and not much more conservative than the grid error bound
+    clearance_exact = checker.exact_clearance(R)
+    wrong = fast & ~exact
+    assert np.all(clearance_exact[wrong] < checker.obstacle_set.margin.max() + 1e-9)
+
+
+def test_point_cloud_obstacle() -> None:
+    probe = probe_robot(RADIUS_M)
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(-0.05, 0.05, size=(500, 3))
+    pts[:, 2] = 0.0  # a flat patch of points at z = 0 around the origin
+    cloud = planner.PointCloudObstacle("patch", planner.make_transform(np.array([0.3, 0.3, 0.3])), pts, 0.004)
+    checker = planner.CollisionChecker(probe, [cloud])
+    above_touch = np.array([0.3, 0.3, 0.3 + RADIUS_M + 0.004 - 0.003])
+    above_free = np.array([0.3, 0.3, 0.3 + RADIUS_M + 0.004 + 0.012])
+    far = np.array([0.0, 0.0, 0.0])
+    Q = np.stack([above_touch, above_free, far])
+    assert list(checker.exact_collides(Q)) == [True, False, False]
+    assert list(checker.collides_batch(Q)) == [True, False, False]
+
+
+def test_self_collision_hand_into_torso(humanoid: planner.Robot) -> None:
+    checker = planner.CollisionChecker(humanoid, [])
+    q = humanoid.home()
+    assert not checker.collides(q)
+    # right elbow at 90 degrees, upper arm rotated inward (negative yaw): the forearm crosses the torso
+    bad = q.copy()
+    for name, value in {"r_sho_yaw": -np.pi / 2, "r_el": np.pi / 2}.items():
+        bad[humanoid.tree.joint_index(name)] = value
+    hand = humanoid.tree.fk(bad)[humanoid.tree.link_index("r_hand_tip"), :3, 3]
+    assert hand[1] > 0.0  # the right hand tip crossed the body's mid-plane
+    assert checker.collides(bad)
+    assert checker.exact_collides(bad[None])[0]
+    # without self-collision the same posture is free (no obstacles)
+    assert not planner.CollisionChecker(humanoid, [], self_collision=False).collides(bad)
+
+
+def test_arm_only_checker_and_placement(humanoid: planner.Robot) -> None:
+    base = humanoid.base_pose(0.0, 0.0, 0.0)
+    wall = planner.BoxObstacle("wall", planner.make_transform(np.array([0.22, 0.0, 0.4])), np.array([0.02, 1.0, 1.0]))
+    arm_links = ["r_upper_arm", "r_forearm", "r_hand"]
+    checker = planner.CollisionChecker(humanoid, [wall], base, links=arm_links)
+    q = humanoid.home()
+    assert not checker.collides(q)
+    reach = q.copy()
+    reach[humanoid.tree.joint_index("r_sho_pitch")] = np.pi / 2  # the fingertip reaches x = 0.215 + capsule
+    assert checker.collides(reach)
+    # the same checker moved back 10 cm no longer touches the wall
+    assert not checker.at(humanoid.base_pose(-0.1, 0.0, 0.0)).collides(reach)
+
+
+def test_batched_equals_single_on_a_scene(humanoid: planner.Robot, rng: np.random.Generator) -> None:
+    scene = planner.load_scene(__import__("tests.conftest", fromlist=["SCENES"]).SCENES / "pour_table.toml")
+    base = humanoid.base_pose(0.72, -0.05, 0.0)
+    checker = planner.CollisionChecker(humanoid, scene.obstacles, base)
+    tree = humanoid.tree
+    Q = rng.uniform(tree.lower, tree.upper, size=(200, tree.n_q))
+    batch = checker.collides_batch(Q)
+    single = np.array([checker.collides(q) for q in Q])
+    assert np.array_equal(batch, single)
+    assert 0 < batch.sum() < len(Q)  # the test sees both outcomes
+    exact = checker.exact_collides(Q)
+    assert not np.any(exact & ~batch)  # conservative
