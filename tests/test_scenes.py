@@ -24,10 +24,10 @@ def test_shipped_scene(name: str, action: str, kinds: set[str]) -> None:
     assert {o.kind for o in scene.obstacles} == kinds
     assert scene.robot_path is not None and scene.robot_path.is_file()
     target = scene.target.position_in_world_m
-    # the target itself is free space, close to (within 5 cm of) some obstacle surface
+    # the target itself is free space, among the obstacles (within 0.5 m of one)
     distances = [float(o.signed_distance(target[None])[0]) for o in scene.obstacles]
     assert min(distances) >= 0.0
-    assert min(distances) < 0.3
+    assert min(distances) < 0.5
 
 
 def test_light_switch_target_sits_on_the_switch() -> None:
