@@ -57,11 +57,70 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _progress(quiet: bool, label: str) -> Callable[[int, int], None]:
+    def show(done: int, total: int) -> None:
+        if quiet or not sys.stderr.isatty():
+            return
+        width = 30
+        filled = int(width * done / max(total, 1))
+        sys.stderr.write(f"\r{label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total}")
+        if done == total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+    return show
+
+
+def cmd_examples(args: argparse.Namespace) -> int:
+    from .databases import ACTIONS_DIR
+    from .examples import ACTION_FAMILIES, write_action_clips
+
+    out = Path(args.out) if args.out else ACTIONS_DIR
+    say = _say(args.quiet)
+    actions = args.actions or list(ACTION_FAMILIES)
+    for action in actions:
+        if action not in ACTION_FAMILIES:
+            raise UserError(f"unknown action {action!r}; choose from {', '.join(ACTION_FAMILIES)}")
+        paths = write_action_clips(out, action, args.seed, _progress(args.quiet, f"{action:<6}"))
+        say(f"{action}: {len(paths)} clips in {out / action}")
+    return 0
+
+
+def cmd_database(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    import planner
+
+    from .config import load_robot_config
+    from .databases import load_action_database
+    from .render import render_database
+
+    robot = load_robot_config(args.robot).robot
+    db = load_action_database(robot, args.action, args.arm, Path(args.clips) if args.clips else None,
+                              progress=_progress(args.quiet, "retarget"))
+    say = _say(args.quiet)
+    say(f"{db.action} database for {robot.name} ({db.arm} arm): {db.n_examples} examples, {db.n_frames} frames, "
+        f"stroke at frame {db.stroke_frame}")
+    if args.png:
+        # a target inside the examples' reach: the hand of an even blend of one example and its 3 neighbours
+        near = db.nearest(db.reached_m[db.n_examples // 2], 4)
+        even = np.zeros(db.n_examples)
+        even[near] = 1.0 / len(near)
+        centre = robot.tree.fk(even @ db.stroke_postures)[robot.arm(db.arm).end_effector_link, :3, 3]
+        result = planner.inverse_blend(db, robot, centre)
+        q = result.weights @ db.stroke_postures
+        png = render_database(Path(args.png), robot, db, highlight=[int(i) for i in result.used], target=centre,
+                              blended_q=q)
+        say(f"inverse blending to {np.round(centre, 3).tolist()} m (root frame): residual "
+            f"{result.residual_m * 1000:.2f} mm; picture: {png}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="blendwalk",
         description="Plan humanlike actions (point, reach, press, pour) for Dynamixel humanoids among obstacles.",
         epilog="examples:\n  blendwalk demo                      # the light-switch demo on the embedded data\n"
+               "  blendwalk database point --png out/point_db.png\n"
                "  blendwalk check configs/robots/op3.toml configs/scenes/pour_table.toml\n\n"
                "Run 'blendwalk COMMAND --help' for the options of a command.",
         formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -85,6 +144,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("files", nargs="+", help="robot or scene TOML files (shipped scenes and robots by bare name)")
     p.add_argument("--kind", choices=("auto", "robot", "scene"), default="auto", help="what the files are (default: guess)")
     p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("examples", help="regenerate the example clips (BVH) of the embedded default data",
+                       description="Write the generated example clips of each action to configs/actions/<action>/ "
+                                   "(deterministic under --seed).",
+                       epilog="examples:\n  blendwalk examples\n  blendwalk examples point --out /tmp/clips --seed 7",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("actions", nargs="*", help="actions to generate (default: all of point, reach, press, pour)")
+    p.add_argument("--out", help="folder to write into (default: configs/actions)")
+    p.add_argument("--seed", type=int, default=2011, help="random seed (default 2011)")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=cmd_examples)
+
+    p = sub.add_parser("database", help="build (or load from cache) an action database; draw its hand paths",
+                       description="Retarget an action's example clips onto a robot, time-align them and cache the "
+                                   "database; with --png draw the hand paths with the robot (like the paper's Fig. 4).",
+                       epilog="example:\n  blendwalk database point --robot bw_humanoid --png out/point_db.png",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("action", help="point, reach, press or pour")
+    p.add_argument("--robot", default="bw_humanoid", help="robot TOML or shipped name (default bw_humanoid)")
+    p.add_argument("--arm", default="right", help="the acting arm (default right)")
+    p.add_argument("--clips", help="folder holding <action>/*.bvh (default: configs/actions)")
+    p.add_argument("--png", help="write the hand-path picture here")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=cmd_database)
     return parser
 
 

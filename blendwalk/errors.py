@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import drivers
 import planner
+import retarget
 import sim
 
 __all__ = ["USER_ERRORS", "UserError"]
@@ -14,4 +15,5 @@ class UserError(Exception):
 
 
 # Everything a user can cause through input; the CLI prints these without a traceback.
-USER_ERRORS: tuple[type[BaseException], ...] = (UserError, planner.PlannerError, drivers.DriverError, sim.SimError)
+USER_ERRORS: tuple[type[BaseException], ...] = (UserError, planner.PlannerError, retarget.RetargetError,
+                                                drivers.DriverError, sim.SimError)

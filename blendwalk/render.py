@@ -101,3 +101,48 @@ def render_scene(path: Path, robot: planner.Robot, q: np.ndarray, base: np.ndarr
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
+
+
+def render_database(path: Path, robot: planner.Robot, db: planner.ActionDatabase, example: int = 0,
+                    highlight: Sequence[int] = (), target: np.ndarray | None = None,
+                    blended_q: np.ndarray | None = None) -> Path:
+    """Hand paths of every example (robot root frame), the robot in one example's stroke pose (paper Fig. 4).
+
+    ``highlight`` examples are drawn in red (e.g. the k blended by inverse blending) and,
+    with ``target`` and ``blended_q``, the blended stroke pose and the target sphere.
+    """
+    eef = robot.arm(db.arm).end_effector_link
+    paths = robot.tree.fk_batch(db.motions.reshape(-1, db.motions.shape[2]))[:, eef, :3, 3]
+    paths = paths.reshape(db.n_examples, db.n_frames, 3)
+    fig = plt.figure(figsize=(11, 9))
+    ax = fig.add_subplot(1, 1, 1, projection="3d")
+    hl = set(int(i) for i in highlight)
+    for e in range(db.n_examples):
+        red = e in hl
+        ax.plot(*paths[e].T, color=_TARGET_COLOR if red else "0.55", lw=1.8 if red else 0.9, alpha=0.9 if red else 0.6)
+        ax.scatter(*paths[e, db.stroke_frame], color=_TARGET_COLOR if red else "0.35", s=10)
+    q = blended_q if blended_q is not None else db.stroke_postures[example]
+    a, b, r = _robot_segments(robot, q, np.eye(4))
+    for i in range(a.shape[0]):
+        ax.plot(*np.stack([a[i], b[i]]).T, color=_ROBOT_COLOR, lw=max(1.0, r[i] * _POINTS_PER_METRE * 0.6),
+                solid_capstyle="round")
+    if target is not None:
+        ax.scatter(*target, color="0.2", s=160, alpha=0.5, label="target")
+        ax.legend(loc="upper left")
+    allp = np.concatenate([paths.reshape(-1, 3), a, b])
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    c, h = 0.5 * (lo + hi), 0.5 * float((hi - lo).max())
+    ax.set_xlim(c[0] - h, c[0] + h)
+    ax.set_ylim(c[1] - h, c[1] + h)
+    ax.set_zlim(c[2] - h, c[2] + h)
+    ax.set_xlabel("x forward [m]")
+    ax.set_ylabel("y left [m]")
+    ax.set_zlabel("z up [m]")
+    ax.view_init(elev=18, azim=-140)
+    ax.set_title(f"{db.action} database on {db.robot_name}: {db.n_examples} examples, {db.arm} hand paths"
+                 + (f"; {len(hl)} blended (red)" if hl else ""))
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path

@@ -4,9 +4,11 @@ Works in SI units (m, rad, s) and returns arrays and value objects; it never tal
 to hardware and imports none of the other blendwalk packages.
 """
 
+from .action_db import ActionDatabase, ExampleClip, build_action_database
 from .capsules import CapsuleSet
 from .collision import CollisionChecker, ObstacleSet
 from .errors import CollisionError, ConfigError, PlannerError, RobotModelError, SceneError
+from .inverse_blending import InverseBlendResult, inverse_blend
 from .kinematics import KinematicTree
 from .obstacles import (
     BoxObstacle,
@@ -23,6 +25,7 @@ from .transforms import invert_transform, make_transform, rpy_to_matrix, transfo
 from .urdf import UrdfModel, parse_urdf, parse_urdf_string
 
 __all__ = [
+    "ActionDatabase", "ExampleClip", "InverseBlendResult", "build_action_database", "inverse_blend",
     "ACTIONS", "ArmSpec", "BoxObstacle", "CapsuleSet", "CollisionChecker", "CollisionError", "ConfigError",
     "CylinderObstacle", "HeadSpec", "KinematicTree", "LegSpec", "MeshObstacle", "Obstacle", "ObstacleSet",
     "Placement", "PlannerError", "PointCloudObstacle", "Robot", "RobotModelError", "Scene", "SceneError", "SdfGrid",

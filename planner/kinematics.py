@@ -240,3 +240,33 @@ class KinematicTree:
                     J[:, qi] = axis_w
             k = int(self.parent_link[j])
         return p, J
+
+
+@njit(cache=True)
+def point_jacobian_into(poses, link, parent_link, jtype, qidx, axis, J):  # pragma: no cover - compiled
+    """Position Jacobian (3, n_q) of the origin of ``link`` given link ``poses`` (compiled helper).
+
+    ``J`` is overwritten. Exposed for compiled callers (retargeting, inverse blending).
+    """
+    for r in range(3):
+        for c in range(J.shape[1]):
+            J[r, c] = 0.0
+    px, py, pz = poses[link, 0, 3], poses[link, 1, 3], poses[link, 2, 3]
+    k = link
+    while k > 0:
+        j = k - 1
+        qi = qidx[j]
+        if qi >= 0:
+            ax = poses[k, 0, 0] * axis[j, 0] + poses[k, 0, 1] * axis[j, 1] + poses[k, 0, 2] * axis[j, 2]
+            ay = poses[k, 1, 0] * axis[j, 0] + poses[k, 1, 1] * axis[j, 1] + poses[k, 1, 2] * axis[j, 2]
+            az = poses[k, 2, 0] * axis[j, 0] + poses[k, 2, 1] * axis[j, 1] + poses[k, 2, 2] * axis[j, 2]
+            if jtype[j] == 1:
+                dx, dy, dz = px - poses[k, 0, 3], py - poses[k, 1, 3], pz - poses[k, 2, 3]
+                J[0, qi] = ay * dz - az * dy
+                J[1, qi] = az * dx - ax * dz
+                J[2, qi] = ax * dy - ay * dx
+            else:
+                J[0, qi] = ax
+                J[1, qi] = ay
+                J[2, qi] = az
+        k = parent_link[j]

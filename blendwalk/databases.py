@@ -1,0 +1,75 @@
+"""Action databases from example clips: generate, retarget, align, cache.
+
+Clips live under ``configs/actions/<action>/*.bvh`` (the generated default data) or any
+folder of BVH files; they are retarget onto the robot with a skeleton map
+(``configs/retarget/cmu.toml`` by default) and built into a
+:class:`planner.ActionDatabase`, cached under ``.blendwalk-cache/`` keyed by the hashes
+of the clips, the skeleton map, the robot files and the schema.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable
+from pathlib import Path
+
+import planner
+from planner.action_db import DATABASE_SCHEMA, ActionDatabase, ExampleClip, build_action_database
+from retarget.bvh import read_bvh
+from retarget.human_to_robot import load_skeleton_map, retarget_arms
+
+from .config import CONFIG_DIR
+from .errors import UserError
+
+__all__ = ["ACTIONS_DIR", "CACHE_DIR", "DEFAULT_SKELETON_MAP", "load_action_database", "clip_paths"]
+
+ACTIONS_DIR = CONFIG_DIR / "actions"
+CACHE_DIR = CONFIG_DIR.parent / ".blendwalk-cache"
+DEFAULT_SKELETON_MAP = CONFIG_DIR / "retarget" / "cmu.toml"
+
+
+def clip_paths(action: str, folder: Path | None = None) -> list[Path]:
+    if action not in planner.ACTIONS:
+        raise UserError(f"unknown action {action!r}; choose one of {', '.join(planner.ACTIONS)}")
+    root = (folder or ACTIONS_DIR) / action
+    paths = sorted(root.glob("*.bvh"))
+    if not paths:
+        raise UserError(f"no example clips in {root}; run 'blendwalk examples' to generate them")
+    return paths
+
+
+def _hash(paths: list[Path], robot: planner.Robot, skeleton_map: Path, arm: str) -> str:
+    h = hashlib.sha256(f"schema{DATABASE_SCHEMA}:{arm}".encode())
+    for p in [*paths, skeleton_map]:
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    if robot.source is not None:
+        h.update(robot.source.read_bytes())
+    if robot.model.path is not None:
+        h.update(robot.model.path.read_bytes())
+    return h.hexdigest()
+
+
+def load_action_database(robot: planner.Robot, action: str, arm: str = "right", folder: Path | None = None,
+                         skeleton_map: Path = DEFAULT_SKELETON_MAP, cache_dir: Path | None = CACHE_DIR,
+                         progress: Callable[[int, int], None] | None = None) -> ActionDatabase:
+    """The database of ``action`` for ``robot``, from the cache when its sources are unchanged."""
+    if arm not in robot.arms:
+        raise UserError(f"robot {robot.name!r} has no arm {arm!r}; it has: {', '.join(robot.arms)}")
+    paths = clip_paths(action, folder)
+    key = _hash(paths, robot, skeleton_map, arm)
+    cached = None if cache_dir is None else cache_dir / f"{robot.name}-{action}-{arm}-{key[:16]}.npz"
+    if cached is not None and cached.is_file():
+        return ActionDatabase.load(cached)
+    smap = load_skeleton_map(skeleton_map)
+    clips = []
+    for i, p in enumerate(paths):
+        motion = read_bvh(p)
+        q, _ = retarget_arms(motion, smap, robot)
+        clips.append(ExampleClip(p.stem, q, motion.frame_time_s))
+        if progress is not None:
+            progress(i + 1, len(paths))
+    db = build_action_database(action, arm, robot, clips, source_hash=key)
+    if cached is not None:
+        db.save(cached)
+    return db

@@ -1,0 +1,152 @@
+"""Action databases: time-aligned example motions of one action in robot joint space.
+
+Each example is a robot joint trajectory (already retargeted onto the robot). The
+examples are warped piecewise-linearly in time so that every stroke (the frame of the
+end effector's extreme, or the given contact frame) falls on one common frame
+``stroke_frame`` of a common length; the end-effector position reached there (in the
+robot's root frame) indexes the example for inverse blending. Blending
+``M(w) = sum_j w_j M_j`` is linear in joint space.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import PlannerError
+from .robot import Robot
+
+__all__ = ["ExampleClip", "ActionDatabase", "build_action_database", "detect_stroke_frame", "DATABASE_SCHEMA"]
+
+DATABASE_SCHEMA = 1
+# A stroke is the first frame within this share of the farthest excursion from the rest posture.
+_STROKE_SHARE = 0.995
+
+
+@dataclass(frozen=True)
+class ExampleClip:
+    """One example in robot joint space: (frames, n_q) at ``frame_time_s``; ``stroke_frame`` optional."""
+
+    name: str
+    q: np.ndarray
+    frame_time_s: float
+    stroke_frame: int | None = None
+
+
+def detect_stroke_frame(eef_positions: np.ndarray) -> int:
+    """The frame where the end effector is (first) at its extreme distance from where it started."""
+    d = np.linalg.norm(eef_positions - eef_positions[0], axis=1)
+    return int(np.argmax(d >= _STROKE_SHARE * d.max()))
+
+
+def _warp(q: np.ndarray, stroke: int, length: int, common_stroke: int) -> np.ndarray:
+    """Resample ``q`` to ``length`` frames with ``stroke`` landing on ``common_stroke``."""
+    u = np.arange(length, dtype=float)
+    src = np.where(u <= common_stroke, u * stroke / max(common_stroke, 1),
+                   stroke + (u - common_stroke) * (q.shape[0] - 1 - stroke) / max(length - 1 - common_stroke, 1))
+    i0 = np.clip(np.floor(src).astype(int), 0, q.shape[0] - 2)
+    f = (src - i0)[:, None]
+    return q[i0] * (1 - f) + q[i0 + 1] * f
+
+
+@dataclass(frozen=True)
+class ActionDatabase:
+    action: str
+    arm: str
+    robot_name: str
+    joint_names: tuple[str, ...]
+    example_names: tuple[str, ...]
+    motions: np.ndarray  # (E, T, n_q)
+    stroke_frame: int
+    reached_m: np.ndarray  # (E, 3) end effector at the stroke, robot root frame
+    durations_s: np.ndarray  # (E,) original durations
+    frame_time_s: float  # of the aligned motions (mean original duration / T)
+    source_hash: str
+
+    @property
+    def n_examples(self) -> int:
+        return int(self.motions.shape[0])
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.motions.shape[1])
+
+    @property
+    def stroke_postures(self) -> np.ndarray:
+        """(E, n_q) posture of every example at the stroke."""
+        return self.motions[:, self.stroke_frame]
+
+    def blend(self, weights: np.ndarray) -> np.ndarray:
+        """M(w): (T, n_q) for weights (E,)."""
+        return np.tensordot(np.asarray(weights, dtype=float), self.motions, axes=(0, 0))
+
+    def posture(self, weights: np.ndarray, frame: float) -> np.ndarray:
+        """q(w, t): frame ``frame`` (fractional allowed) of M(w)."""
+        i0 = int(np.clip(np.floor(frame), 0, self.n_frames - 2))
+        f = frame - i0
+        pair = np.tensordot(np.asarray(weights, dtype=float), self.motions[:, i0:i0 + 2], axes=(0, 0))
+        return pair[0] * (1 - f) + pair[1] * f
+
+    def nearest(self, position_m: np.ndarray, k: int) -> np.ndarray:
+        """Indices of the k examples whose stroke positions are nearest ``position_m``."""
+        d = np.linalg.norm(self.reached_m - position_m, axis=1)
+        return np.argsort(d, kind="stable")[: min(k, self.n_examples)]
+
+    # -- persistence ------------------------------------------------------------------------
+    def save(self, path: str | Path) -> Path:
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tmp = p.with_suffix(".tmp.npz")
+        np.savez(tmp, schema=DATABASE_SCHEMA, action=self.action, arm=self.arm, robot_name=self.robot_name,
+                 joint_names=np.array(self.joint_names), example_names=np.array(self.example_names),
+                 motions=self.motions, stroke_frame=self.stroke_frame, reached_m=self.reached_m,
+                 durations_s=self.durations_s, frame_time_s=self.frame_time_s, source_hash=self.source_hash)
+        tmp.replace(p)
+        return p
+
+    @staticmethod
+    def load(path: str | Path) -> ActionDatabase:
+        with np.load(Path(path), allow_pickle=False) as z:
+            if int(z["schema"]) != DATABASE_SCHEMA:
+                raise PlannerError(f"{path}: database schema {int(z['schema'])}, this version reads {DATABASE_SCHEMA}")
+            return ActionDatabase(str(z["action"]), str(z["arm"]), str(z["robot_name"]),
+                                  tuple(str(x) for x in z["joint_names"]), tuple(str(x) for x in z["example_names"]),
+                                  z["motions"], int(z["stroke_frame"]), z["reached_m"], z["durations_s"],
+                                  float(z["frame_time_s"]), str(z["source_hash"]))
+
+
+def build_action_database(action: str, arm: str, robot: Robot, clips: Sequence[ExampleClip],
+                          n_frames: int | None = None, source_hash: str = "") -> ActionDatabase:
+    """Time-align the clips, find strokes, record what each example reaches."""
+    if not clips:
+        raise PlannerError(f"no example clips for action {action!r}")
+    spec = robot.arm(arm)
+    tree = robot.tree
+    strokes, lengths = [], []
+    for c in clips:
+        if c.q.ndim != 2 or c.q.shape[1] != tree.n_q or c.q.shape[0] < 3:
+            raise PlannerError(f"example {c.name!r}: expected (frames >= 3, {tree.n_q}) joint values, got {c.q.shape}")
+        if c.stroke_frame is None:
+            eef = tree.fk_batch(c.q)[:, spec.end_effector_link, :3, 3]
+            strokes.append(detect_stroke_frame(eef))
+        else:
+            strokes.append(int(c.stroke_frame))
+        lengths.append(c.q.shape[0])
+    T = int(n_frames or int(np.median(lengths)))
+    ratio = float(np.median([s / (n - 1) for s, n in zip(strokes, lengths, strict=True)]))
+    common = int(round(ratio * (T - 1)))
+    motions = np.stack([_warp(c.q, s, T, common) for c, s in zip(clips, strokes, strict=True)])
+    motions = np.clip(motions, tree.lower, tree.upper)
+    reached = tree.fk_batch(motions[:, common])[:, spec.end_effector_link, :3, 3]
+    durations = np.array([(c.q.shape[0] - 1) * c.frame_time_s for c in clips])
+    if not source_hash:
+        h = hashlib.sha256()
+        for c in clips:
+            h.update(np.ascontiguousarray(c.q).tobytes())
+        source_hash = h.hexdigest()
+    return ActionDatabase(action, arm, robot.name, tree.joint_names, tuple(c.name for c in clips), motions, common,
+                          reached, durations, float(durations.mean() / (T - 1)), source_hash)

@@ -1,0 +1,205 @@
+"""Human motion (BVH) onto a robot's arms: limb directions, scaled to the robot's limbs.
+
+For every frame the human's upper-arm and forearm directions are expressed in a body
+frame (z up, y toward the left hip, x forward). The robot's elbow target is its
+shoulder plus its upper-arm length along the human upper-arm direction, and its hand
+target the elbow target plus its forearm-and-hand length along the human forearm: the
+human hand path scaled limb by limb to the robot, keeping the elbow plane. A small
+damped least-squares IK (warm-started from the previous frame, clamped into the joint
+limits) then finds the arm joints; the per-frame residual is the distance between the
+robot's hand and its target. Works for any number of arm joints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from planner.config_fields import Fields, load_toml
+from planner.kinematics import _fk_into, point_jacobian_into
+from planner.robot import Robot
+
+from .bvh import BvhMotion
+from .errors import RetargetError
+
+__all__ = ["SkeletonMap", "load_skeleton_map", "ArmRetarget", "retarget_arms", "body_frames"]
+
+UP_AXES = ("x", "y", "z")
+# IK: iterations per frame, damping, weight of the elbow target against the hand's.
+_IK_ITERATIONS = 12
+_IK_DAMPING = 1e-4
+_ELBOW_WEIGHT = 0.5
+_IK_TOLERANCE_M = 1e-5
+
+
+@dataclass(frozen=True)
+class SkeletonMap:
+    name: str
+    up_axis: str
+    left_hip: str
+    right_hip: str
+    arms: dict[str, tuple[str, str, str]]  # arm -> (shoulder, elbow, wrist) joint names
+
+
+def load_skeleton_map(path: str | Path) -> SkeletonMap:
+    p = Path(path)
+    root = Fields(load_toml(p), p)
+    sk = root.table("skeleton")
+    body = root.table("body")
+    arms_f = root.table("arms")
+    arms = {}
+    for arm in arms_f.keys():
+        af = arms_f.table(arm)
+        arms[arm] = (af.string("shoulder"), af.string("elbow"), af.string("wrist"))
+    return SkeletonMap(sk.string("name"), sk.string("up_axis", choices=UP_AXES), body.string("left_hip"),
+                       body.string("right_hip"), arms)
+
+
+def _to_z_up(points: np.ndarray, up_axis: str) -> np.ndarray:
+    """Re-express file coordinates so that z is up (a right-handed cyclic permutation)."""
+    if up_axis == "z":
+        return points
+    if up_axis == "y":  # (x, y, z) -> (z, x, y)
+        return points[..., [2, 0, 1]]
+    return points[..., [1, 2, 0]]
+
+
+def body_frames(motion: BvhMotion, smap: SkeletonMap, positions: np.ndarray | None = None) -> np.ndarray:
+    """(frames, 3, 3) rotation of the body frame in (z-up) file coordinates, columns x, y, z."""
+    P = _to_z_up(motion.positions() if positions is None else positions, smap.up_axis)
+    left = P[:, motion.joint_index(smap.left_hip)] - P[:, motion.joint_index(smap.right_hip)]
+    left[:, 2] = 0.0
+    norm = np.linalg.norm(left, axis=1, keepdims=True)
+    if np.any(norm < 1e-9):
+        raise RetargetError("the hips coincide in some frame: cannot find the body's left")
+    y = left / norm
+    z = np.broadcast_to(np.array([0.0, 0.0, 1.0]), y.shape)
+    x = np.cross(y, z)
+    return np.stack([x, y, z], axis=2)
+
+
+@dataclass(frozen=True)
+class ArmRetarget:
+    """Result for one arm: joint angles (frames, n_arm), the hand path and its target, residuals (m)."""
+
+    arm: str
+    q_arm: np.ndarray
+    hand_in_torso_m: np.ndarray
+    target_in_torso_m: np.ndarray
+    residual_m: np.ndarray
+    clamped_frames: int
+
+    @property
+    def mean_deviation_m(self) -> float:
+        return float(self.residual_m.mean())
+
+
+@njit(cache=True)
+def _ik_frames(q0, u, f, l1, l2, torso, shoulder_link, elbow_link, hand_link, idx, lo, hi, parent, jtype, qidx, origin,
+               axis, n_links, q_arm, hands, targets, residual):  # pragma: no cover - compiled
+    n = u.shape[0]
+    m = idx.shape[0]
+    q = q0.copy()
+    poses = np.empty((n_links, 4, 4))
+    Je = np.zeros((3, q.shape[0]))
+    Jh = np.zeros((3, q.shape[0]))
+    base = np.eye(4)
+    clamped = 0
+    for k in range(n):
+        _fk_into(q, base, parent, jtype, qidx, origin, axis, poses)
+        Rt = poses[torso, :3, :3].T.copy()
+        t0 = poses[torso, :3, 3].copy()
+        s = Rt @ (poses[shoulder_link, :3, 3] - t0)
+        e_goal = s + l1 * u[k]
+        h_goal = e_goal + l2 * f[k]
+        for _ in range(_IK_ITERATIONS):
+            pe = Rt @ (poses[elbow_link, :3, 3] - t0)
+            ph = Rt @ (poses[hand_link, :3, 3] - t0)
+            err = np.empty(6)
+            err[:3] = _ELBOW_WEIGHT * (e_goal - pe)
+            err[3:] = h_goal - ph
+            if np.sqrt(np.sum(err * err)) < _IK_TOLERANCE_M:
+                break
+            point_jacobian_into(poses, elbow_link, parent, jtype, qidx, axis, Je)
+            point_jacobian_into(poses, hand_link, parent, jtype, qidx, axis, Jh)
+            J = np.empty((6, m))
+            for c in range(m):
+                for r in range(3):
+                    ic = idx[c]
+                    J[r, c] = _ELBOW_WEIGHT * (Rt[r, 0] * Je[0, ic] + Rt[r, 1] * Je[1, ic] + Rt[r, 2] * Je[2, ic])
+                    J[3 + r, c] = Rt[r, 0] * Jh[0, ic] + Rt[r, 1] * Jh[1, ic] + Rt[r, 2] * Jh[2, ic]
+            A = J.T @ J + _IK_DAMPING * np.eye(m)
+            dq = np.linalg.solve(A, J.T @ err)
+            for c in range(m):
+                q[idx[c]] = min(max(q[idx[c]] + dq[c], lo[c]), hi[c])
+            _fk_into(q, base, parent, jtype, qidx, origin, axis, poses)
+        at_limit = False
+        for c in range(m):
+            if q[idx[c]] <= lo[c] + 1e-9 or q[idx[c]] >= hi[c] - 1e-9:
+                at_limit = True
+            q_arm[k, c] = q[idx[c]]
+        if at_limit:
+            clamped += 1
+        ph = Rt @ (poses[hand_link, :3, 3] - t0)
+        hands[k] = ph
+        targets[k] = h_goal
+        residual[k] = np.sqrt(np.sum((ph - h_goal) ** 2))
+    return clamped
+
+
+def _arm_geometry(robot: Robot, arm: str) -> tuple[int, int, int, float, float]:
+    spec = robot.arm(arm)
+    tree = robot.tree
+    # the shoulder centre: child frame of the second arm joint; the elbow: child frame of the last
+    j_second = tree.tree_joint_names.index(spec.joint_names[1])
+    j_elbow = tree.tree_joint_names.index(spec.joint_names[-1])
+    shoulder_link, elbow_link = j_second + 1, j_elbow + 1
+    poses = tree.fk(robot.home())
+    s = poses[shoulder_link, :3, 3]
+    e = poses[elbow_link, :3, 3]
+    h = poses[spec.end_effector_link, :3, 3]
+    return shoulder_link, elbow_link, spec.end_effector_link, float(np.linalg.norm(e - s)), float(np.linalg.norm(h - e))
+
+
+def retarget_arms(motion: BvhMotion, smap: SkeletonMap, robot: Robot, arms: list[str] | None = None,
+                  q_start: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, ArmRetarget]]:
+    """Robot configurations (frames, n_q) driven by the human arms; other joints stay at ``q_start``."""
+    arms = list(robot.arms) if arms is None else arms
+    positions = motion.positions()
+    R_body = body_frames(motion, smap, positions)
+    P = _to_z_up(positions, smap.up_axis)
+    tree = robot.tree
+    n = motion.n_frames
+    Q = np.tile(robot.home() if q_start is None else q_start, (n, 1))
+    results: dict[str, ArmRetarget] = {}
+    torso_of = {a: robot.arm(a).shoulder_link for a in arms}
+    for arm in arms:
+        if arm not in smap.arms:
+            raise RetargetError(f"the skeleton map has no arm {arm!r}; it maps: {', '.join(smap.arms)}")
+        names = smap.arms[arm]
+        try:
+            js, je, jw = (motion.joint_index(nm) for nm in names)
+        except KeyError as exc:
+            raise RetargetError(str(exc)) from None
+        u = np.einsum("nji,nj->ni", R_body, P[:, je] - P[:, js])
+        f = np.einsum("nji,nj->ni", R_body, P[:, jw] - P[:, je])
+        u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
+        f /= np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-12)
+        shoulder_link, elbow_link, hand_link, l1, l2 = _arm_geometry(robot, arm)
+        spec = robot.arm(arm)
+        idx = np.array(spec.q_indices, dtype=np.int64)
+        lo, hi = tree.lower[idx], tree.upper[idx]
+        q0 = Q[0].copy()
+        hands = np.zeros((n, 3))
+        targets = np.zeros((n, 3))
+        residual = np.zeros(n)
+        q_arm = np.zeros((n, len(idx)))
+        clamped = _ik_frames(q0, u, f, l1, l2, torso_of[arm], shoulder_link, elbow_link, hand_link, idx, lo, hi,
+                             tree.parent_link, tree.joint_type, tree.q_index, tree.origin, tree.axis, tree.n_links,
+                             q_arm, hands, targets, residual)
+        Q[:, idx] = q_arm
+        results[arm] = ArmRetarget(arm, q_arm, hands, targets, residual, int(clamped))
+    return Q, results

@@ -1,0 +1,213 @@
+"""BVH I/O, retargeting (generated and real clips), action databases and inverse blending."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import planner
+from blendwalk.databases import DEFAULT_SKELETON_MAP, load_action_database
+from blendwalk.examples import action_specs, generate_clip
+from retarget import BvhError, load_skeleton_map, parse_bvh, read_bvh, retarget_arms, write_bvh
+from tests.conftest import ROBOTS, SHARED
+
+MOCAP = SHARED / "mocap" / "cmu_amc2bvh"
+
+
+def test_bvh_write_read_round_trip_keeps_fk(tmp_path: Path) -> None:
+    motion, _ = generate_clip(action_specs("pour")[4])
+    path = write_bvh(tmp_path / "clip.bvh", motion, decimals=12)
+    back = read_bvh(path)
+    assert back.joint_names == motion.joint_names and back.n_frames == motion.n_frames
+    np.testing.assert_allclose(back.positions(), motion.positions(), atol=1e-9, rtol=0)
+    ends_a, ends_b = motion.end_site_positions(), back.end_site_positions()
+    assert ends_a.keys() == ends_b.keys()
+    for k in ends_a:
+        np.testing.assert_allclose(ends_a[k], ends_b[k], atol=1e-9, rtol=0)
+
+
+GOOD = """HIERARCHY
+ROOT Hips
+{
+\tOFFSET 0 0 0
+\tCHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation
+\tJOINT Arm
+\t{
+\t\tOFFSET 1 0 0
+\t\tCHANNELS 3 Zrotation Yrotation Xrotation
+\t\tEnd Site
+\t\t{
+\t\t\tOFFSET 1 0 0
+\t\t}
+\t}
+}
+MOTION
+Frames: 2
+Frame Time: 0.0333333
+0 0 0 0 0 0 90 0 0
+0 1 0 0 0 0 0 0 0
+"""
+
+
+def test_bvh_fk_of_a_known_skeleton() -> None:
+    m = parse_bvh(GOOD)
+    ends = m.end_site_positions()["Arm"]
+    np.testing.assert_allclose(ends[0], [1.0, 1.0, 0.0], atol=1e-12)  # arm rotated 90 deg about Z
+    np.testing.assert_allclose(ends[1], [2.0, 1.0, 0.0], atol=1e-12)
+
+
+@pytest.mark.parametrize(("edit", "line", "message"), [
+    (("0 1 0 0 0 0 0 0 0\n", ""), 20, "truncated MOTION: 1 of 2 frames"),
+    (("0 1 0 0 0 0 0 0 0", "0 1 0 0 0 0 0 0"), 20, "expected 9 values"),
+    (("0 1 0 0 0 0 0 0 0", "0 1 0 0 zero 0 0 0 0"), 20, "not a number: 'zero'"),
+    (("CHANNELS 3 Zrotation Yrotation Xrotation", "CHANNELS 3 Zrotation Yrotation Wrotation"), 9,
+     "unknown channel 'Wrotation'"),
+    (("Frames: 2", "Frames: two"), 17, "expected 'Frames: N'"),
+])
+def test_bad_bvh_names_the_line(edit: tuple[str, str], line: int, message: str) -> None:
+    with pytest.raises(BvhError) as info:
+        parse_bvh(GOOD.replace(*edit), Path("bad.bvh"))
+    text = str(info.value)
+    assert text.startswith(f"bad.bvh:{line}:"), text
+    assert message in text
+
+
+def _shared_clips() -> list[Path]:
+    clips = sorted(MOCAP.glob("*.bvh"))
+    if not clips:
+        msg = f"the real mocap clips are missing: {MOCAP} (../shared beside the checkout)"
+        if os.environ.get("CI"):
+            pytest.fail(msg)
+        pytest.skip("LOUD: " + msg)
+    return clips
+
+
+@pytest.mark.parametrize("robot_name", ["bw_humanoid", "op3"])
+def test_every_real_clip_loads_and_retargets_within_limits(robot_name: str) -> None:
+    robot = planner.load_robot(ROBOTS / f"{robot_name}.toml")
+    smap = load_skeleton_map(DEFAULT_SKELETON_MAP)
+    clips = _shared_clips()
+    assert len(clips) == 11
+    deviations = []
+    for path in clips:
+        motion = read_bvh(path)
+        Q, results = retarget_arms(motion, smap, robot)
+        assert Q.shape == (motion.n_frames, robot.tree.n_q)
+        assert np.all(Q >= robot.tree.lower - 1e-12) and np.all(Q <= robot.tree.upper + 1e-12), path.name
+        for res in results.values():
+            deviations.append(res.mean_deviation_m)
+    # the robot's hand follows the human hand path scaled to the robot (OP3 has no upper-arm yaw: looser)
+    assert np.mean(deviations) < (0.005 if robot_name == "bw_humanoid" else 0.02), deviations
+
+
+def test_generated_clips_retarget_closely_and_within_limits(humanoid: planner.Robot) -> None:
+    smap = load_skeleton_map(DEFAULT_SKELETON_MAP)
+    for action in ("point", "pour"):
+        for spec in action_specs(action)[::5]:
+            motion, _ = generate_clip(spec)
+            Q, results = retarget_arms(motion, smap, humanoid)
+            assert np.all(Q >= humanoid.tree.lower - 1e-12) and np.all(Q <= humanoid.tree.upper + 1e-12)
+            assert results["right"].residual_m.max() < 0.01, (spec.name, results["right"].residual_m.max())
+            assert results["right"].residual_m.mean() < 0.002
+
+
+def test_generated_motion_is_humanlike(humanoid: planner.Robot) -> None:
+    """Bell-shaped hand speed into the stroke, rest -> stroke -> rest, the other arm swings back."""
+    spec = action_specs("pour")[7]
+    motion, stroke = generate_clip(spec)
+    smap = load_skeleton_map(DEFAULT_SKELETON_MAP)
+    Q, _ = retarget_arms(motion, smap, humanoid)
+    eef = humanoid.tree.fk_batch(Q)[:, humanoid.arm("right").end_effector_link, :3, 3]
+    speed = np.linalg.norm(np.diff(eef, axis=0), axis=1)
+    go = speed[: stroke]
+    peak = int(np.argmax(go))
+    assert 0.25 * stroke < peak < 0.85 * stroke  # a single bell, not at the ends
+    assert go[0] < 0.05 * go.max() and go[-1] < 0.1 * go.max()
+    assert np.linalg.norm(eef[0] - eef[-1]) < 0.005  # back to rest
+    left = humanoid.tree.fk_batch(Q)[:, humanoid.arm("left").end_effector_link, :3, 3]
+    assert left[stroke, 0] < left[0, 0] - 0.01  # the left hand moved backwards
+
+
+def test_generator_is_deterministic() -> None:
+    a, sa = generate_clip(action_specs("reach", seed=5)[3])
+    b, sb = generate_clip(action_specs("reach", seed=5)[3])
+    assert sa == sb and np.array_equal(a.values, b.values)
+    assert len(action_specs("point")) == 36
+
+
+@pytest.fixture(scope="module")
+def point_db(tmp_path_factory: pytest.TempPathFactory) -> tuple[planner.Robot, planner.ActionDatabase]:
+    robot = planner.load_robot(ROBOTS / "bw_humanoid.toml")
+    db = load_action_database(robot, "point", "right", cache_dir=tmp_path_factory.mktemp("cache"))
+    return robot, db
+
+
+def test_database_is_aligned_and_cached(point_db: tuple[planner.Robot, planner.ActionDatabase], tmp_path: Path) -> None:
+    robot, db = point_db
+    assert db.n_examples == 36 and 0 < db.stroke_frame < db.n_frames - 1
+    eef = robot.tree.fk_batch(db.motions.reshape(-1, robot.tree.n_q))[:, robot.arm("right").end_effector_link, :3, 3]
+    eef = eef.reshape(db.n_examples, db.n_frames, 3)
+    # the common stroke frame is each example's extreme
+    excursion = np.linalg.norm(eef - eef[:, :1], axis=2)
+    assert np.all(excursion[:, db.stroke_frame] >= 0.97 * excursion.max(axis=1))
+    np.testing.assert_allclose(eef[:, db.stroke_frame], db.reached_m, atol=1e-12)
+    cache = tmp_path / "c"
+    first = load_action_database(robot, "point", "right", cache_dir=cache)
+    files = list(cache.glob("*.npz"))
+    assert len(files) == 1
+    second = load_action_database(robot, "point", "right", cache_dir=cache)
+    assert np.array_equal(first.motions, second.motions) and first.source_hash == second.source_hash
+    # blending stays inside the joint limits
+    w = np.random.default_rng(0).dirichlet(np.ones(db.n_examples))
+    M = db.blend(w)
+    assert np.all(M >= robot.tree.lower - 1e-12) and np.all(M <= robot.tree.upper + 1e-12)
+
+
+def test_inverse_blending_hits_targets_inside_reach(point_db: tuple[planner.Robot, planner.ActionDatabase]) -> None:
+    robot, db = point_db
+    rng = np.random.default_rng(11)
+    eef = robot.arm("right").end_effector_link
+    hits, n = 0, 200
+    for _ in range(n):
+        near = db.nearest(db.reached_m[rng.integers(db.n_examples)], 4)
+        w = np.zeros(db.n_examples)
+        w[near] = rng.dirichlet(np.ones(len(near)))
+        target = robot.tree.fk(w @ db.stroke_postures)[eef, :3, 3]
+        res = planner.inverse_blend(db, robot, target)
+        if res.success:
+            hits += 1
+            assert res.residual_m <= 0.001
+            assert abs(res.weights.sum() - 1) < 1e-9 and np.all(res.weights >= 0)
+            reached = robot.tree.fk(res.weights @ db.stroke_postures)[eef, :3, 3]
+            assert np.linalg.norm(reached - target) <= 0.001 + 1e-12
+    assert hits >= 0.95 * n
+
+
+def test_inverse_blending_fails_out_of_reach(point_db: tuple[planner.Robot, planner.ActionDatabase]) -> None:
+    robot, db = point_db
+    for target in ([0.6, -0.1, 0.1], [0.0, -0.6, 0.1], [0.1, -0.1, 0.8]):
+        res = planner.inverse_blend(db, robot, np.array(target))
+        assert not res.success and res.reason == "out of reach" and res.residual_m > 0.1
+
+
+def test_cli_examples_and_database(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    proc = subprocess.run([sys.executable, "-m", "blendwalk", "examples", "point", "--out", str(tmp_path / "clips")],
+                          capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert len(list((tmp_path / "clips" / "point").glob("*.bvh"))) == 36
+    png = tmp_path / "db.png"
+    proc = subprocess.run([sys.executable, "-m", "blendwalk", "database", "point", "--clips", str(tmp_path / "clips"),
+                           "--png", str(png)], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    proc = subprocess.run([sys.executable, "-m", "blendwalk", "database", "juggle"], capture_output=True, text=True,
+                          cwd=ROOT, timeout=300)
+    assert proc.returncode == 2 and "unknown action 'juggle'" in proc.stderr and "Traceback" not in proc.stderr
