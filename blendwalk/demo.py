@@ -11,12 +11,15 @@ import numpy as np
 import planner
 
 from .config import load_robot_config, shipped_scene
+from .databases import load_action_database
 from .render import render_scene
 
 __all__ = ["run_demo"]
 
-# How far in front of the target the demo stands the robot (m), until locomotion lands.
-_STANDOFF_M = 0.26
+# Placements the demo tries, relative to the target: sideways (m, toward the robot's left)
+# and how far short of it along the heading (m).
+_LATERAL_OFFSETS_M = (0.06, 0.03, 0.09, 0.0, 0.12)
+_STANDOFF_DISTANCES_M = (0.12, 0.14, 0.16, 0.18, 0.20, 0.22)
 
 
 def run_demo(out_dir: Path, say: Callable[[str], None]) -> dict[str, object]:
@@ -28,24 +31,49 @@ def run_demo(out_dir: Path, say: Callable[[str], None]) -> dict[str, object]:
         f"robot {robot.name!r}: {robot.tree.n_q} joints, {len(cfg.servo_map.servos)} servos, "
         f"{robot.total_mass_kg:.2f} kg")
     target = scene.target.position_in_world_m
-    # Stand the robot facing the target, _STANDOFF_M short of it (placeholder for locomotion).
-    heading = np.arctan2(target[1] - scene.start.y_m, target[0] - scene.start.x_m)
-    x = target[0] - _STANDOFF_M * np.cos(heading)
-    y = target[1] - _STANDOFF_M * np.sin(heading)
-    base = robot.base_pose(float(x), float(y), float(heading))
-    checker = planner.CollisionChecker(robot, scene.obstacles, base)
-    q = robot.home()
-    fast = float(checker.clearance(q)[0])
-    exact = float(checker.exact_clearance(q)[0])
     arm = scene.target.arm or next(iter(robot.arms))
-    hand = robot.end_effector_position(q, arm, base)
-    say(f"robot placed at x={x:.3f} m, y={y:.3f} m, heading {np.degrees(heading):.1f} deg; rest-pose clearance "
-        f"{fast * 1000:.1f} mm (fast), {exact * 1000:.1f} mm (exact); "
-        f"{arm} hand {np.linalg.norm(hand - target) * 1000:.0f} mm "
-        "from the target")
-    picture = render_scene(out_dir / "light_switch_scene.png", robot, q, base, scene,
-                           title="light_switch: robot at rest in front of the switch (planner not yet landed)")
+    db = load_action_database(robot, scene.target.action, arm)
+    # A stand-in for the locomotion planner (issue 5): try placements facing the target, a little
+    # short of it, and keep the first where the rest posture is free and inverse blending succeeds.
+    heading = float(np.arctan2(target[1] - scene.start.y_m, target[0] - scene.start.x_m))
+    forward = np.array([np.cos(heading), np.sin(heading)])
+    left = np.array([-forward[1], forward[0]])
+    checker = planner.CollisionChecker(robot, scene.obstacles)
+    choice = None
+    for lateral_m in _LATERAL_OFFSETS_M:
+        for distance_m in _STANDOFF_DISTANCES_M:
+            x, y = target[:2] - distance_m * forward + lateral_m * left
+            base = robot.base_pose(float(x), float(y), heading)
+            if checker.at(base).collides(robot.home()):
+                continue
+            target_in_root = planner.transform_points(planner.invert_transform(base), target[None])[0]
+            result = planner.inverse_blend(db, robot, target_in_root)
+            if result.success:
+                choice = (float(x), float(y), base, result)
+                break
+        if choice is not None:
+            break
+    if choice is None:
+        say("no placement in front of the target lets inverse blending reach it; nothing more to show")
+        return {"picture": "", "residual_m": float("nan"), "colliding_frames": -1, "seconds": time.perf_counter() - t0}
+    x, y, base, result = choice
+    say(f"robot placed at x={x:.3f} m, y={y:.3f} m, heading {np.degrees(heading):.1f} deg; inverse blending of the "
+        f"{db.n_examples}-example {db.action!r} database: residual {result.residual_m * 1000:.2f} mm")
+    checker = checker.at(base)
+    motion = db.blend(result.weights)
+    colliding = checker.collides_batch(motion[: db.stroke_frame + 1])
+    exact = checker.exact_collides(motion[: db.stroke_frame + 1])
+    say(f"blended motion M(w) over [t_a, t_g] ({db.stroke_frame + 1} frames): {int(colliding.sum())} frames collide "
+        f"(fast checker), {int(exact.sum())} (exact)"
+        + ("; the action planner (issue 4) will repair them" if colliding.any() else "; collision-free"))
+    eef = robot.arm(arm).end_effector_link
+    hand_path = robot.tree.fk_batch(motion, base)[:, eef, :3, 3]
+    picture = render_scene(out_dir / "light_switch_scene.png", robot, motion[db.stroke_frame], base, scene,
+                           hand_path=hand_path,
+                           title=f"light_switch: inverse-blended press (residual {result.residual_m * 1000:.1f} mm, "
+                                 f"{int(colliding.sum())} colliding frames before planning)")
     say(f"picture: {picture}")
-    say("coming next: action databases and inverse blending (issue 3), the blending-space action planner "
-        "(issue 4), locomotion (issue 5), the simulated bus and drivers (issue 6), logs and review (issue 7).")
-    return {"picture": str(picture), "clearance_m": fast, "seconds": time.perf_counter() - t0}
+    say("coming next: the blending-space action planner (issue 4), locomotion (issue 5), the simulated bus and "
+        "drivers (issue 6), logs and review (issue 7).")
+    return {"picture": str(picture), "residual_m": result.residual_m, "colliding_frames": int(colliding.sum()),
+            "seconds": time.perf_counter() - t0}
