@@ -73,14 +73,19 @@ def _progress(quiet: bool, label: str) -> Callable[[int, int], None]:
 def cmd_examples(args: argparse.Namespace) -> int:
     from .databases import ACTIONS_DIR
     from .examples import ACTION_FAMILIES, write_action_clips
+    from .walking import write_walking_clips
 
     out = Path(args.out) if args.out else ACTIONS_DIR
     say = _say(args.quiet)
-    actions = args.actions or list(ACTION_FAMILIES)
+    families = (*ACTION_FAMILIES, "walk")
+    actions = args.actions or list(families)
     for action in actions:
-        if action not in ACTION_FAMILIES:
-            raise UserError(f"unknown action {action!r}; choose from {', '.join(ACTION_FAMILIES)}")
-        paths = write_action_clips(out, action, args.seed, _progress(args.quiet, f"{action:<6}"))
+        if action not in families:
+            raise UserError(f"unknown clip family {action!r}; choose from {', '.join(families)}")
+        if action == "walk":
+            paths = write_walking_clips(out, args.seed, _progress(args.quiet, "walk  "))
+        else:
+            paths = write_action_clips(out, action, args.seed, _progress(args.quiet, f"{action:<6}"))
         say(f"{action}: {len(paths)} clips in {out / action}")
     return 0
 
@@ -150,7 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "(deterministic under --seed).",
                        epilog="examples:\n  blendwalk examples\n  blendwalk examples point --out /tmp/clips --seed 7",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("actions", nargs="*", help="actions to generate (default: all of point, reach, press, pour)")
+    p.add_argument("actions", nargs="*", help="families to generate (default: all of point, reach, press, pour, walk)")
     p.add_argument("--out", help="folder to write into (default: configs/actions)")
     p.add_argument("--seed", type=int, default=2011, help="random seed (default 2011)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")

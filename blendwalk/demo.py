@@ -68,7 +68,7 @@ def run_demo(out_dir: Path, say: Callable[[str], None]) -> dict[str, object]:
         + ("; the action planner (issue 4) will repair them" if colliding.any() else "; collision-free"))
     eef = robot.arm(arm).end_effector_link
     hand_path = robot.tree.fk_batch(motion, base)[:, eef, :3, 3]
-    picture = render_scene(out_dir / "light_switch_scene.png", robot, motion[db.stroke_frame], base, scene,
+    picture = render_scene(out_dir.resolve() / "light_switch_scene.png", robot, motion[db.stroke_frame], base, scene,
                            hand_path=hand_path,
                            title=f"light_switch: inverse-blended press (residual {result.residual_m * 1000:.1f} mm, "
                                  f"{int(colliding.sum())} colliding frames before planning)")

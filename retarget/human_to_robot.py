@@ -25,7 +25,8 @@ from planner.robot import Robot
 from .bvh import BvhMotion
 from .errors import RetargetError
 
-__all__ = ["SkeletonMap", "load_skeleton_map", "ArmRetarget", "retarget_arms", "body_frames"]
+__all__ = ["SkeletonMap", "load_skeleton_map", "ArmRetarget", "retarget_arms", "body_frames", "LegRetarget",
+           "retarget_legs", "RootPath", "retarget_root"]
 
 UP_AXES = ("x", "y", "z")
 # IK: iterations per frame, damping, weight of the elbow target against the hand's.
@@ -42,6 +43,7 @@ class SkeletonMap:
     left_hip: str
     right_hip: str
     arms: dict[str, tuple[str, str, str]]  # arm -> (shoulder, elbow, wrist) joint names
+    legs: dict[str, tuple[str, str, str]]  # leg -> (hip, knee, ankle) joint names
 
 
 def load_skeleton_map(path: str | Path) -> SkeletonMap:
@@ -54,8 +56,14 @@ def load_skeleton_map(path: str | Path) -> SkeletonMap:
     for arm in arms_f.keys():
         af = arms_f.table(arm)
         arms[arm] = (af.string("shoulder"), af.string("elbow"), af.string("wrist"))
+    legs = {}
+    if root.has("legs"):
+        lf = root.table("legs")
+        for leg in lf.keys():
+            g = lf.table(leg)
+            legs[leg] = (g.string("hip"), g.string("knee"), g.string("ankle"))
     return SkeletonMap(sk.string("name"), sk.string("up_axis", choices=UP_AXES), body.string("left_hip"),
-                       body.string("right_hip"), arms)
+                       body.string("right_hip"), arms, legs)
 
 
 def _to_z_up(points: np.ndarray, up_axis: str) -> np.ndarray:
@@ -202,4 +210,125 @@ def retarget_arms(motion: BvhMotion, smap: SkeletonMap, robot: Robot, arms: list
                              q_arm, hands, targets, residual)
         Q[:, idx] = q_arm
         results[arm] = ArmRetarget(arm, q_arm, hands, targets, residual, int(clamped))
+    return Q, results
+
+
+@dataclass(frozen=True)
+class LegRetarget:
+    """One leg: joint angles (frames, 6), ankle path and its target in the root frame, residuals (m)."""
+
+    leg: str
+    q_leg: np.ndarray
+    ankle_in_root_m: np.ndarray
+    target_in_root_m: np.ndarray
+    residual_m: np.ndarray
+    clamped_frames: int
+
+    @property
+    def mean_deviation_m(self) -> float:
+        return float(self.residual_m.mean())
+
+
+@dataclass(frozen=True)
+class RootPath:
+    """The body's path on the floor, scaled to the robot: x, y (m) and heading (rad) per frame."""
+
+    xy_m: np.ndarray
+    heading_rad: np.ndarray
+    scale: float
+
+
+def _human_leg_length(motion: BvhMotion, names: tuple[str, str, str]) -> float:
+    knee = motion.joints[motion.joint_index(names[1])]
+    ankle = motion.joints[motion.joint_index(names[2])]
+    return float(np.linalg.norm(knee.offset) + np.linalg.norm(ankle.offset))
+
+
+def retarget_root(motion: BvhMotion, smap: SkeletonMap, robot: Robot) -> RootPath:
+    """The pelvis path on the floor, scaled by the ratio of the robot's leg length to the human's."""
+    if not smap.legs or not robot.legs:
+        raise RetargetError("retargeting the root needs legs in both the skeleton map and the robot")
+    leg = next(iter(robot.legs))
+    names = smap.legs.get(leg) or next(iter(smap.legs.values()))
+    human = _human_leg_length(motion, names)
+    _, _, _, l1, l2 = _chain_geometry(robot, robot.legs[leg].joint_names, robot.legs[leg].sole_link, leg=True)
+    scale = (l1 + l2) / human
+    positions = motion.positions()
+    P = _to_z_up(positions, smap.up_axis)
+    R = body_frames(motion, smap, positions)
+    hips = 0.5 * (P[:, motion.joint_index(smap.left_hip)] + P[:, motion.joint_index(smap.right_hip)])
+    xy = (hips[:, :2] - hips[0, :2]) * scale
+    heading = np.unwrap(np.arctan2(R[:, 1, 0], R[:, 0, 0]))
+    return RootPath(xy, heading, scale)
+
+
+def _chain_geometry(robot: Robot, joint_names: tuple[str, ...], tip_link: int, leg: bool,
+                    ) -> tuple[int, int, int, float, float]:
+    """(root-side link, middle link, end link, upper length, lower length) of an arm or a leg chain."""
+    tree = robot.tree
+    order = tree.tree_joint_names
+    first = order.index(joint_names[1]) + 1
+    middle = order.index(joint_names[3 if leg else -1]) + 1
+    end = order.index(joint_names[4]) + 1 if leg else tip_link
+    poses = tree.fk(robot.home())
+    a, b, c = poses[first, :3, 3], poses[middle, :3, 3], poses[end, :3, 3]
+    return first, middle, end, float(np.linalg.norm(b - a)), float(np.linalg.norm(c - b))
+
+
+def retarget_legs(motion: BvhMotion, smap: SkeletonMap, robot: Robot, q_start: np.ndarray | None = None,
+                  ) -> tuple[np.ndarray, dict[str, LegRetarget]]:
+    """Robot configurations (frames, n_q) with the legs following the human thigh and shin directions.
+
+    The knee and ankle targets are the robot's hip plus its thigh and shin lengths along the
+    human directions (body frame); the ankle pitch and roll then keep the sole level.
+    """
+    if not robot.legs:
+        raise RetargetError(f"robot {robot.name!r} has no legs to retarget")
+    positions = motion.positions()
+    R_body = body_frames(motion, smap, positions)
+    P = _to_z_up(positions, smap.up_axis)
+    tree = robot.tree
+    n = motion.n_frames
+    Q = np.tile(robot.home() if q_start is None else q_start, (n, 1))
+    results: dict[str, LegRetarget] = {}
+    for leg, spec in robot.legs.items():
+        if leg not in smap.legs:
+            raise RetargetError(f"the skeleton map has no leg {leg!r}; it maps: {', '.join(smap.legs) or 'none'}")
+        try:
+            jh, jk, ja = (motion.joint_index(nm) for nm in smap.legs[leg])
+        except KeyError as exc:
+            raise RetargetError(str(exc)) from None
+        u = np.einsum("nji,nj->ni", R_body, P[:, jk] - P[:, jh])
+        f = np.einsum("nji,nj->ni", R_body, P[:, ja] - P[:, jk])
+        u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
+        f /= np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-12)
+        hip_link, knee_link, ankle_link, l1, l2 = _chain_geometry(robot, spec.joint_names, spec.sole_link, leg=True)
+        idx = np.array(spec.q_indices[:4], dtype=np.int64)
+        lo, hi = tree.lower[idx], tree.upper[idx]
+        q_leg4 = np.zeros((n, 4))
+        ankles = np.zeros((n, 3))
+        targets = np.zeros((n, 3))
+        residual = np.zeros(n)
+        clamped = _ik_frames(Q[0].copy(), u, f, l1, l2, 0, hip_link, knee_link, ankle_link, idx, lo, hi,
+                             tree.parent_link, tree.joint_type, tree.q_index, tree.origin, tree.axis, tree.n_links,
+                             q_leg4, ankles, targets, residual)
+        Q[:, idx] = q_leg4
+        # level sole: ankle pitch (about the ankle frame's axis) then roll
+        ip, ir = spec.q_indices[4], spec.q_indices[5]
+        j_pitch = tree.tree_joint_names.index(spec.joint_names[4])
+        j_roll = tree.tree_joint_names.index(spec.joint_names[5])
+        Q[:, ip] = 0.0
+        Q[:, ir] = 0.0
+        poses = tree.fk_batch(Q)
+        R_parent = poses[:, int(tree.parent_link[j_pitch])] [:, :3, :3] @ tree.origin[j_pitch, :3, :3]
+        z_local = np.einsum("nji,j->ni", R_parent, np.array([0.0, 0.0, 1.0]))
+        a_p, a_r = tree.axis[j_pitch], tree.axis[j_roll]
+        # Rot(a_p, thp) Rot(a_r, thr) z_foot = z_local with a_p = +-y, a_r = +-x and z_foot = (0, 0, 1)
+        sy, sx = float(np.sign(a_p[1])), float(np.sign(a_r[0]))
+        b = np.arcsin(np.clip(-z_local[:, 1], -1.0, 1.0))
+        a = np.arctan2(z_local[:, 0], z_local[:, 2])
+        Q[:, ip] = np.clip(a * sy, tree.lower[ip], tree.upper[ip])
+        Q[:, ir] = np.clip(b * sx, tree.lower[ir], tree.upper[ir])
+        q_leg = Q[:, list(spec.q_indices)].copy()
+        results[leg] = LegRetarget(leg, q_leg, ankles, targets, residual, int(clamped))
     return Q, results

@@ -211,3 +211,56 @@ def test_cli_examples_and_database(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "blendwalk", "database", "juggle"], capture_output=True, text=True,
                           cwd=ROOT, timeout=300)
     assert proc.returncode == 2 and "unknown action 'juggle'" in proc.stderr and "Traceback" not in proc.stderr
+
+
+# -- walking clips and legs (for the locomotion planner) ----------------------------------------------------
+
+def _crossings(motion) -> int:  # type: ignore[no-untyped-def]
+    """Flips of the paper's foot-crossing test: right ankle against the plane (left hip, right hip, left ankle)."""
+    P = motion.positions()
+    lh, rh = P[:, motion.joint_index("LeftUpLeg")], P[:, motion.joint_index("RightUpLeg")]
+    la, ra = P[:, motion.joint_index("LeftFoot")], P[:, motion.joint_index("RightFoot")]
+    side = np.sign(np.einsum("ij,ij->i", ra - lh, np.cross(rh - lh, la - lh)))
+    return int(np.sum(side[1:] != side[:-1]))
+
+
+def test_generated_walks_step_as_specified() -> None:
+    from blendwalk.walking import ANKLE_HEIGHT_M, generate_walk, walking_specs
+
+    specs = walking_specs()
+    names = [s.name for s in specs]
+    assert any("turn_left" in n for n in names) and any("turn_right" in n for n in names)
+    assert "walk_start" in names and "walk_stop" in names
+    for spec in specs:
+        motion, steps = generate_walk(spec)
+        n_steps = len(steps) - 2  # the two initial stances are not steps
+        assert n_steps >= 5
+        assert abs(_crossings(motion) - n_steps) <= 2, (spec.name, _crossings(motion), n_steps)
+        ankles = motion.positions()[:, motion.joint_index("LeftFoot")]
+        assert abs(ankles[:, 1].min() - ANKLE_HEIGHT_M) < 1e-6  # planted feet rest on the floor
+    # a left turn ends to the left (+X in the BVH frame), a right turn to the right
+    left, _ = generate_walk(next(s for s in specs if s.name == "walk_turn_left_r1"))
+    right, _ = generate_walk(next(s for s in specs if s.name == "walk_turn_right_r1"))
+    assert left.values[-1, 0] > 0.5 and right.values[-1, 0] < -0.5
+
+
+@pytest.mark.parametrize("robot_name", ["bw_humanoid", "op3"])
+def test_legs_and_root_retarget_on_real_and_generated_walks(robot_name: str) -> None:
+    from blendwalk.walking import generate_walk, walking_specs
+    from retarget.human_to_robot import retarget_legs, retarget_root
+
+    robot = planner.load_robot(ROBOTS / f"{robot_name}.toml")
+    smap = load_skeleton_map(DEFAULT_SKELETON_MAP)
+    motions = [read_bvh(p) for p in _shared_clips()] + [generate_walk(walking_specs()[1])[0]]
+    for motion in motions:
+        Q, legs = retarget_legs(motion, smap, robot)
+        assert np.all(Q >= robot.tree.lower - 1e-12) and np.all(Q <= robot.tree.upper + 1e-12)
+        for res in legs.values():
+            assert res.mean_deviation_m < 0.002
+        soles = robot.tree.fk_batch(Q)[:, robot.legs["left"].sole_link]
+        assert np.all(soles[:, 2, 2] > np.cos(np.radians(2.0)))  # the sole stays level
+        root = retarget_root(motion, smap, robot)
+        assert root.xy_m.shape == (motion.n_frames, 2)
+    # a straight generated walk moves the robot forward by the human distance times the leg ratio
+    root = retarget_root(generate_walk(walking_specs()[1])[0], smap, robot)
+    assert root.xy_m[-1, 0] > 0.5 and abs(root.xy_m[-1, 1]) < 0.05
