@@ -120,6 +120,48 @@ def cmd_database(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_retarget(args: argparse.Namespace) -> int:
+    import json
+
+    import numpy as np
+
+    from retarget import load_skeleton_map, read_bvh, retarget_arms
+    from retarget.human_to_robot import retarget_legs
+
+    from .config import load_robot_config
+    from .databases import DEFAULT_SKELETON_MAP
+
+    robot = load_robot_config(args.robot).robot
+    smap = load_skeleton_map(Path(args.map) if args.map else DEFAULT_SKELETON_MAP)
+    report: dict[str, dict[str, float]] = {}
+    for item in args.files:
+        path = Path(item)
+        if not path.is_file():
+            raise UserError(f"{path}: no such BVH file")
+        motion = read_bvh(path)
+        q, arms = retarget_arms(motion, smap, robot)
+        row = {f"{name}_arm_mean_mm": r.mean_deviation_m * 1e3 for name, r in arms.items()}
+        row.update({f"{name}_arm_max_mm": float(r.residual_m.max() * 1e3) for name, r in arms.items()})
+        if robot.legged and smap.legs:
+            q, legs = retarget_legs(motion, smap, robot, q_start=None)
+            row.update({f"{name}_leg_mean_mm": r.mean_deviation_m * 1e3 for name, r in legs.items()})
+        row["frames"] = motion.n_frames
+        report[path.name] = row
+        if args.out:
+            out = Path(args.out) / f"{path.stem}.npz"
+            out.parent.mkdir(parents=True, exist_ok=True)
+            np.savez(out, q=q, joint_names=np.array(robot.joint_names), frame_time_s=motion.frame_time_s)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    keys = sorted({k for row in report.values() for k in row if k != "frames"})
+    print(f"{'clip':<28}{'frames':>8}" + "".join(f"{k:>20}" for k in keys))
+    for name, row in report.items():
+        print(f"{name:<28}{int(row['frames']):>8}" + "".join(f"{row.get(k, float('nan')):>20.2f}" for k in keys))
+    print("deviation: distance between the robot's hand (or ankle) and the human's path scaled to the robot's limbs")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="blendwalk",
@@ -160,6 +202,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=2011, help="random seed (default 2011)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=cmd_examples)
+
+    p = sub.add_parser("retarget", help="retarget BVH clips onto a robot and report how closely it follows",
+                       description="Map the arms (and legs, for a legged robot) of BVH clips onto a robot; print the "
+                                   "mean and max deviation of the robot's hands from the human's hand paths scaled "
+                                   "to the robot's limbs.",
+                       epilog="example:\n  blendwalk retarget ../shared/mocap/cmu_amc2bvh/14_24.bvh --robot op3",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("files", nargs="+", help="BVH files")
+    p.add_argument("--robot", default="bw_humanoid", help="robot TOML or shipped name (default bw_humanoid)")
+    p.add_argument("--map", help="skeleton map TOML (default configs/retarget/cmu.toml)")
+    p.add_argument("--out", help="write the joint trajectories (npz) into this folder")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(func=cmd_retarget)
 
     p = sub.add_parser("database", help="build (or load from cache) an action database; draw its hand paths",
                        description="Retarget an action's example clips onto a robot, time-align them and cache the "

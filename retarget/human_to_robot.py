@@ -34,6 +34,9 @@ _IK_ITERATIONS = 12
 _IK_DAMPING = 1e-4
 _ELBOW_WEIGHT = 0.5
 _IK_TOLERANCE_M = 1e-5
+# A frame whose hand misses its target by more than this restarts from the rest posture.
+_IK_RESTART_M = 0.005
+_IK_RESTART_ITERATIONS = 60
 
 
 @dataclass(frozen=True)
@@ -106,6 +109,38 @@ class ArmRetarget:
 
 
 @njit(cache=True)
+def _ik_solve(q, e_goal, h_goal, iterations, Rt, t0, elbow_link, hand_link, idx, lo, hi, parent, jtype, qidx, origin,
+              axis, poses, Je, Jh):  # pragma: no cover - compiled
+    """Damped least squares on the two targets from ``q`` (updated in place); returns the hand residual."""
+    m = idx.shape[0]
+    base = np.eye(4)
+    _fk_into(q, base, parent, jtype, qidx, origin, axis, poses)
+    for _ in range(iterations):
+        pe = Rt @ (poses[elbow_link, :3, 3] - t0)
+        ph = Rt @ (poses[hand_link, :3, 3] - t0)
+        err = np.empty(6)
+        err[:3] = _ELBOW_WEIGHT * (e_goal - pe)
+        err[3:] = h_goal - ph
+        if np.sqrt(np.sum(err * err)) < _IK_TOLERANCE_M:
+            break
+        point_jacobian_into(poses, elbow_link, parent, jtype, qidx, axis, Je)
+        point_jacobian_into(poses, hand_link, parent, jtype, qidx, axis, Jh)
+        J = np.empty((6, m))
+        for c in range(m):
+            ic = idx[c]
+            for r in range(3):
+                J[r, c] = _ELBOW_WEIGHT * (Rt[r, 0] * Je[0, ic] + Rt[r, 1] * Je[1, ic] + Rt[r, 2] * Je[2, ic])
+                J[3 + r, c] = Rt[r, 0] * Jh[0, ic] + Rt[r, 1] * Jh[1, ic] + Rt[r, 2] * Jh[2, ic]
+        A = J.T @ J + _IK_DAMPING * np.eye(m)
+        dq = np.linalg.solve(A, J.T @ err)
+        for c in range(m):
+            q[idx[c]] = min(max(q[idx[c]] + dq[c], lo[c]), hi[c])
+        _fk_into(q, base, parent, jtype, qidx, origin, axis, poses)
+    ph = Rt @ (poses[hand_link, :3, 3] - t0)
+    return np.sqrt(np.sum((ph - h_goal) ** 2))
+
+
+@njit(cache=True)
 def _ik_frames(q0, u, f, l1, l2, torso, shoulder_link, elbow_link, hand_link, idx, lo, hi, parent, jtype, qidx, origin,
                axis, n_links, q_arm, hands, targets, residual):  # pragma: no cover - compiled
     n = u.shape[0]
@@ -123,27 +158,16 @@ def _ik_frames(q0, u, f, l1, l2, torso, shoulder_link, elbow_link, hand_link, id
         s = Rt @ (poses[shoulder_link, :3, 3] - t0)
         e_goal = s + l1 * u[k]
         h_goal = e_goal + l2 * f[k]
-        for _ in range(_IK_ITERATIONS):
-            pe = Rt @ (poses[elbow_link, :3, 3] - t0)
-            ph = Rt @ (poses[hand_link, :3, 3] - t0)
-            err = np.empty(6)
-            err[:3] = _ELBOW_WEIGHT * (e_goal - pe)
-            err[3:] = h_goal - ph
-            if np.sqrt(np.sum(err * err)) < _IK_TOLERANCE_M:
-                break
-            point_jacobian_into(poses, elbow_link, parent, jtype, qidx, axis, Je)
-            point_jacobian_into(poses, hand_link, parent, jtype, qidx, axis, Jh)
-            J = np.empty((6, m))
-            for c in range(m):
-                for r in range(3):
-                    ic = idx[c]
-                    J[r, c] = _ELBOW_WEIGHT * (Rt[r, 0] * Je[0, ic] + Rt[r, 1] * Je[1, ic] + Rt[r, 2] * Je[2, ic])
-                    J[3 + r, c] = Rt[r, 0] * Jh[0, ic] + Rt[r, 1] * Jh[1, ic] + Rt[r, 2] * Jh[2, ic]
-            A = J.T @ J + _IK_DAMPING * np.eye(m)
-            dq = np.linalg.solve(A, J.T @ err)
-            for c in range(m):
-                q[idx[c]] = min(max(q[idx[c]] + dq[c], lo[c]), hi[c])
-            _fk_into(q, base, parent, jtype, qidx, origin, axis, poses)
+        res = _ik_solve(q, e_goal, h_goal, _IK_ITERATIONS, Rt, t0, elbow_link, hand_link, idx, lo, hi, parent, jtype,
+                        qidx, origin, axis, poses, Je, Jh)
+        if res > _IK_RESTART_M:  # stuck against a limit: start again from the rest posture
+            q2 = q0.copy()
+            res2 = _ik_solve(q2, e_goal, h_goal, _IK_RESTART_ITERATIONS, Rt, t0, elbow_link, hand_link, idx, lo, hi,
+                             parent, jtype, qidx, origin, axis, poses, Je, Jh)
+            if res2 < res:
+                q[:] = q2
+                res = res2
+        _fk_into(q, base, parent, jtype, qidx, origin, axis, poses)
         at_limit = False
         for c in range(m):
             if q[idx[c]] <= lo[c] + 1e-9 or q[idx[c]] >= hi[c] - 1e-9:
@@ -151,10 +175,9 @@ def _ik_frames(q0, u, f, l1, l2, torso, shoulder_link, elbow_link, hand_link, id
             q_arm[k, c] = q[idx[c]]
         if at_limit:
             clamped += 1
-        ph = Rt @ (poses[hand_link, :3, 3] - t0)
-        hands[k] = ph
+        hands[k] = Rt @ (poses[hand_link, :3, 3] - t0)
         targets[k] = h_goal
-        residual[k] = np.sqrt(np.sum((ph - h_goal) ** 2))
+        residual[k] = res
     return clamped
 
 

@@ -100,7 +100,7 @@ def test_every_real_clip_loads_and_retargets_within_limits(robot_name: str) -> N
         for res in results.values():
             deviations.append(res.mean_deviation_m)
     # the robot's hand follows the human hand path scaled to the robot (OP3 has no upper-arm yaw: looser)
-    assert np.mean(deviations) < (0.005 if robot_name == "bw_humanoid" else 0.02), deviations
+    assert np.mean(deviations) < (0.002 if robot_name == "bw_humanoid" else 0.01), deviations
 
 
 def test_generated_clips_retarget_closely_and_within_limits(humanoid: planner.Robot) -> None:
