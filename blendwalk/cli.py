@@ -162,6 +162,60 @@ def cmd_retarget(args: argparse.Namespace) -> int:
     return 0
 
 
+def sim_bus_for(servo_map, wire_timing: bool = False):  # type: ignore[no-untyped-def]
+    """A simulated bus holding the servos of a servo map, at their IDs and models."""
+    import sim
+
+    return sim.SimBus([(s.id, s.model.name) for s in servo_map.servos], servo_map.bus.protocol,
+                      servo_map.bus.baud_rate, wire_timing=wire_timing)
+
+
+def cmd_sim_serve(args: argparse.Namespace) -> int:
+    import signal
+
+    import sim
+
+    from .config import load_robot_config
+
+    cfg = load_robot_config(args.robot)
+    server = sim.PtyServer(sim_bus_for(cfg.servo_map, args.wire_timing)).start()
+    ids = ", ".join(str(s.id) for s in cfg.servo_map.servos)
+    print(f"simulated {cfg.robot.name} bus ({len(cfg.servo_map.servos)} servos, IDs {ids}, protocol "
+          f"{cfg.servo_map.bus.protocol}, {cfg.servo_map.bus.baud_rate} baud) on:", flush=True)
+    print(server.device, flush=True)
+    stop = {"now": False}
+
+    def handler(signum: int, frame: object) -> None:
+        stop["now"] = True
+
+    signal.signal(signal.SIGTERM, handler)
+    try:
+        while not stop["now"]:
+            signal.pause()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
+    return 0
+
+
+def cmd_scan(args: argparse.Namespace) -> int:
+    from drivers import DynamixelBus, latency_warning
+
+    warning = latency_warning(args.port)
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
+    with DynamixelBus(args.port, args.protocol, args.baud) as bus:
+        found = bus.scan(range(args.first, args.last + 1))
+    if not found:
+        print(f"no servo answered on {args.port} at {args.baud} baud (protocol {args.protocol}), IDs "
+              f"{args.first}..{args.last}")
+        return 1
+    for info in found.values():
+        print(f"ID {info.id:3d}: {info.model or 'unknown model'} (model number {info.model_number})")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="blendwalk",
@@ -202,6 +256,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=2011, help="random seed (default 2011)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=cmd_examples)
+
+    p = sub.add_parser("sim", help="the simulated Dynamixel bus",
+                       description="Serve a simulated bus for a robot's servo map on a pseudo-terminal, so that any "
+                                   "program (dynamixel-sdk, Dynamixel Wizard...) can open it.",
+                       epilog="example:\n  blendwalk sim serve --robot op3     # prints /dev/pts/N; Ctrl-C stops",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    sim_sub = p.add_subparsers(dest="sim_command", metavar="SIM_COMMAND", required=True)
+    q = sim_sub.add_parser("serve", help="serve the simulated bus on a pty until stopped")
+    q.add_argument("--robot", default="bw_humanoid", help="robot TOML or shipped name (default bw_humanoid)")
+    q.add_argument("--wire-timing", action="store_true", help="delay replies by their time on the wire")
+    q.set_defaults(func=cmd_sim_serve)
+
+    p = sub.add_parser("scan", help="list the servos on a port",
+                       description="Ping every ID on a port and print the servos found with their models.",
+                       epilog="examples:\n  blendwalk scan --port /dev/ttyUSB0 --baud 1000000\n"
+                              "  blendwalk scan --port /dev/pts/3 --last 30",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--port", required=True, help="device path (or pyserial URL)")
+    p.add_argument("--baud", type=int, default=1_000_000, help="baud rate (default 1000000)")
+    p.add_argument("--protocol", type=float, default=2.0, choices=(1.0, 2.0), help="protocol (default 2.0)")
+    p.add_argument("--first", type=int, default=0, help="first ID (default 0)")
+    p.add_argument("--last", type=int, default=252, help="last ID (default 252)")
+    p.set_defaults(func=cmd_scan)
 
     p = sub.add_parser("retarget", help="retarget BVH clips onto a robot and report how closely it follows",
                        description="Map the arms (and legs, for a legged robot) of BVH clips onto a robot; print the "

@@ -1,11 +1,18 @@
 """blendwalk sim: a byte-level emulation of a Dynamixel bus.
 
-Arrives with the hardware-path issue; it may import only the control tables of
-:mod:`drivers`. Today this package holds only its exception type.
+It answers Protocol 1.0 and 2.0 exactly as servos do, moves each servo with a motion
+model, can model wire timing and inject faults, and is reachable in-process as the
+pyserial URL ``blendwalksim://NAME`` or from another process through a pty. It may
+import only the control tables of :mod:`drivers`.
 """
 
-__all__ = ["SimError"]
+from .bus import Faults, PortVanished, SimBus
+from .errors import SimError
+from .pty_server import PtyServer
+from .serial_port import SimSerial, install_url_handler, register, unregister, url_for
+from .servo import MotionModel, SimServo
 
+install_url_handler()
 
-class SimError(Exception):
-    """Base class of every error raised by :mod:`sim`."""
+__all__ = ["Faults", "MotionModel", "PortVanished", "PtyServer", "SimBus", "SimError", "SimSerial", "SimServo",
+           "install_url_handler", "register", "unregister", "url_for"]

@@ -1,0 +1,252 @@
+"""Playing a servo trajectory at a fixed rate, with the safety invariants enforced here, whatever it is given.
+
+Invariants, for every goal the streamer sends:
+
+* it lies within the servo's configured position limits [min_tick, max_tick];
+* it differs from the previous goal by at most ``max_ticks_per_s / rate_hz`` (the velocity limit).
+
+Non-finite or out-of-range input is clamped toward the limits at the limited speed, and
+counted in the report. The start ramps from the present pose to the first sample at
+``start_speed_share`` of the velocity limit. On Ctrl-C, on a fatal bus error or when a
+servo reports a hardware error the streamer stops safely: torque is held or released
+per ``on_exit``; the bus watchdog, armed for the run, stops the servos if the host dies.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from .bus import DynamixelBus
+from .clock import Clock, MonotonicClock
+from .control_table import HardwareError, Item
+from .errors import BusError, DriverError, HardwareFault
+
+__all__ = ["ServoLimits", "StreamHooks", "StreamReport", "Streamer", "TrajectoryLike", "ON_EXIT"]
+
+ON_EXIT = ("release", "hold")
+
+
+class TrajectoryLike(Protocol):
+    times_s: np.ndarray
+    ids: tuple[int, ...]
+    goal_ticks: np.ndarray
+
+
+@dataclass(frozen=True)
+class ServoLimits:
+    id: int
+    min_tick: int
+    max_tick: int
+    max_ticks_per_s: float
+
+    def __post_init__(self) -> None:
+        if not (self.min_tick <= self.max_tick and self.max_ticks_per_s > 0):
+            raise DriverError(f"servo {self.id}: limits need min_tick <= max_tick and a velocity limit > 0")
+
+
+@dataclass
+class StreamHooks:
+    """Callbacks for the log: every command, every state read back, every event."""
+
+    on_command: Callable[[float, Mapping[int, int]], None] | None = None
+    on_state: Callable[[float, Mapping[int, Mapping[Item, int]]], None] | None = None
+    on_event: Callable[[float, str, Mapping[str, Any]], None] | None = None
+
+
+@dataclass
+class StreamReport:
+    cycles: int = 0
+    missed_cycles: int = 0
+    max_late_s: float = 0.0
+    clamped_goals: int = 0
+    limited_steps: int = 0
+    start_cycles: int = 0
+    completed: bool = False
+    stopped_reason: str = ""
+    torque_on_exit: str = ""
+    periods_s: list[float] = field(default_factory=list)
+
+
+class Streamer:
+    def __init__(self, bus: DynamixelBus, limits: Sequence[ServoLimits], rate_hz: float = 100.0,
+                 clock: Clock | None = None, read_every: int = 1, on_exit: str = "release", watchdog_ms: int = 200,
+                 start_speed_share: float = 0.25, error_check_every: int = 10, hooks: StreamHooks | None = None,
+                 state_items: Sequence[Item] = (Item.PRESENT_POSITION,), fast_read: bool = True) -> None:
+        if on_exit not in ON_EXIT:
+            raise DriverError(f"on_exit must be one of {', '.join(ON_EXIT)}, got {on_exit!r}")
+        if not (rate_hz > 0 and math.isfinite(rate_hz)):
+            raise DriverError(f"rate_hz must be a positive number, got {rate_hz}")
+        self.bus = bus
+        self.limits = {lim.id: lim for lim in limits}
+        self.rate_hz = rate_hz
+        self.period_s = 1.0 / rate_hz
+        self.clock = clock or MonotonicClock()
+        self.read_every = max(0, read_every)
+        self.on_exit = on_exit
+        self.watchdog_ms = watchdog_ms
+        self.start_speed_share = min(max(start_speed_share, 0.01), 1.0)
+        self.error_check_every = max(0, error_check_every)
+        self.hooks = hooks or StreamHooks()
+        self.state_items = tuple(state_items)
+        self.fast_read = fast_read
+
+    # -- the invariants -------------------------------------------------------------------------
+    def safe_goal(self, dxl_id: int, desired: float, previous: int, speed_share: float = 1.0) -> tuple[int, bool, bool]:
+        """(goal, clamped, step_limited): ``desired`` brought within the limits and the speed bound."""
+        lim = self.limits[dxl_id]
+        clamped = False
+        if not math.isfinite(desired):
+            desired, clamped = float(previous), True
+        target = min(max(desired, lim.min_tick), lim.max_tick)
+        clamped = clamped or target != desired
+        max_step = max(1, int(math.floor(lim.max_ticks_per_s * speed_share * self.period_s)))
+        step = target - previous
+        limited = abs(step) > max_step
+        if limited:
+            step = math.copysign(max_step, step)
+        goal = int(round(previous + step))
+        if limited:  # rounding must never exceed the bound
+            goal = previous + int(math.copysign(max_step, step))
+        return min(max(goal, lim.min_tick), lim.max_tick), clamped, limited
+
+    # -- running ------------------------------------------------------------------------------------
+    def _event(self, kind: str, **data: Any) -> None:
+        if self.hooks.on_event is not None:
+            self.hooks.on_event(self.clock.now(), kind, data)
+
+    def _send(self, goals: dict[int, int]) -> None:
+        self.bus.sync_write_goals(goals)
+        if self.hooks.on_command is not None:
+            self.hooks.on_command(self.clock.now(), dict(goals))
+
+    def _read_state(self, ids: Sequence[int]) -> None:
+        state = self.bus.read_items(ids, self.state_items, fast=self.fast_read)
+        if self.hooks.on_state is not None:
+            self.hooks.on_state(self.clock.now(), state)
+
+    def _check_hardware(self, ids: Sequence[int]) -> None:
+        if not all(self.bus.table(i).has(Item.HARDWARE_ERROR_STATUS) for i in ids):
+            return
+        errors = self.bus.read_items(ids, (Item.HARDWARE_ERROR_STATUS,), fast=self.fast_read)
+        for dxl_id, row in errors.items():
+            bits = row[Item.HARDWARE_ERROR_STATUS]
+            if bits:
+                raise HardwareFault(f"hardware error {HardwareError(bits)!r}", dxl_id, "", bits)
+
+    def play(self, traj: TrajectoryLike) -> StreamReport:
+        ids = tuple(int(i) for i in traj.ids)
+        unknown = [i for i in ids if i not in self.limits]
+        if unknown:
+            raise DriverError(f"no limits for servo(s) {unknown}; configured: {sorted(self.limits)}")
+        times = np.asarray(traj.times_s, dtype=float)
+        goals_in = np.asarray(traj.goal_ticks, dtype=float)
+        if goals_in.ndim != 2 or goals_in.shape != (len(times), len(ids)) or len(times) == 0:
+            raise DriverError(f"goal_ticks must be (samples, servos) = ({len(times)}, {len(ids)}), got {goals_in.shape}")
+        report = StreamReport()
+        present = self.bus.read_items(ids, (Item.PRESENT_POSITION,), fast=self.fast_read)
+        previous = {i: int(present[i][Item.PRESENT_POSITION]) for i in ids}
+        outside = [i for i in ids if not self.limits[i].min_tick <= previous[i] <= self.limits[i].max_tick]
+        if outside:
+            # Reaching the limits would take either a goal outside them or a step above the velocity
+            # limit: neither is allowed, so the motion does not start.
+            i = outside[0]
+            report.stopped_reason = (f"servo {i} is at tick {previous[i]}, outside its limits "
+                                     f"[{self.limits[i].min_tick}, {self.limits[i].max_tick}]: move it inside "
+                                     "(torque off, by hand) or correct the servo map")
+            report.torque_on_exit = "untouched"
+            self._event("refused", reason=report.stopped_reason)
+            return report
+        self._event("start", ids=list(ids), samples=len(times), rate_hz=self.rate_hz, present=dict(previous))
+        try:
+            self.bus.torque(ids, True)
+            if self.watchdog_ms > 0:
+                self.bus.set_watchdog(ids, self.watchdog_ms)
+                self._event("watchdog_armed", timeout_ms=self.watchdog_ms)
+            self._run(ids, times, goals_in, previous, report)
+            report.completed = True
+        except KeyboardInterrupt:
+            report.stopped_reason = "interrupted (Ctrl-C)"
+        except HardwareFault as exc:
+            report.stopped_reason = f"hardware error: {exc}"
+        except BusError as exc:
+            report.stopped_reason = f"bus error: {exc}"
+        finally:
+            self._stop(ids, report)
+        return report
+
+    def _run(self, ids: tuple[int, ...], times: np.ndarray, goals_in: np.ndarray, previous: dict[int, int],
+             report: StreamReport) -> None:
+        t0 = self.clock.now()
+        k = 0
+        last_t = t0
+
+        def cycle_wait() -> None:
+            nonlocal k, last_t
+            k += 1
+            deadline = t0 + k * self.period_s
+            now = self.clock.now()
+            if now > deadline + self.period_s:  # missed one or more cycles: skip ahead, never burst
+                skipped = int((now - deadline) / self.period_s)
+                report.missed_cycles += skipped
+                k += skipped
+                deadline = t0 + k * self.period_s
+            report.max_late_s = max(report.max_late_s, max(0.0, now - deadline))
+            self.clock.sleep_until(deadline)
+            t = self.clock.now()
+            report.periods_s.append(t - last_t)
+            last_t = t
+
+        def one_cycle(desired: dict[int, float], speed_share: float) -> bool:
+            goals, reached = {}, True
+            for i in ids:
+                g, clamped, limited = self.safe_goal(i, desired[i], previous[i], speed_share)
+                report.clamped_goals += clamped
+                report.limited_steps += limited
+                goals[i] = g
+                reached &= g == int(round(min(max(desired[i], self.limits[i].min_tick), self.limits[i].max_tick))) \
+                    if math.isfinite(desired[i]) else True
+            self._send(goals)
+            previous.update(goals)
+            report.cycles += 1
+            if self.read_every and report.cycles % self.read_every == 0:
+                self._read_state(ids)
+            if self.error_check_every and report.cycles % self.error_check_every == 0:
+                self._check_hardware(ids)
+            return reached
+
+        first = {i: float(goals_in[0, c]) for c, i in enumerate(ids)}
+        while not one_cycle(first, self.start_speed_share):  # safe start at a bounded speed
+            report.start_cycles += 1
+            cycle_wait()
+        self._event("trajectory_start")
+        cycle_wait()
+        t_start = self.clock.now()
+        rel = times - times[0]
+        while True:
+            t = self.clock.now() - t_start
+            desired = {i: float(np.interp(t, rel, goals_in[:, c])) for c, i in enumerate(ids)}
+            one_cycle(desired, 1.0)
+            if t >= rel[-1]:
+                break
+            cycle_wait()
+        self._event("trajectory_end", cycles=report.cycles)
+
+    def _stop(self, ids: tuple[int, ...], report: StreamReport) -> None:
+        reason = report.stopped_reason or "completed"
+        try:
+            if self.watchdog_ms > 0:
+                self.bus.set_watchdog(ids, 0)
+            if self.on_exit == "release":
+                self.bus.torque(ids, False)
+                report.torque_on_exit = "released"
+            else:
+                report.torque_on_exit = "held"
+        except BusError as exc:
+            report.torque_on_exit = "unknown (the bus failed; the watchdog stops the servos)"
+            self._event("stop_failed", error=str(exc))
+        self._event("stop", reason=reason, torque=report.torque_on_exit)

@@ -1,0 +1,293 @@
+"""The simulated bus: servos behind one wire, answering Protocol 1.0 or 2.0 byte for byte.
+
+``SimBus.transact(data, now)`` takes the bytes the host wrote and returns the status
+bytes with the simulated time at which each reply is complete on the wire (with
+``wire_timing``: bytes x 10 bits / baud plus each servo's return delay). Faults can be
+injected: dropped or corrupted status packets at a rate, silent servos, hardware
+errors, and a port that vanishes.
+"""
+
+from __future__ import annotations
+
+import random
+import threading
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+from drivers.control_table import HardwareError, Item, control_table
+
+from . import protocol as pr
+from .servo import MotionModel, SimServo
+
+__all__ = ["SimBus", "Faults", "PortVanished"]
+
+BITS_PER_BYTE = 10
+RETURN_DELAY_UNIT_S = 2e-6
+
+
+class PortVanished(OSError):
+    """The simulated USB adapter was unplugged."""
+
+
+@dataclass
+class Faults:
+    drop_status_rate: float = 0.0
+    corrupt_status_rate: float = 0.0
+    silent_ids: set[int] = field(default_factory=set)
+    vanished: bool = False
+
+
+class SimBus:
+    def __init__(self, servos: Iterable[tuple[int, str]], protocol: float = 2.0, baud_rate: int = 1_000_000,
+                 clock: Callable[[], float] = time.monotonic, wire_timing: bool = False, seed: int = 0,
+                 motion: MotionModel | None = None) -> None:
+        self.protocol = protocol
+        self.baud_rate = baud_rate
+        self.clock = clock
+        self.wire_timing = wire_timing
+        self.faults = Faults()
+        self.rng = random.Random(seed)
+        self.servos: dict[int, SimServo] = {}
+        for dxl_id, model in servos:
+            table = control_table(model)
+            if table.protocol != protocol:
+                raise ValueError(f"{model} speaks protocol {table.protocol}, the bus is {protocol}")
+            self.servos[dxl_id] = SimServo(dxl_id, table, motion)
+        self._buffer = bytearray()
+        self._last_t = clock()
+        self.lock = threading.Lock()
+        self.received_packets = 0
+        self.goal_log: list[tuple[float, int, int]] = []  # (time, id, goal) of every accepted goal write
+
+    # -- simulated time ---------------------------------------------------------------------
+    def advance(self, now: float | None = None) -> None:
+        t = self.clock() if now is None else now
+        dt = t - self._last_t
+        if dt > 0:
+            # sub-steps keep the profile and lag integration accurate
+            n = max(1, int(dt / 0.002))
+            for _ in range(n):
+                for s in self.servos.values():
+                    s.step(dt / n)
+            self._last_t = t
+
+    def byte_time_s(self) -> float:
+        return BITS_PER_BYTE / self.baud_rate
+
+    # -- faults -------------------------------------------------------------------------------
+    def inject_hardware_error(self, dxl_id: int, bits: HardwareError = HardwareError.OVERLOAD) -> None:
+        self.servos[dxl_id].raise_hardware_error(bits)
+
+    def set_silent(self, dxl_id: int, silent: bool = True) -> None:
+        (self.faults.silent_ids.add if silent else self.faults.silent_ids.discard)(dxl_id)
+
+    # -- the wire -------------------------------------------------------------------------------
+    def transact(self, data: bytes, now: float | None = None) -> list[tuple[float, bytes]]:
+        """Feed host bytes; returns (ready_time, reply bytes) in wire order."""
+        if self.faults.vanished:
+            raise PortVanished("the simulated port vanished")
+        with self.lock:
+            t = self.clock() if now is None else now
+            self.advance(t)
+            self._buffer.extend(data)
+            out: list[tuple[float, bytes]] = []
+            wire_t = t + len(data) * self.byte_time_s() if self.wire_timing else t
+            while True:
+                parse = pr.parse_p2 if self.protocol == 2.0 else pr.parse_p1
+                pkt, used, ok = parse(self._buffer)
+                if pkt is None:
+                    del self._buffer[:used]
+                    break
+                del self._buffer[:used]
+                self.received_packets += 1
+                for dxl_id, reply in self._handle(pkt, ok, t):
+                    s = self.servos.get(dxl_id)
+                    delay = (s.read_item(Item.RETURN_DELAY_TIME) * RETURN_DELAY_UNIT_S if s is not None else 0.0)
+                    if self.wire_timing:
+                        wire_t += delay + len(reply) * self.byte_time_s()
+                    reply = self._maybe_fault(reply)
+                    if reply:
+                        out.append((wire_t, reply))
+            return out
+
+    def _maybe_fault(self, reply: bytes) -> bytes:
+        if self.faults.drop_status_rate and self.rng.random() < self.faults.drop_status_rate:
+            return b""
+        if self.faults.corrupt_status_rate and self.rng.random() < self.faults.corrupt_status_rate:
+            b = bytearray(reply)
+            b[-1] ^= 0x5A
+            return bytes(b)
+        return reply
+
+    def _alive(self, dxl_id: int) -> SimServo | None:
+        s = self.servos.get(dxl_id)
+        if s is None or dxl_id in self.faults.silent_ids:
+            return None
+        return s
+
+    def _status(self, s: SimServo, params: bytes = b"", err: int = 0) -> tuple[int, bytes]:
+        if self.protocol == 2.0:
+            if s.hardware_error():
+                err |= pr.P2_ERR.ALERT
+            return s.id, pr.build_p2(s.id, pr.STATUS, params, err)
+        hw = 0
+        if s.table.has(Item.HARDWARE_ERROR_STATUS) and s.hardware_error() & HardwareError.OVERHEATING:
+            hw |= pr.P1_ERR.OVERHEAT
+        return s.id, pr.build_p1(s.id, err | hw, params)
+
+    def _level_allows(self, s: SimServo, inst: int) -> bool:
+        level = s.read_item(Item.STATUS_RETURN_LEVEL)
+        if inst == pr.INST.PING:
+            return True
+        if level == 0:
+            return False
+        if level == 1:
+            return inst in (pr.INST.READ, pr.INST.SYNC_READ, pr.INST.BULK_READ, pr.INST.FAST_SYNC_READ,
+                            pr.INST.FAST_BULK_READ)
+        return True
+
+    def _err(self, kind: str) -> int:
+        if self.protocol == 2.0:
+            return {"": 0, "range": pr.P2_ERR.RANGE, "access": pr.P2_ERR.ACCESS, "limit": pr.P2_ERR.LIMIT,
+                    "watchdog": pr.P2_ERR.RESULT, "length": pr.P2_ERR.LENGTH, "crc": pr.P2_ERR.CRC,
+                    "instruction": pr.P2_ERR.INSTRUCTION}[kind]
+        return {"": 0, "range": pr.P1_ERR.RANGE, "access": pr.P1_ERR.RANGE, "limit": pr.P1_ERR.ANGLE,
+                "watchdog": pr.P1_ERR.RANGE, "length": pr.P1_ERR.RANGE, "crc": pr.P1_ERR.CHECKSUM,
+                "instruction": pr.P1_ERR.INSTRUCTION}[kind]
+
+    def _write(self, s: SimServo, address: int, data: bytes, t: float) -> str:
+        why = s.write(address, data)
+        if not why and s.table.has(Item.GOAL_POSITION):
+            g = s.table.entry(Item.GOAL_POSITION)
+            if address <= g.address < address + len(data):
+                self.goal_log.append((t, s.id, s.read_item(Item.GOAL_POSITION)))
+        return why
+
+    def _handle(self, pkt: pr.Packet, crc_ok: bool, t: float) -> list[tuple[int, bytes]]:
+        """Execute one instruction; the replies in the order the servos send them."""
+        inst, p = pkt.inst, pkt.params
+        broadcast = pkt.id == pr.BROADCAST_ID
+        targets = [s for s in self.servos.values() if s.id not in self.faults.silent_ids] if broadcast \
+            else [s for s in [self._alive(pkt.id)] if s is not None]
+        for s in targets:
+            s.heard_from_host()
+        if not crc_ok:
+            return [] if broadcast else [self._status(s, b"", self._err("crc")) for s in targets]
+        u16 = (lambda i: p[i] | (p[i + 1] << 8)) if self.protocol == 2.0 else (lambda i: p[i])
+        replies: list[tuple[int, bytes]] = []
+
+        def reply(s: SimServo, params: bytes = b"", err: int = 0) -> None:
+            if not broadcast and self._level_allows(s, inst):
+                replies.append(self._status(s, params, err))
+
+        if inst == pr.INST.PING:
+            for s in sorted(targets, key=lambda x: x.id):
+                params = b""
+                if self.protocol == 2.0:
+                    params = s.table.model_number.to_bytes(2, "little") + bytes([s.read_item(Item.FIRMWARE_VERSION)])
+                replies.append(self._status(s, params))
+            return replies
+        if inst == pr.INST.READ:
+            addr, n = (u16(0), u16(2)) if self.protocol == 2.0 else (p[0], p[1])
+            for s in targets:
+                data = s.read(addr, n)
+                reply(s, data or b"", 0 if data is not None else self._err("range"))
+            return replies
+        if inst in (pr.INST.WRITE, pr.INST.REG_WRITE):
+            off = 2 if self.protocol == 2.0 else 1
+            addr = u16(0) if self.protocol == 2.0 else p[0]
+            for s in targets:
+                if inst == pr.INST.WRITE:
+                    why = self._write(s, addr, p[off:], t)
+                else:
+                    s.registered = (addr, p[off:])
+                    why = ""
+                reply(s, b"", self._err(why))
+            return replies
+        if inst == pr.INST.ACTION:
+            for s in targets:
+                if s.registered is not None:
+                    self._write(s, s.registered[0], s.registered[1], t)
+                    s.registered = None
+                reply(s)
+            return replies
+        if inst == pr.INST.FACTORY_RESET:
+            for s in targets:
+                keep_id = bool(p) and p[0] in (0x01, 0x02)
+                reply(s)
+                s.factory_reset(keep_id=keep_id)
+            return replies
+        if inst == pr.INST.REBOOT:
+            for s in targets:
+                s.reboot()
+                reply(s)
+            return replies
+        if inst == pr.INST.SYNC_WRITE:
+            if self.protocol == 2.0:
+                addr, n, k = u16(0), u16(2), 4
+            else:
+                addr, n, k = p[0], p[1], 2
+            while k + 1 + n <= len(p):
+                sv = self._alive(p[k])
+                if sv is not None:
+                    sv.heard_from_host()
+                    self._write(sv, addr, p[k + 1:k + 1 + n], t)
+                k += 1 + n
+            return []
+        if inst in (pr.INST.SYNC_READ, pr.INST.FAST_SYNC_READ) and self.protocol == 2.0:
+            addr, n = u16(0), u16(2)
+            ids = list(p[4:])
+            if inst == pr.INST.SYNC_READ:
+                for dxl_id in ids:
+                    sv = self._alive(dxl_id)
+                    if sv is not None:
+                        sv.heard_from_host()
+                        data = sv.read(addr, n)
+                        replies.append(self._status(sv, data or b"", 0 if data is not None else self._err("range")))
+                return replies
+            return self._fast_read([(i, addr, n) for i in ids])
+        if inst in (pr.INST.BULK_READ, pr.INST.FAST_BULK_READ) and self.protocol == 2.0:
+            items = [(p[k], u16(k + 1), u16(k + 3)) for k in range(0, len(p) - 4, 5)]
+            if inst == pr.INST.BULK_READ:
+                for dxl_id, addr, n in items:
+                    sv = self._alive(dxl_id)
+                    if sv is not None:
+                        sv.heard_from_host()
+                        replies.append(self._status(sv, sv.read(addr, n) or b""))
+                return replies
+            return self._fast_read(items)
+        if inst == pr.INST.BULK_WRITE and self.protocol == 2.0:
+            k = 0
+            while k + 5 <= len(p):
+                dxl_id, addr, n = p[k], u16(k + 1), u16(k + 3)
+                sv = self._alive(dxl_id)
+                if sv is not None:
+                    sv.heard_from_host()
+                    self._write(sv, addr, p[k + 5:k + 5 + n], t)
+                k += 5 + n
+            return []
+        for s in targets:
+            reply(s, b"", self._err("instruction"))
+        return replies
+
+    def _fast_read(self, items: list[tuple[int, int, int]]) -> list[tuple[int, bytes]]:
+        """One status packet from the broadcast ID: [ERR ID DATA CRC] per servo, the last CRC the packet's."""
+        alive = [(self.servos[i], a, n) for i, a, n in items if self._alive(i) is not None]
+        if len(alive) != len(items):
+            return []  # a silent servo leaves a hole: the host sees a timeout
+        body = bytearray()
+        for k, (s, a, n) in enumerate(alive):
+            s.heard_from_host()
+            err = pr.P2_ERR.ALERT if s.hardware_error() else 0
+            body += bytes([err, s.id]) + (s.read(a, n) or bytes(n))
+            if k < len(alive) - 1:
+                length = 1 + len(body) + 2 + 2
+                partial = bytes([0xFF, 0xFF, 0xFD, 0x00, pr.BROADCAST_ID, length & 0xFF, length >> 8, pr.STATUS]) + body
+                crc = pr.crc16(partial)
+                body += bytes([crc & 0xFF, crc >> 8])
+        length = 1 + len(body) + 2
+        pkt = bytes([0xFF, 0xFF, 0xFD, 0x00, pr.BROADCAST_ID, length & 0xFF, length >> 8, pr.STATUS]) + body
+        crc = pr.crc16(pkt)
+        return [(alive[-1][0].id, pkt + bytes([crc & 0xFF, crc >> 8]))]
+

@@ -1,0 +1,216 @@
+"""A simulated Dynamixel servo: control-table memory with the real addresses, and a motion model.
+
+Position mode only: the goal is tracked with the profile velocity and acceleration
+(trapezoidal, as the real firmware does), then a first-order lag; present current
+grows with acceleration and a constant load, the temperature with the current squared.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from drivers.control_table import ControlTable, HardwareError, Item
+
+__all__ = ["SimServo", "MotionModel"]
+
+
+@dataclass
+class MotionModel:
+    lag_s: float = 0.02  # first-order lag of the present position behind the profile
+    load_current_ma: float = 120.0  # holding a limb against gravity
+    current_per_accel_ma: float = 0.01  # per tick/s^2
+    stall_current_ma: float = 2300.0
+    max_accel_ticks_s2: float = 40000.0  # what the motor manages when the profile asks for "infinite"
+    ambient_c: float = 30.0
+    heating_c_per_a2_s: float = 1.5
+    cooling_per_s: float = 0.01
+    default_velocity_ticks_s: float = 2000.0  # when profile velocity and velocity limit are 0
+
+
+class SimServo:
+    def __init__(self, dxl_id: int, table: ControlTable, model: MotionModel | None = None) -> None:
+        self.table = table
+        self.model = model or MotionModel()
+        self.memory = bytearray(table.size)
+        self._readonly = frozenset(e.address + k for e in table.items.values() if e.access.value == "r"
+                                   for k in range(e.size))
+        self.registered: tuple[int, bytes] | None = None
+        self.factory_reset()
+        self.write_item(Item.ID, dxl_id)
+        self.silent = False
+        self.position = float(self.read_item(Item.PRESENT_POSITION))
+        self.profile_position = self.position
+        self.velocity = 0.0
+        self.temperature = self.model.ambient_c
+        self.watchdog_idle_s = 0.0
+
+    # -- memory -----------------------------------------------------------------------------
+    def factory_reset(self, keep_id: bool = False) -> None:
+        old_id = self.memory[self.table.entry(Item.ID).address] if keep_id else None
+        self.memory[:] = bytes(self.table.size)
+        for item, entry in self.table.items.items():
+            value = self.table.model_number if item is Item.MODEL_NUMBER else entry.default
+            self._put(entry.address, entry.size, value)
+        if old_id is not None:
+            self.memory[self.table.entry(Item.ID).address] = old_id
+
+    def _put(self, address: int, size: int, value: int) -> None:
+        self.memory[address:address + size] = int(value & ((1 << (8 * size)) - 1)).to_bytes(size, "little")
+
+    @property
+    def id(self) -> int:
+        return self.memory[self.table.entry(Item.ID).address]
+
+    def read_item(self, item: Item) -> int:
+        e = self.table.entry(item)
+        raw = int.from_bytes(self.memory[e.address:e.address + e.size], "little")
+        if e.signed and raw >= 1 << (8 * e.size - 1):
+            raw -= 1 << (8 * e.size)
+        return raw
+
+    def write_item(self, item: Item, value: int) -> None:
+        e = self.table.entry(item)
+        self._put(e.address, e.size, value)
+
+    def read(self, address: int, length: int) -> bytes | None:
+        if address < 0 or address + length > self.table.size:
+            return None
+        return bytes(self.memory[address:address + length])
+
+    def write(self, address: int, data: bytes) -> str:
+        """Write from the wire. Returns "" or the reason it was refused ("range", "access", "eeprom", "watchdog")."""
+        if address < 0 or address + len(data) > self.table.size:
+            return "range"
+        torque = self.read_item(Item.TORQUE_ENABLE)
+        if any(a in self._readonly for a in range(address, address + len(data))):
+            return "access"
+        if torque and address < self.table.eeprom_end:
+            return "access"
+        if self.table.has(Item.BUS_WATCHDOG) and self.read_item(Item.BUS_WATCHDOG) == 0xFF:
+            goal = self.table.entry(Item.GOAL_POSITION)
+            if address <= goal.address < address + len(data):
+                return "watchdog"
+        if self.hardware_error():
+            te = self.table.entry(Item.TORQUE_ENABLE)
+            if address <= te.address < address + len(data) and data[te.address - address] == 1:
+                return "access"  # torque cannot come back while a hardware error stands (reboot clears it)
+        self.memory[address:address + len(data)] = data
+        if self.table.has(Item.GOAL_POSITION):
+            goal = self.table.entry(Item.GOAL_POSITION)
+            if address <= goal.address < address + len(data):
+                lo, hi = self._limits()
+                g = self.read_item(Item.GOAL_POSITION)
+                if not lo <= g <= hi:  # the firmware refuses goals outside its position limits
+                    self.write_item(Item.GOAL_POSITION, min(max(g, lo), hi))
+                    return "limit"
+        return ""
+
+    def _limits(self) -> tuple[int, int]:
+        if self.table.has(Item.MIN_POSITION_LIMIT):
+            return self.read_item(Item.MIN_POSITION_LIMIT), self.read_item(Item.MAX_POSITION_LIMIT)
+        return self.read_item(Item.CW_ANGLE_LIMIT), self.read_item(Item.CCW_ANGLE_LIMIT)
+
+    def hardware_error(self) -> int:
+        return self.read_item(Item.HARDWARE_ERROR_STATUS) if self.table.has(Item.HARDWARE_ERROR_STATUS) else 0
+
+    def raise_hardware_error(self, bits: HardwareError) -> None:
+        if self.table.has(Item.HARDWARE_ERROR_STATUS):
+            self.write_item(Item.HARDWARE_ERROR_STATUS, self.hardware_error() | int(bits))
+        self.write_item(Item.TORQUE_ENABLE, 0)
+
+    def reboot(self) -> None:
+        if self.table.has(Item.HARDWARE_ERROR_STATUS):
+            self.write_item(Item.HARDWARE_ERROR_STATUS, 0)
+        self.write_item(Item.TORQUE_ENABLE, 0)
+        if self.table.has(Item.BUS_WATCHDOG):
+            self.write_item(Item.BUS_WATCHDOG, 0)
+        self.velocity = 0.0
+        self.profile_position = self.position
+
+    def heard_from_host(self) -> None:
+        self.watchdog_idle_s = 0.0
+
+    # -- motion ---------------------------------------------------------------------------------
+    def step(self, dt: float) -> None:
+        if dt <= 0:
+            return
+        m = self.model
+        t = self.table
+        torque = self.read_item(Item.TORQUE_ENABLE) == 1
+        if t.has(Item.BUS_WATCHDOG):
+            wd = self.read_item(Item.BUS_WATCHDOG)
+            if torque and 0 < wd < 0xFF:
+                self.watchdog_idle_s += dt
+                if self.watchdog_idle_s > wd * 0.020:
+                    self.write_item(Item.BUS_WATCHDOG, 0xFF)  # tripped: the servo stops where it is
+                    self.write_item(Item.GOAL_POSITION, int(round(self.position)))
+                    self.profile_position = self.position
+                    self.velocity = 0.0
+        accel = 0.0
+        if torque:
+            goal = float(self.read_item(Item.GOAL_POSITION))
+            vmax = self._velocity_limit_ticks_s()
+            amax = self._accel_limit_ticks_s2()
+            err = goal - self.profile_position
+            stop_dist = self.velocity**2 / (2 * amax) if math.isfinite(amax) else 0.0
+            direction = math.copysign(1.0, err) if err != 0 else 0.0
+            if abs(err) <= stop_dist and self.velocity * direction > 0:
+                target_v = 0.0
+            else:
+                target_v = direction * vmax
+            dv = target_v - self.velocity
+            max_dv = amax * dt
+            if abs(dv) > max_dv:
+                dv = math.copysign(max_dv, dv)
+            new_v = self.velocity + dv
+            new_p = self.profile_position + new_v * dt
+            if (goal - new_p) * direction <= 0:  # reached or passed the goal this step
+                new_p, new_v = goal, 0.0
+            accel = (new_v - self.velocity) / dt
+            self.velocity, self.profile_position = new_v, new_p
+            alpha = 1.0 - math.exp(-dt / m.lag_s)
+            self.position += alpha * (self.profile_position - self.position)
+        else:
+            self.velocity = 0.0
+            self.profile_position = self.position
+        current = min((m.load_current_ma if torque else 0.0) + m.current_per_accel_ma * abs(accel), m.stall_current_ma)
+        self.temperature += dt * (m.heating_c_per_a2_s * (current / 1000.0) ** 2
+                                  - m.cooling_per_s * (self.temperature - m.ambient_c))
+        self._publish(current)
+
+    def _velocity_limit_ticks_s(self) -> float:
+        t = self.table
+        ticks_per_rev = t.position_resolution * (360.0 / 300.0 if t.position_resolution == 1024 else 1.0)
+        unit = t.velocity_unit_rpm * ticks_per_rev / 60.0
+        pv = self.read_item(Item.PROFILE_VELOCITY) if t.has(Item.PROFILE_VELOCITY) else self.read_item(Item.MOVING_SPEED)
+        limit = self.read_item(Item.VELOCITY_LIMIT) if t.has(Item.VELOCITY_LIMIT) else 0
+        v = pv if pv > 0 else limit
+        return v * unit if v > 0 else self.model.default_velocity_ticks_s
+
+    def _accel_limit_ticks_s2(self) -> float:
+        t = self.table
+        if not t.has(Item.PROFILE_ACCELERATION):
+            return self.model.max_accel_ticks_s2
+        pa = self.read_item(Item.PROFILE_ACCELERATION)
+        # unit: 214.577 rev/min^2
+        return pa * 214.577 * t.position_resolution / 3600.0 if pa > 0 else self.model.max_accel_ticks_s2
+
+    def _publish(self, current_ma: float) -> None:
+        t = self.table
+        self.write_item(Item.PRESENT_POSITION, int(round(self.position)))
+        ticks_per_rev = t.position_resolution * (360.0 / 300.0 if t.position_resolution == 1024 else 1.0)
+        v_units = int(round(self.velocity / (t.velocity_unit_rpm * ticks_per_rev / 60.0)))
+        goal = self.read_item(Item.GOAL_POSITION)
+        moving = abs(self.velocity) > 1.0 or abs(goal - self.position) > 2.0
+        self.write_item(Item.MOVING, 1 if (moving and self.read_item(Item.TORQUE_ENABLE)) else 0)
+        self.write_item(Item.PRESENT_TEMPERATURE, int(round(self.temperature)))
+        if t.has(Item.PRESENT_VELOCITY):
+            self.write_item(Item.PRESENT_VELOCITY, v_units)
+            self.write_item(Item.PRESENT_CURRENT, int(round(current_ma / t.current_unit_ma)))
+        else:
+            self.write_item(Item.PRESENT_SPEED, min(abs(v_units), 1023) | (1024 if v_units < 0 else 0))
+            self.write_item(Item.PRESENT_LOAD, min(int(current_ma / 2), 1023))
+        limit = self.read_item(Item.TEMPERATURE_LIMIT)
+        if self.temperature > limit and self.read_item(Item.TORQUE_ENABLE):
+            self.raise_hardware_error(HardwareError.OVERHEATING)
