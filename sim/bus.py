@@ -23,6 +23,8 @@ from .servo import MotionModel, SimServo
 __all__ = ["SimBus", "Faults", "PortVanished"]
 
 BITS_PER_BYTE = 10
+CONTROL_PERIOD_S = 0.001  # the servos' control loop
+MAX_STEPS = 50
 RETURN_DELAY_UNIT_S = 2e-6
 
 
@@ -56,21 +58,25 @@ class SimBus:
             self.servos[dxl_id] = SimServo(dxl_id, table, motion)
         self._buffer = bytearray()
         self._last_t = clock()
+        self._wire_busy_until = 0.0  # with wire timing: when the last byte on the wire ends
         self.lock = threading.Lock()
         self.received_packets = 0
         self.goal_log: list[tuple[float, int, int]] = []  # (time, id, goal) of every accepted goal write
 
     # -- simulated time ---------------------------------------------------------------------
     def advance(self, now: float | None = None) -> None:
+        """Run the servos' control loops up to ``now``, in ticks of CONTROL_PERIOD_S (as the firmware does)."""
         t = self.clock() if now is None else now
-        dt = t - self._last_t
-        if dt > 0:
-            # sub-steps keep the profile and lag integration accurate
-            n = max(1, int(dt / 0.002))
-            for _ in range(n):
-                for s in self.servos.values():
-                    s.step(dt / n)
-            self._last_t = t
+        n = int((t - self._last_t) / CONTROL_PERIOD_S)
+        if n <= 0:
+            return
+        # long gaps are integrated in coarser steps (at most MAX_STEPS per call) to stay cheap
+        steps = min(n, MAX_STEPS)
+        dt = n * CONTROL_PERIOD_S / steps
+        for _ in range(steps):
+            for s in self.servos.values():
+                s.step(dt)
+        self._last_t += n * CONTROL_PERIOD_S
 
     def byte_time_s(self) -> float:
         return BITS_PER_BYTE / self.baud_rate
@@ -92,7 +98,8 @@ class SimBus:
             self.advance(t)
             self._buffer.extend(data)
             out: list[tuple[float, bytes]] = []
-            wire_t = t + len(data) * self.byte_time_s() if self.wire_timing else t
+            # the host's bytes go out once the wire is free, then the replies follow one another
+            wire_t = max(t, self._wire_busy_until) + len(data) * self.byte_time_s() if self.wire_timing else t
             while True:
                 parse = pr.parse_p2 if self.protocol == 2.0 else pr.parse_p1
                 pkt, used, ok = parse(self._buffer)
@@ -103,12 +110,13 @@ class SimBus:
                 self.received_packets += 1
                 for dxl_id, reply in self._handle(pkt, ok, t):
                     s = self.servos.get(dxl_id)
-                    delay = (s.read_item(Item.RETURN_DELAY_TIME) * RETURN_DELAY_UNIT_S if s is not None else 0.0)
+                    delay = (s.raw_item(Item.RETURN_DELAY_TIME) * RETURN_DELAY_UNIT_S if s is not None else 0.0)
                     if self.wire_timing:
                         wire_t += delay + len(reply) * self.byte_time_s()
                     reply = self._maybe_fault(reply)
                     if reply:
                         out.append((wire_t, reply))
+            self._wire_busy_until = wire_t
             return out
 
     def _maybe_fault(self, reply: bytes) -> bytes:
@@ -137,7 +145,7 @@ class SimBus:
         return s.id, pr.build_p1(s.id, err | hw, params)
 
     def _level_allows(self, s: SimServo, inst: int) -> bool:
-        level = s.read_item(Item.STATUS_RETURN_LEVEL)
+        level = s.raw_item(Item.STATUS_RETURN_LEVEL)
         if inst == pr.INST.PING:
             return True
         if level == 0:
@@ -161,7 +169,7 @@ class SimBus:
         if not why and s.table.has(Item.GOAL_POSITION):
             g = s.table.entry(Item.GOAL_POSITION)
             if address <= g.address < address + len(data):
-                self.goal_log.append((t, s.id, s.read_item(Item.GOAL_POSITION)))
+                self.goal_log.append((t, s.id, s.raw_item(Item.GOAL_POSITION)))
         return why
 
     def _handle(self, pkt: pr.Packet, crc_ok: bool, t: float) -> list[tuple[int, bytes]]:
@@ -177,8 +185,11 @@ class SimBus:
         u16 = (lambda i: p[i] | (p[i + 1] << 8)) if self.protocol == 2.0 else (lambda i: p[i])
         replies: list[tuple[int, bytes]] = []
 
+        # the status return level in force when the instruction arrived decides whether a servo answers
+        allowed = {s.id: self._level_allows(s, inst) for s in targets}
+
         def reply(s: SimServo, params: bytes = b"", err: int = 0) -> None:
-            if not broadcast and self._level_allows(s, inst):
+            if not broadcast and allowed.get(s.id, False):
                 replies.append(self._status(s, params, err))
 
         if inst == pr.INST.PING:
@@ -276,18 +287,20 @@ class SimBus:
         alive = [(self.servos[i], a, n) for i, a, n in items if self._alive(i) is not None]
         if len(alive) != len(items):
             return []  # a silent servo leaves a hole: the host sees a timeout
-        body = bytearray()
+        n_total = sum(n + 4 for _, _, n in alive)
+        length = 1 + n_total  # instruction + (ERR ID DATA CRC) per servo, the last CRC being the packet's
+        head = bytes([0xFF, 0xFF, 0xFD, 0x00, pr.BROADCAST_ID, length & 0xFF, length >> 8, pr.STATUS])
+        pkt = bytearray(head)
+        crc = pr.crc16(head)
         for k, (s, a, n) in enumerate(alive):
             s.heard_from_host()
             err = pr.P2_ERR.ALERT if s.hardware_error() else 0
-            body += bytes([err, s.id]) + (s.read(a, n) or bytes(n))
+            part = bytes([err, s.id]) + (s.read(a, n) or bytes(n))
+            pkt += part
+            crc = pr.crc16(part, crc)  # each servo appends the running CRC of the packet so far
             if k < len(alive) - 1:
-                length = 1 + len(body) + 2 + 2
-                partial = bytes([0xFF, 0xFF, 0xFD, 0x00, pr.BROADCAST_ID, length & 0xFF, length >> 8, pr.STATUS]) + body
-                crc = pr.crc16(partial)
-                body += bytes([crc & 0xFF, crc >> 8])
-        length = 1 + len(body) + 2
-        pkt = bytes([0xFF, 0xFF, 0xFD, 0x00, pr.BROADCAST_ID, length & 0xFF, length >> 8, pr.STATUS]) + body
-        crc = pr.crc16(pkt)
-        return [(alive[-1][0].id, pkt + bytes([crc & 0xFF, crc >> 8]))]
+                crc_bytes = bytes([crc & 0xFF, crc >> 8])
+                pkt += crc_bytes
+                crc = pr.crc16(crc_bytes, crc)
+        return [(alive[-1][0].id, bytes(pkt) + bytes([crc & 0xFF, crc >> 8]))]
 

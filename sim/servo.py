@@ -32,9 +32,14 @@ class SimServo:
     def __init__(self, dxl_id: int, table: ControlTable, model: MotionModel | None = None) -> None:
         self.table = table
         self.model = model or MotionModel()
+        self._dirty = False
+        self._current_ma = 0.0
         self.memory = bytearray(table.size)
-        self._readonly = frozenset(e.address + k for e in table.items.values() if e.access.value == "r"
-                                   for k in range(e.size))
+        self._layout = {item: (e.address, e.size, e.signed) for item, e in table.items.items()}
+        self._readonly = bytearray(table.size)  # 1 where a byte is read-only
+        for e in table.items.values():
+            if e.access.value == "r":
+                self._readonly[e.address:e.address + e.size] = b"\x01" * e.size
         self.registered: tuple[int, bytes] | None = None
         self.factory_reset()
         self.write_item(Item.ID, dxl_id)
@@ -63,17 +68,29 @@ class SimServo:
         return self.memory[self.table.entry(Item.ID).address]
 
     def read_item(self, item: Item) -> int:
-        e = self.table.entry(item)
-        raw = int.from_bytes(self.memory[e.address:e.address + e.size], "little")
-        if e.signed and raw >= 1 << (8 * e.size - 1):
-            raw -= 1 << (8 * e.size)
+        """An item's value as the host would read it (present values brought up to date first)."""
+        if self._dirty:
+            self._publish()
+        return self._get(item)
+
+    def raw_item(self, item: Item) -> int:
+        """An item's value as stored (present values may lag until the next read)."""
+        return self._get(item)
+
+    def _get(self, item: Item) -> int:
+        address, size, signed = self._layout[item]
+        raw = int.from_bytes(self.memory[address:address + size], "little")
+        if signed and raw >= 1 << (8 * size - 1):
+            raw -= 1 << (8 * size)
         return raw
 
     def write_item(self, item: Item, value: int) -> None:
-        e = self.table.entry(item)
-        self._put(e.address, e.size, value)
+        address, size, _ = self._layout[item]
+        self.memory[address:address + size] = int(value & ((1 << (8 * size)) - 1)).to_bytes(size, "little")
 
     def read(self, address: int, length: int) -> bytes | None:
+        if self._dirty:
+            self._publish()
         if address < 0 or address + length > self.table.size:
             return None
         return bytes(self.memory[address:address + length])
@@ -82,12 +99,12 @@ class SimServo:
         """Write from the wire. Returns "" or the reason it was refused ("range", "access", "eeprom", "watchdog")."""
         if address < 0 or address + len(data) > self.table.size:
             return "range"
-        torque = self.read_item(Item.TORQUE_ENABLE)
-        if any(a in self._readonly for a in range(address, address + len(data))):
+        torque = self._get(Item.TORQUE_ENABLE)
+        if self._readonly.find(1, address, address + len(data)) >= 0:
             return "access"
         if torque and address < self.table.eeprom_end:
             return "access"
-        if self.table.has(Item.BUS_WATCHDOG) and self.read_item(Item.BUS_WATCHDOG) == 0xFF:
+        if self.table.has(Item.BUS_WATCHDOG) and self._get(Item.BUS_WATCHDOG) == 0xFF:
             goal = self.table.entry(Item.GOAL_POSITION)
             if address <= goal.address < address + len(data):
                 return "watchdog"
@@ -100,7 +117,7 @@ class SimServo:
             goal = self.table.entry(Item.GOAL_POSITION)
             if address <= goal.address < address + len(data):
                 lo, hi = self._limits()
-                g = self.read_item(Item.GOAL_POSITION)
+                g = self._get(Item.GOAL_POSITION)
                 if not lo <= g <= hi:  # the firmware refuses goals outside its position limits
                     self.write_item(Item.GOAL_POSITION, min(max(g, lo), hi))
                     return "limit"
@@ -108,11 +125,11 @@ class SimServo:
 
     def _limits(self) -> tuple[int, int]:
         if self.table.has(Item.MIN_POSITION_LIMIT):
-            return self.read_item(Item.MIN_POSITION_LIMIT), self.read_item(Item.MAX_POSITION_LIMIT)
-        return self.read_item(Item.CW_ANGLE_LIMIT), self.read_item(Item.CCW_ANGLE_LIMIT)
+            return self._get(Item.MIN_POSITION_LIMIT), self._get(Item.MAX_POSITION_LIMIT)
+        return self._get(Item.CW_ANGLE_LIMIT), self._get(Item.CCW_ANGLE_LIMIT)
 
     def hardware_error(self) -> int:
-        return self.read_item(Item.HARDWARE_ERROR_STATUS) if self.table.has(Item.HARDWARE_ERROR_STATUS) else 0
+        return self._get(Item.HARDWARE_ERROR_STATUS) if self.table.has(Item.HARDWARE_ERROR_STATUS) else 0
 
     def raise_hardware_error(self, bits: HardwareError) -> None:
         if self.table.has(Item.HARDWARE_ERROR_STATUS):
@@ -137,9 +154,9 @@ class SimServo:
             return
         m = self.model
         t = self.table
-        torque = self.read_item(Item.TORQUE_ENABLE) == 1
+        torque = self._get(Item.TORQUE_ENABLE) == 1
         if t.has(Item.BUS_WATCHDOG):
-            wd = self.read_item(Item.BUS_WATCHDOG)
+            wd = self._get(Item.BUS_WATCHDOG)
             if torque and 0 < wd < 0xFF:
                 self.watchdog_idle_s += dt
                 if self.watchdog_idle_s > wd * 0.020:
@@ -149,7 +166,7 @@ class SimServo:
                     self.velocity = 0.0
         accel = 0.0
         if torque:
-            goal = float(self.read_item(Item.GOAL_POSITION))
+            goal = float(self._get(Item.GOAL_POSITION))
             vmax = self._velocity_limit_ticks_s()
             amax = self._accel_limit_ticks_s2()
             err = goal - self.profile_position
@@ -177,14 +194,17 @@ class SimServo:
         current = min((m.load_current_ma if torque else 0.0) + m.current_per_accel_ma * abs(accel), m.stall_current_ma)
         self.temperature += dt * (m.heating_c_per_a2_s * (current / 1000.0) ** 2
                                   - m.cooling_per_s * (self.temperature - m.ambient_c))
-        self._publish(current)
+        self._current_ma = current
+        self._dirty = True
+        if torque and self.temperature > self._get(Item.TEMPERATURE_LIMIT):
+            self.raise_hardware_error(HardwareError.OVERHEATING)
 
     def _velocity_limit_ticks_s(self) -> float:
         t = self.table
         ticks_per_rev = t.position_resolution * (360.0 / 300.0 if t.position_resolution == 1024 else 1.0)
         unit = t.velocity_unit_rpm * ticks_per_rev / 60.0
-        pv = self.read_item(Item.PROFILE_VELOCITY) if t.has(Item.PROFILE_VELOCITY) else self.read_item(Item.MOVING_SPEED)
-        limit = self.read_item(Item.VELOCITY_LIMIT) if t.has(Item.VELOCITY_LIMIT) else 0
+        pv = self._get(Item.PROFILE_VELOCITY) if t.has(Item.PROFILE_VELOCITY) else self._get(Item.MOVING_SPEED)
+        limit = self._get(Item.VELOCITY_LIMIT) if t.has(Item.VELOCITY_LIMIT) else 0
         v = pv if pv > 0 else limit
         return v * unit if v > 0 else self.model.default_velocity_ticks_s
 
@@ -192,18 +212,21 @@ class SimServo:
         t = self.table
         if not t.has(Item.PROFILE_ACCELERATION):
             return self.model.max_accel_ticks_s2
-        pa = self.read_item(Item.PROFILE_ACCELERATION)
+        pa = self._get(Item.PROFILE_ACCELERATION)
         # unit: 214.577 rev/min^2
         return pa * 214.577 * t.position_resolution / 3600.0 if pa > 0 else self.model.max_accel_ticks_s2
 
-    def _publish(self, current_ma: float) -> None:
+    def _publish(self) -> None:
+        """Write the motion state into the present-value items."""
+        self._dirty = False
+        current_ma = self._current_ma
         t = self.table
         self.write_item(Item.PRESENT_POSITION, int(round(self.position)))
         ticks_per_rev = t.position_resolution * (360.0 / 300.0 if t.position_resolution == 1024 else 1.0)
         v_units = int(round(self.velocity / (t.velocity_unit_rpm * ticks_per_rev / 60.0)))
-        goal = self.read_item(Item.GOAL_POSITION)
+        goal = self._get(Item.GOAL_POSITION)
         moving = abs(self.velocity) > 1.0 or abs(goal - self.position) > 2.0
-        self.write_item(Item.MOVING, 1 if (moving and self.read_item(Item.TORQUE_ENABLE)) else 0)
+        self.write_item(Item.MOVING, 1 if (moving and self._get(Item.TORQUE_ENABLE)) else 0)
         self.write_item(Item.PRESENT_TEMPERATURE, int(round(self.temperature)))
         if t.has(Item.PRESENT_VELOCITY):
             self.write_item(Item.PRESENT_VELOCITY, v_units)
@@ -211,6 +234,3 @@ class SimServo:
         else:
             self.write_item(Item.PRESENT_SPEED, min(abs(v_units), 1023) | (1024 if v_units < 0 else 0))
             self.write_item(Item.PRESENT_LOAD, min(int(current_ma / 2), 1023))
-        limit = self.read_item(Item.TEMPERATURE_LIMIT)
-        if self.temperature > limit and self.read_item(Item.TORQUE_ENABLE):
-            self.raise_hardware_error(HardwareError.OVERHEATING)

@@ -339,3 +339,34 @@ def test_latency_timer_warning(tmp_path: Path) -> None:
     (dev / "latency_timer").write_text("1\n")
     assert latency_warning("/dev/ttyUSB7", tmp_path) is None
     assert latency_warning("blendwalksim://x", tmp_path) is None
+
+
+def test_bulk_io_factory_reset_status_level_and_broadcast_through_the_sdk() -> None:
+    from dynamixel_sdk import COMM_SUCCESS, GroupBulkRead, GroupBulkWrite
+
+    simbus, bus, clock = _bus(ids=(1, 2))
+    bw = GroupBulkWrite(bus.port, bus.packet)
+    assert bw.addParam(1, 65, 1, [1])  # LED on servo 1
+    assert bw.addParam(2, 112, 4, list((77).to_bytes(4, "little")))  # profile velocity on servo 2
+    assert bw.txPacket() == COMM_SUCCESS
+    br = GroupBulkRead(bus.port, bus.packet)
+    assert br.addParam(1, 65, 1) and br.addParam(2, 112, 4)
+    assert br.txRxPacket() == COMM_SUCCESS
+    assert br.getData(1, 65, 1) == 1 and br.getData(2, 112, 4) == 77
+    assert br.fastBulkRead() == COMM_SUCCESS
+    # broadcast ping: every servo answers
+    found, result = bus.packet.broadcastPing(bus.port)
+    assert result == COMM_SUCCESS and sorted(found) == [1, 2]
+    # status return level 0: writes are executed but not answered (the SDK then reports no status packet)
+    bus.write(1, Item.STATUS_RETURN_LEVEL, 0)
+    with pytest.raises(CommError):
+        bus.write(1, Item.LED, 0)
+    assert simbus.servos[1].read_item(Item.LED) == 0
+    # factory reset keeping the ID brings the defaults back
+    result, _ = bus.packet.factoryReset(bus.port, 2, 0x02)
+    assert simbus.servos[2].read_item(Item.PROFILE_VELOCITY) == 0 and simbus.servos[2].id == 2
+    # reboot clears a hardware error
+    simbus.inject_hardware_error(2, HardwareError.OVERHEATING)
+    assert bus.hardware_error(2) == HardwareError.OVERHEATING and 2 in bus.alerts
+    bus.reboot(2)
+    assert bus.hardware_error(2) == HardwareError(0)
