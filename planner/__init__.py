@@ -5,6 +5,7 @@ to hardware and imports none of the other blendwalk packages.
 """
 
 from .action_db import ActionDatabase, ExampleClip, build_action_database
+from .action_planner import ActionPlan, PlannerParams, PlanStats, plan_action
 from .capsules import CapsuleSet
 from .collision import CollisionChecker, ObstacleSet
 from .errors import CollisionError, ConfigError, PlannerError, RobotModelError, SceneError
@@ -25,6 +26,7 @@ from .transforms import invert_transform, make_transform, rpy_to_matrix, transfo
 from .urdf import UrdfModel, parse_urdf, parse_urdf_string
 
 __all__ = [
+    "ActionPlan", "PlanStats", "PlannerParams", "plan_action",
     "ActionDatabase", "ExampleClip", "InverseBlendResult", "build_action_database", "inverse_blend",
     "ACTIONS", "ArmSpec", "BoxObstacle", "CapsuleSet", "CollisionChecker", "CollisionError", "ConfigError",
     "CylinderObstacle", "HeadSpec", "KinematicTree", "LegSpec", "MeshObstacle", "Obstacle", "ObstacleSet",

@@ -117,8 +117,8 @@ def _segment_obstacle_clearance(ax, ay, az, bx, by, bz, radius, k, kind, param, 
 
 
 @njit(cache=True)
-def _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, o_kind, o_inv, o_param, o_center, o_radius,
-                        o_margin, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band, pairs,
+def _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mask, o_kind, o_inv, o_param, o_center,
+                        o_radius, o_margin, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band, pairs,
                         stop_below):  # pragma: no cover
     best = 1e9
     nc = env_caps.shape[0]
@@ -132,6 +132,8 @@ def _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, o_kind, 
     for ci in range(nc):
         c = env_caps[ci]
         for k in range(o_kind.shape[0]):
+            if pair_mask[ci, k] == 0:
+                continue
             # bounding-sphere rejection
             mx = 0.5 * (wa[c, 0] + wb[c, 0]) - o_center[k, 0]
             my = 0.5 * (wa[c, 1] + wb[c, 1]) - o_center[k, 1]
@@ -171,14 +173,30 @@ def _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, o_kind, 
 
 @njit(cache=True)
 def _clearance_batch(Q, base, parent, jtype, qidx, origin, axis, n_links, cap_link, cap_a, cap_b, cap_r, env_caps,
-                     o_kind, o_inv, o_param, o_center, o_radius, o_margin, gidx, g_origin, g_cell, g_dims, g_off,
+                     pair_mask, o_kind, o_inv, o_param, o_center, o_radius, o_margin, gidx, g_origin, g_cell, g_dims, g_off,
                      g_data, g_band, pairs, stop_below, out):  # pragma: no cover
     poses = np.empty((n_links, 4, 4))
     for i in range(Q.shape[0]):
         _fk_into(Q[i], base, parent, jtype, qidx, origin, axis, poses)
-        out[i] = _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, o_kind, o_inv, o_param, o_center,
+        out[i] = _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mask, o_kind, o_inv, o_param,
+                                     o_center,
                                      o_radius, o_margin, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band, pairs,
                                      stop_below)
+
+
+@njit(cache=True)
+def _first_collision(Q, base, parent, jtype, qidx, origin, axis, n_links, cap_link, cap_a, cap_b, cap_r, env_caps,
+                     pair_mask, o_kind, o_inv, o_param, o_center, o_radius, o_margin, gidx, g_origin, g_cell, g_dims,
+                     g_off, g_data, g_band, pairs, margin):  # pragma: no cover
+    poses = np.empty((n_links, 4, 4))
+    for i in range(Q.shape[0]):
+        _fk_into(Q[i], base, parent, jtype, qidx, origin, axis, poses)
+        c = _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mask, o_kind, o_inv, o_param,
+                                o_center, o_radius, o_margin, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band,
+                                pairs, margin)
+        if c < margin:
+            return i
+    return -1
 
 
 @dataclass(frozen=True)
@@ -262,11 +280,26 @@ class CollisionChecker:
             wanted = {robot.tree.link_index(n) for n in links}
             env = np.array([c for c in range(len(caps)) if int(caps.link[c]) in wanted], dtype=np.int64)
         self.env_capsules = env
+        # pair_mask[c, k] == 0 exempts checked capsule c from obstacle k (contact with a target)
+        self.pair_mask = np.ones((len(env), len(self.obstacle_set.obstacles)), dtype=np.uint8)
         self.self_collision = self_collision
         pairs = robot.self_collision_pairs if self_collision else np.zeros((0, 2), np.int64)
         if links is not None:  # only the pairs in which a checked capsule takes part
             pairs = pairs[np.isin(pairs, env).any(axis=1)]
         self._pairs = np.ascontiguousarray(pairs)
+
+    def with_contact(self, links: Sequence[str], obstacles: Sequence[int]) -> CollisionChecker:
+        """The same checker except that the capsules of ``links`` may touch the obstacles at ``obstacles``
+        (indices into the obstacle list): the contact an action such as a press is for."""
+        other = object.__new__(CollisionChecker)
+        other.__dict__.update(self.__dict__)
+        wanted = {self.robot.tree.link_index(n) for n in links}
+        mask = self.pair_mask.copy()
+        for ci, c in enumerate(self.env_capsules):
+            if int(self.robot.capsules.link[c]) in wanted:
+                mask[ci, list(obstacles)] = 0
+        other.pair_mask = mask
+        return other
 
     def at(self, base_pose: np.ndarray) -> CollisionChecker:
         """The same checker with the robot placed elsewhere (obstacles are not re-baked)."""
@@ -284,17 +317,28 @@ class CollisionChecker:
         out = np.empty(Q.shape[0])
         _clearance_batch(Q, self.base_pose, tree.parent_link, tree.joint_type, tree.q_index, tree.origin, tree.axis,
                          tree.n_links, caps.link, caps.a_in_link, caps.b_in_link, caps.radius_m, self.env_capsules,
-                         o.kind, o.world_to_local, o.param, o.center, o.radius, o.margin, o.grid_index, o.grid_origin,
-                         o.grid_cell, o.grid_dims, o.grid_offset, o.grid_data, o.grid_band, self._pairs, stop_below, out)
+                         self.pair_mask, o.kind, o.world_to_local, o.param, o.center, o.radius, o.margin, o.grid_index,
+                         o.grid_origin, o.grid_cell, o.grid_dims, o.grid_offset, o.grid_data, o.grid_band, self._pairs,
+                         stop_below, out)
         return out
 
-    def collides(self, q: np.ndarray) -> bool:
-        """True when configuration ``q`` touches an obstacle or itself (fast checker)."""
-        return bool(self._run(q, 0.0)[0] < 0.0)
+    def first_collision(self, Q: np.ndarray, margin_m: float = 0.0) -> int:
+        """Index of the first configuration (in the given order) that collides, -1 when none does; stops there."""
+        tree, caps, o = self.robot.tree, self.robot.capsules, self.obstacle_set
+        Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=np.float64)
+        return int(_first_collision(Q, self.base_pose, tree.parent_link, tree.joint_type, tree.q_index, tree.origin,
+                                    tree.axis, tree.n_links, caps.link, caps.a_in_link, caps.b_in_link, caps.radius_m,
+                                    self.env_capsules, self.pair_mask, o.kind, o.world_to_local, o.param, o.center,
+                                    o.radius, o.margin, o.grid_index, o.grid_origin, o.grid_cell, o.grid_dims,
+                                    o.grid_offset, o.grid_data, o.grid_band, self._pairs, margin_m))
 
-    def collides_batch(self, Q: np.ndarray) -> np.ndarray:
+    def collides(self, q: np.ndarray, margin_m: float = 0.0) -> bool:
+        """True when configuration ``q`` comes closer than ``margin_m`` to an obstacle or itself (fast checker)."""
+        return bool(self._run(q, margin_m)[0] < margin_m)
+
+    def collides_batch(self, Q: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
         """Boolean (N,) for configurations (N, n_q)."""
-        return self._run(Q, 0.0) < 0.0
+        return self._run(Q, margin_m) < margin_m
 
     def clearance(self, Q: np.ndarray) -> np.ndarray:
         """Smallest clearance (m) per configuration; negative when colliding (fast checker)."""
@@ -316,8 +360,9 @@ class CollisionChecker:
             s = max(int(math.ceil(length / _EXACT_SPACING_M)) + 1, 2)
             t = np.linspace(0.0, 1.0, s)
             pts = ea[:, :, None, :] + t[None, None, :, None] * (eb - ea)[:, :, None, :]  # (N, E, S, 3)
-            for obstacle in self.obstacle_set.obstacles:
+            for k, obstacle in enumerate(self.obstacle_set.obstacles):
                 d = obstacle.signed_distance(pts.reshape(-1, 3)).reshape(pts.shape[:3])
+                d = np.where(self.pair_mask[None, :, k, None] == 0, np.inf, d)
                 i_best = d.argmin(axis=2)
                 lo = np.clip(t[np.maximum(i_best - 1, 0)], 0.0, 1.0)
                 hi = np.clip(t[np.minimum(i_best + 1, s - 1)], 0.0, 1.0)

@@ -10,7 +10,7 @@ from tests.conftest import ROBOTS
 
 UPPER_ARM_M, FOREARM_M, HAND_M = 0.090, 0.085, 0.040
 ARM_M = UPPER_ARM_M + FOREARM_M + HAND_M
-SHOULDER_Y_M, SHOULDER_Z_M = 0.075, 0.110  # roll axis of the left shoulder in the torso frame
+SHOULDER_Y_M, SHOULDER_Z_M = 0.080, 0.110  # roll axis of the left shoulder in the torso frame
 
 
 def _q(robot: planner.Robot, **angles: float) -> np.ndarray:

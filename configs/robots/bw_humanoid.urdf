@@ -65,11 +65,11 @@
   </link>
   <link name="l_thigh">
     <inertial><origin xyz="0.0000 0.0000 -0.0500"/><mass value="0.1800"/><inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>
-    <collision><origin xyz="0 0 -0.0500" rpy="0 0 0"/><geometry><cylinder radius="0.0220" length="0.0760"/></geometry></collision>
+    <collision><origin xyz="0 0 -0.0500" rpy="0 0 0"/><geometry><cylinder radius="0.0200" length="0.0760"/></geometry></collision>
   </link>
   <link name="l_shin">
     <inertial><origin xyz="0.0000 0.0000 -0.0500"/><mass value="0.1500"/><inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>
-    <collision><origin xyz="0 0 -0.0500" rpy="0 0 0"/><geometry><cylinder radius="0.0200" length="0.0760"/></geometry></collision>
+    <collision><origin xyz="0 0 -0.0500" rpy="0 0 0"/><geometry><cylinder radius="0.0190" length="0.0760"/></geometry></collision>
   </link>
   <link name="l_ankle">
     <inertial><origin xyz="0.0000 0.0000 0.0000"/><mass value="0.0300"/><inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>
@@ -89,11 +89,11 @@
   </link>
   <link name="r_thigh">
     <inertial><origin xyz="0.0000 0.0000 -0.0500"/><mass value="0.1800"/><inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>
-    <collision><origin xyz="0 0 -0.0500" rpy="0 0 0"/><geometry><cylinder radius="0.0220" length="0.0760"/></geometry></collision>
+    <collision><origin xyz="0 0 -0.0500" rpy="0 0 0"/><geometry><cylinder radius="0.0200" length="0.0760"/></geometry></collision>
   </link>
   <link name="r_shin">
     <inertial><origin xyz="0.0000 0.0000 -0.0500"/><mass value="0.1500"/><inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>
-    <collision><origin xyz="0 0 -0.0500" rpy="0 0 0"/><geometry><cylinder radius="0.0200" length="0.0760"/></geometry></collision>
+    <collision><origin xyz="0 0 -0.0500" rpy="0 0 0"/><geometry><cylinder radius="0.0190" length="0.0760"/></geometry></collision>
   </link>
   <link name="r_ankle">
     <inertial><origin xyz="0.0000 0.0000 0.0000"/><mass value="0.0300"/><inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>
@@ -123,7 +123,7 @@
   </joint>
   <joint name="l_sho_pitch" type="revolute">
     <parent link="torso"/><child link="l_shoulder"/>
-    <origin xyz="0.0000 0.0600 0.1100" rpy="0 0 0"/>
+    <origin xyz="0.0000 0.0650 0.1100" rpy="0 0 0"/>
     <axis xyz="0 -1 0"/>
     <limit lower="-0.9000" upper="3.1000" velocity="4.8" effort="4.1"/>
   </joint>
@@ -155,7 +155,7 @@
   </joint>
   <joint name="r_sho_pitch" type="revolute">
     <parent link="torso"/><child link="r_shoulder"/>
-    <origin xyz="0.0000 -0.0600 0.1100" rpy="0 0 0"/>
+    <origin xyz="0.0000 -0.0650 0.1100" rpy="0 0 0"/>
     <axis xyz="0 -1 0"/>
     <limit lower="-0.9000" upper="3.1000" velocity="4.8" effort="4.1"/>
   </joint>

@@ -83,7 +83,7 @@
   </joint>
   <joint name="l_sho_pitch" type="revolute">
     <parent link="torso"/><child link="l_shoulder"/>
-    <origin xyz="0.0000 0.0600 0.1100" rpy="0 0 0"/>
+    <origin xyz="0.0000 0.0650 0.1100" rpy="0 0 0"/>
     <axis xyz="0 -1 0"/>
     <limit lower="-0.9000" upper="3.1000" velocity="4.8" effort="4.1"/>
   </joint>
@@ -115,7 +115,7 @@
   </joint>
   <joint name="r_sho_pitch" type="revolute">
     <parent link="torso"/><child link="r_shoulder"/>
-    <origin xyz="0.0000 -0.0600 0.1100" rpy="0 0 0"/>
+    <origin xyz="0.0000 -0.0650 0.1100" rpy="0 0 0"/>
     <axis xyz="0 -1 0"/>
     <limit lower="-0.9000" upper="3.1000" velocity="4.8" effort="4.1"/>
   </joint>

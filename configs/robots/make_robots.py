@@ -113,7 +113,7 @@ class Dims:
     ankle_to_sole_m: float
 
 
-BW = Dims(shoulder_xyz=(0.0, 0.060, 0.110), roll_offset_y=0.015, upper_arm_m=0.090, forearm_m=0.085,
+BW = Dims(shoulder_xyz=(0.0, 0.065, 0.110), roll_offset_y=0.015, upper_arm_m=0.090, forearm_m=0.085,
           hand_m=0.040, arm_radius=0.016, neck_z=0.120, tilt_z=0.015, head_radius=0.040,
           torso_box=((0.0, 0.0, 0.050), (0.090, 0.100, 0.160)), hip_y=0.037, hip_yaw_z=-0.030,
           hip_roll_z=-0.030, thigh_m=0.100, shin_m=0.100, ankle_to_sole_m=0.030)
@@ -183,10 +183,10 @@ def add_leg(b: Builder, d: Dims, torso: str, side: str) -> list[str]:
     b.link(f"{side}_hip_roll_link", 0.08)
     b.joint(f"{side}_hip_roll", "revolute", f"{side}_hip_yaw_link", f"{side}_hip_roll_link", (0.0, 0.0, d.hip_roll_z),
             (s, 0, 0), *LEG_LIMITS["hip_roll"])
-    b.link(f"{side}_thigh", 0.18, (0.0, 0.0, -d.thigh_m / 2), [capsule_z(-0.012, -d.thigh_m + 0.012, 0.022)])
+    b.link(f"{side}_thigh", 0.18, (0.0, 0.0, -d.thigh_m / 2), [capsule_z(-0.012, -d.thigh_m + 0.012, 0.020)])
     b.joint(f"{side}_hip_pitch", "revolute", f"{side}_hip_roll_link", f"{side}_thigh", (0.0, 0.0, 0.0), (0, -1, 0),
             *LEG_LIMITS["hip_pitch"])
-    b.link(f"{side}_shin", 0.15, (0.0, 0.0, -d.shin_m / 2), [capsule_z(-0.012, -d.shin_m + 0.012, 0.020)])
+    b.link(f"{side}_shin", 0.15, (0.0, 0.0, -d.shin_m / 2), [capsule_z(-0.012, -d.shin_m + 0.012, 0.019)])
     b.joint(f"{side}_knee", "revolute", f"{side}_thigh", f"{side}_shin", (0.0, 0.0, -d.thigh_m), (0, 1, 0),
             *LEG_LIMITS["knee"])
     b.link(f"{side}_ankle", 0.03)

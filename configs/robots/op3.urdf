@@ -59,11 +59,11 @@
   </link>
   <link name="l_thigh">
     <inertial><origin xyz="0.0000 0.0000 -0.0550"/><mass value="0.1800"/><inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>
-    <collision><origin xyz="0 0 -0.0550" rpy="0 0 0"/><geometry><cylinder radius="0.0220" length="0.0860"/></geometry></collision>
+    <collision><origin xyz="0 0 -0.0550" rpy="0 0 0"/><geometry><cylinder radius="0.0200" length="0.0860"/></geometry></collision>
   </link>
   <link name="l_shin">
     <inertial><origin xyz="0.0000 0.0000 -0.0550"/><mass value="0.1500"/><inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>
-    <collision><origin xyz="0 0 -0.0550" rpy="0 0 0"/><geometry><cylinder radius="0.0200" length="0.0860"/></geometry></collision>
+    <collision><origin xyz="0 0 -0.0550" rpy="0 0 0"/><geometry><cylinder radius="0.0190" length="0.0860"/></geometry></collision>
   </link>
   <link name="l_ankle">
     <inertial><origin xyz="0.0000 0.0000 0.0000"/><mass value="0.0300"/><inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>
@@ -83,11 +83,11 @@
   </link>
   <link name="r_thigh">
     <inertial><origin xyz="0.0000 0.0000 -0.0550"/><mass value="0.1800"/><inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>
-    <collision><origin xyz="0 0 -0.0550" rpy="0 0 0"/><geometry><cylinder radius="0.0220" length="0.0860"/></geometry></collision>
+    <collision><origin xyz="0 0 -0.0550" rpy="0 0 0"/><geometry><cylinder radius="0.0200" length="0.0860"/></geometry></collision>
   </link>
   <link name="r_shin">
     <inertial><origin xyz="0.0000 0.0000 -0.0550"/><mass value="0.1500"/><inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>
-    <collision><origin xyz="0 0 -0.0550" rpy="0 0 0"/><geometry><cylinder radius="0.0200" length="0.0860"/></geometry></collision>
+    <collision><origin xyz="0 0 -0.0550" rpy="0 0 0"/><geometry><cylinder radius="0.0190" length="0.0860"/></geometry></collision>
   </link>
   <link name="r_ankle">
     <inertial><origin xyz="0.0000 0.0000 0.0000"/><mass value="0.0300"/><inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>

@@ -63,7 +63,7 @@ def main() -> None:
     o3d.io.write_triangle_mesh(str(HERE / "mug.stl"), m)
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(fruit_bowl(rng)))
     o3d.io.write_point_cloud(str(HERE / "fruit_bowl.pcd"), cloud, write_ascii=False)
-    shelf = o3d.geometry.TriangleMesh.create_box(0.12, 0.36, 0.46)
+    shelf = o3d.geometry.TriangleMesh.create_box(0.12, 0.36, 0.26)
     shelf.translate((-0.06, -0.18, 0.0))
     o3d.io.write_triangle_mesh(str(HERE / "cabinet.ply"), shelf)
 

@@ -1,0 +1,158 @@
+"""The blending-space action planner (paper Section IV)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import planner
+from blendwalk.databases import load_action_database
+from planner.action_planner import (
+    ACTION_TOLERANCE_M,
+    PlannerParams,
+    _bisection_order,
+    _Search,
+    ease,
+    plan_action,
+    pointing_goal,
+)
+from tests.conftest import ROBOTS, SCENES
+
+UPPER_BODY = ["r_upper_arm", "r_forearm", "r_hand", "l_upper_arm", "l_forearm", "l_hand", "head"]
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+    robot = planner.load_robot(ROBOTS / "bw_humanoid.toml")
+    cache = tmp_path_factory.mktemp("cache")
+    dbs = {a: load_action_database(robot, a, "right", cache_dir=cache) for a in ("point", "press")}
+    return robot, dbs
+
+
+def _scene_checker(robot: planner.Robot, name: str, place: tuple[float, float, float]):  # type: ignore[no-untyped-def]
+    scene = planner.load_scene(SCENES / f"{name}.toml")
+    base = robot.base_pose(*place)
+    checker = planner.CollisionChecker(robot, scene.obstacles, base, links=UPPER_BODY)
+    target = planner.transform_points(planner.invert_transform(base), scene.target.position_in_world_m[None])[0]
+    return scene, checker, target
+
+
+def _assert_valid_plan(robot: planner.Robot, plan: planner.ActionPlan, checker: planner.CollisionChecker,
+                       q_a: np.ndarray, hand_goal: np.ndarray, tolerance_m: float, contact: bool = False) -> None:
+    assert plan.success, plan.reason
+    np.testing.assert_allclose(plan.q[0], q_a, atol=1e-9)  # starts at q_a
+    assert np.all(plan.q >= robot.tree.lower - 1e-12) and np.all(plan.q <= robot.tree.upper + 1e-12)
+    eef = robot.tree.fk(plan.q[plan.stroke_index])[robot.arm("right").end_effector_link, :3, 3]
+    assert np.linalg.norm(eef - hand_goal) <= tolerance_m
+    if not contact:
+        assert not checker.exact_collides(plan.q).any()  # the exact checker, at the output rate
+    W = plan.sample_weights
+    assert np.all(W >= -1e-12) and np.allclose(W.sum(axis=1), 1.0)  # convex weights at every frame
+    dt = np.diff(plan.times_s)
+    assert np.allclose(dt, dt[0])  # a fixed output rate
+
+
+def test_blend_that_collides_is_repaired(setup) -> None:  # type: ignore[no-untyped-def]
+    robot, dbs = setup
+    scene, checker, target = _scene_checker(robot, "point_over", (0.0, 0.0, 0.0))
+    q_a = robot.home()
+    plan = plan_action(robot, dbs["point"], checker, target, q_a=q_a, seed=1)
+    assert plan.initial_collisions.any()  # inverse blending alone would hit the cabinet
+    assert plan.stats.expansions > 0 and len(plan.chain) > 2
+    goal = pointing_goal(robot, dbs["point"], target)
+    _assert_valid_plan(robot, plan, checker, q_a, goal, ACTION_TOLERANCE_M["point"])
+    # the fingertip points at the target: the target lies on the shoulder -> fingertip ray
+    poses = robot.tree.fk(plan.q[plan.stroke_index])
+    tip = poses[robot.arm("right").end_effector_link, :3, 3]
+    shoulder = poses[robot.tree.tree_joint_names.index("r_sho_roll") + 1, :3, 3]
+    ray = (tip - shoulder) / np.linalg.norm(tip - shoulder)
+    off_ray = np.linalg.norm(np.cross(target - shoulder, ray))
+    assert off_ray < 0.01 * np.linalg.norm(target - shoulder) + 0.002
+
+
+def test_collision_free_blend_is_the_answer(setup) -> None:  # type: ignore[no-untyped-def]
+    robot, dbs = setup
+    db = dbs["point"]
+    checker = planner.CollisionChecker(robot, [], links=UPPER_BODY)
+    target = db.reached_m[5]
+    plan = plan_action(robot, db, checker, target, q_a=robot.home(), seed=0)
+    assert plan.success and plan.stats.expansions == 0 and len(plan.chain) == 2
+
+
+def test_press_touches_the_switch(setup) -> None:  # type: ignore[no-untyped-def]
+    robot, dbs = setup
+    scene, checker, target = _scene_checker(robot, "light_switch", (1.0, 0.02, -0.05))
+    plan = plan_action(robot, dbs["press"], checker, target, q_a=robot.home(), seed=0)
+    _assert_valid_plan(robot, plan, checker, robot.home(), target, ACTION_TOLERANCE_M["press"], contact=True)
+    # only the hand may touch, and only what the switch is on: everything else is clear
+    others = planner.CollisionChecker(robot, [scene.obstacle("plant")], checker.base_pose, links=UPPER_BODY)
+    assert not others.exact_collides(plan.q).any()
+
+
+def test_enclosed_target_fails_with_a_reason(setup) -> None:  # type: ignore[no-untyped-def]
+    robot, dbs = setup
+    db = dbs["point"]
+    goal = db.reached_m[10]
+    # a hollow box (five walls, open at the back) around the goal: the hand can never get there
+    walls = []
+    for axis in range(3):
+        for sign in (-1, 1):
+            if axis == 0 and sign == -1:
+                continue
+            size = np.full(3, 0.08)
+            size[axis] = 0.005
+            centre = goal.copy()
+            centre[axis] += sign * 0.04
+            walls.append(planner.BoxObstacle(f"w{axis}{sign}", planner.make_transform(centre), size))
+    back = goal.copy()
+    back[0] -= 0.04
+    walls.append(planner.BoxObstacle("back", planner.make_transform(back), np.array([0.005, 0.08, 0.08])))
+    checker = planner.CollisionChecker(robot, walls, links=UPPER_BODY)
+    params = PlannerParams(n_max=60)
+    plan = plan_action(robot, db, checker, goal, seed=0, params=params)
+    assert not plan.success and plan.reason
+    assert plan.stats.expansions <= params.n_max
+
+
+def test_same_seed_same_motion_and_different_seeds_explore(setup) -> None:  # type: ignore[no-untyped-def]
+    robot, dbs = setup
+    _, checker, target = _scene_checker(robot, "point_over", (0.0, 0.0, 0.0))
+    a = plan_action(robot, dbs["point"], checker, target, seed=4)
+    b = plan_action(robot, dbs["point"], checker, target, seed=4)
+    assert a.success and np.array_equal(a.q, b.q) and a.stats.expansions == b.stats.expansions
+
+
+def test_sampler_follows_the_paper(setup) -> None:  # type: ignore[no-untyped-def]
+    robot, dbs = setup
+    db = dbs["point"]
+    checker = planner.CollisionChecker(robot, [], links=UPPER_BODY)
+    w_goal = np.zeros(db.n_examples)
+    used = np.arange(10)
+    w_goal[used] = 0.1
+    p = PlannerParams()
+    search = _Search(db, checker, p, np.random.default_rng(0), planner.PlanStats(), 40.0, used, w_goal)
+    ms, ts = [], []
+    for _ in range(2000):
+        w, t = search.sample()
+        assert abs(w.sum() - 1) < 1e-12 and np.all(w >= 0)
+        m = int(np.argmax(w))
+        assert 0.5 <= w[m] <= 1.0
+        # the other weights are w_goal's, scaled down uniformly
+        rest = w.copy()
+        rest[m] = 0
+        ref = w_goal.copy()
+        ref[m] = 0
+        np.testing.assert_allclose(rest, ref * (rest.sum() / ref.sum()), atol=1e-12)
+        ms.append(m)
+        ts.append(t)
+    outside = np.mean([m >= 10 for m in ms])
+    assert 0.6 < outside < 0.8  # biased toward examples outside the k of inverse blending
+    assert min(ts) >= p.dt_a_share * 40 and max(ts) <= (1 - p.dt_b_share) * 40
+
+
+def test_helpers() -> None:
+    assert ease(0.0) == 0.0 and ease(1.0) == 1.0 and abs(ease(0.5) - 0.5) < 1e-12
+    u = np.linspace(0, 1, 11)
+    assert np.all(np.diff(ease(u)) >= 0)
+    for n in (1, 2, 7, 16, 33):
+        assert sorted(_bisection_order(n).tolist()) == list(range(n))
