@@ -6,6 +6,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from . import __version__
 from .errors import USER_ERRORS, UserError
@@ -216,6 +217,53 @@ def cmd_scan(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_action(args: argparse.Namespace) -> int:
+    import json
+
+    import planner
+
+    from .action import plan_scene_action
+    from .config import load_robot_config, shipped_scene
+    from .render import render_plan_problem, render_scene
+
+    scene = planner.load_scene(shipped_scene(args.scene))
+    robot = load_robot_config(args.robot or scene.robot_path or "bw_humanoid").robot
+    placed = plan_scene_action(scene, robot, seed=args.seed)
+    if placed is None:
+        raise UserError(f"no free placement in front of the target of {scene.name!r} for {robot.name}")
+    plan = placed.plan
+    summary: dict[str, Any] = {
+               "scene": scene.name, "robot": robot.name, "action": scene.target.action, "success": plan.success,
+               "reason": plan.reason, "placement": [placed.placement.x_m, placed.placement.y_m,
+                                                    placed.placement.yaw_rad],
+               "placements_tried": placed.tried, "residual_mm": plan.residual_m * 1e3,
+               "initial_colliding_samples": int(plan.initial_collisions.sum()), "expansions": plan.stats.expansions,
+               "ms": plan.stats.ms_total, "duration_s": float(plan.times_s[-1]) if plan.success else 0.0}
+    if args.png:
+        png = Path(args.png)
+        render_plan_problem(png, robot, placed.base_pose, scene, plan, placed.database)
+        summary["picture"] = str(png.resolve())
+        if plan.success:
+            hand = robot.tree.fk_batch(plan.q[: plan.stroke_index + 1], placed.base_pose)[
+                :, robot.arm(placed.database.arm).end_effector_link, :3, 3]
+            views = png.with_name(png.stem + "_views.png")
+            render_scene(views, robot, plan.q[plan.stroke_index], placed.base_pose, scene, hand_path=hand,
+                         title=f"{scene.name}: planned {scene.target.action} at the stroke")
+            summary["views"] = str(views.resolve())
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        state = "planned" if plan.success else f"FAILED ({plan.reason})"
+        print(f"{scene.name}: {scene.target.action} {state} from x={summary['placement'][0]:.3f} m, "
+              f"y={summary['placement'][1]:.3f} m ({placed.tried} placements tried); inverse blending residual "
+              f"{summary['residual_mm']:.2f} mm, {summary['initial_colliding_samples']} colliding samples before "
+              f"planning, {plan.stats.expansions} expansions, {summary['ms']:.1f} ms")
+        for key in ("picture", "views"):
+            if key in summary:
+                print(f"{key}: {summary[key]}")
+    return 0 if plan.success else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="blendwalk",
@@ -256,6 +304,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=2011, help="random seed (default 2011)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=cmd_examples)
+
+    p = sub.add_parser("action", help="plan a scene's upper-body action and draw the search (paper Figs. 5, 8)",
+                       description="Place the robot in front of the target, plan the action in the blending space "
+                                   "of its database and draw the initial blend, the two trees and the solution.",
+                       epilog="examples:\n  blendwalk action point_over --png out/point_over.png\n"
+                              "  blendwalk action light_switch --json",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("scene", help="scene TOML or shipped name (light_switch, point_over, pour_table)")
+    p.add_argument("--robot", help="robot TOML or shipped name (default: the scene's)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the planner (default 0)")
+    p.add_argument("--png", help="write the picture of the search here")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=cmd_action)
 
     p = sub.add_parser("sim", help="the simulated Dynamixel bus",
                        description="Serve a simulated bus for a robot's servo map on a pseudo-terminal, so that any "

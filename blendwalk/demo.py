@@ -1,4 +1,4 @@
-"""``blendwalk demo``: what exists today, end to end, on the embedded default data."""
+"""``blendwalk demo``: plan the light-switch press, dry-run it on the simulated bus, log it, draw it."""
 
 from __future__ import annotations
 
@@ -10,70 +10,58 @@ import numpy as np
 
 import planner
 
+from .action import plan_scene_action
 from .config import load_robot_config, shipped_scene
-from .databases import load_action_database
-from .render import render_scene
+from .dryrun import dry_run
+from .errors import UserError
+from .log import TrajectoryLog
+from .render import render_plan_problem, render_scene
 
 __all__ = ["run_demo"]
-
-# Placements the demo tries, relative to the target: sideways (m, toward the robot's left)
-# and how far short of it along the heading (m).
-_LATERAL_OFFSETS_M = (0.06, 0.03, 0.09, 0.0, 0.12)
-_STANDOFF_DISTANCES_M = (0.12, 0.14, 0.16, 0.18, 0.20, 0.22)
 
 
 def run_demo(out_dir: Path, say: Callable[[str], None]) -> dict[str, object]:
     t0 = time.perf_counter()
+    out_dir = out_dir.resolve()
     scene = planner.load_scene(shipped_scene("light_switch"))
     cfg = load_robot_config(scene.robot_path or "bw_humanoid")
     robot = cfg.robot
     say(f"scene {scene.name!r}: {len(scene.obstacles)} obstacles, {scene.triangle_count} triangles; "
         f"robot {robot.name!r}: {robot.tree.n_q} joints, {len(cfg.servo_map.servos)} servos, "
         f"{robot.total_mass_kg:.2f} kg")
-    target = scene.target.position_in_world_m
-    arm = scene.target.arm or next(iter(robot.arms))
-    db = load_action_database(robot, scene.target.action, arm)
-    # A stand-in for the locomotion planner (issue 5): try placements facing the target, a little
-    # short of it, and keep the first where the rest posture is free and inverse blending succeeds.
-    heading = float(np.arctan2(target[1] - scene.start.y_m, target[0] - scene.start.x_m))
-    forward = np.array([np.cos(heading), np.sin(heading)])
-    left = np.array([-forward[1], forward[0]])
-    checker = planner.CollisionChecker(robot, scene.obstacles)
-    choice = None
-    for lateral_m in _LATERAL_OFFSETS_M:
-        for distance_m in _STANDOFF_DISTANCES_M:
-            x, y = target[:2] - distance_m * forward + lateral_m * left
-            base = robot.base_pose(float(x), float(y), heading)
-            if checker.at(base).collides(robot.home()):
-                continue
-            target_in_root = planner.transform_points(planner.invert_transform(base), target[None])[0]
-            result = planner.inverse_blend(db, robot, target_in_root)
-            if result.success:
-                choice = (float(x), float(y), base, result)
-                break
-        if choice is not None:
-            break
-    if choice is None:
-        say("no placement in front of the target lets inverse blending reach it; nothing more to show")
-        return {"picture": "", "residual_m": float("nan"), "colliding_frames": -1, "seconds": time.perf_counter() - t0}
-    x, y, base, result = choice
-    say(f"robot placed at x={x:.3f} m, y={y:.3f} m, heading {np.degrees(heading):.1f} deg; inverse blending of the "
-        f"{db.n_examples}-example {db.action!r} database: residual {result.residual_m * 1000:.2f} mm")
-    checker = checker.at(base)
-    motion = db.blend(result.weights)
-    colliding = checker.collides_batch(motion[: db.stroke_frame + 1])
-    exact = checker.exact_collides(motion[: db.stroke_frame + 1])
-    say(f"blended motion M(w) over [t_a, t_g] ({db.stroke_frame + 1} frames): {int(colliding.sum())} frames collide "
-        f"(fast checker), {int(exact.sum())} (exact)"
-        + ("; the action planner (issue 4) will repair them" if colliding.any() else "; collision-free"))
-    eef = robot.arm(arm).end_effector_link
-    hand_path = robot.tree.fk_batch(motion, base)[:, eef, :3, 3]
-    picture = render_scene(out_dir.resolve() / "light_switch_scene.png", robot, motion[db.stroke_frame], base, scene,
-                           hand_path=hand_path,
-                           title=f"light_switch: inverse-blended press (residual {result.residual_m * 1000:.1f} mm, "
-                                 f"{int(colliding.sum())} colliding frames before planning)")
-    say(f"picture: {picture}")
-    say("coming next: the blending-space action planner (issue 4), locomotion (issue 5), the simulated bus and "
-        "drivers (issue 6), logs and review (issue 7).")
-    return {"picture": str(picture), "residual_m": result.residual_m, "colliding_frames": int(colliding.sum()),
-            "seconds": time.perf_counter() - t0}
+    placed = plan_scene_action(scene, robot, seed=0)
+    if placed is None or not placed.plan.success:
+        reason = "no free placement" if placed is None else placed.plan.reason
+        raise UserError(f"the demo could not plan the press: {reason}")
+    plan = placed.plan
+    say(f"placement x={placed.placement.x_m:.3f} m, y={placed.placement.y_m:.3f} m, heading "
+        f"{np.degrees(placed.placement.yaw_rad):.1f} deg ({placed.tried} tried; walking there comes with the "
+        f"locomotion planner); inverse blending of the {placed.database.n_examples}-example press database: "
+        f"residual {plan.residual_m * 1000:.2f} mm; the blended motion collided in "
+        f"{int(plan.initial_collisions.sum())} of {len(plan.initial_collisions)} samples; the planner repaired it "
+        f"in {plan.stats.expansions} expansions, {plan.stats.ms_total:.1f} ms")
+    eef = robot.arm(placed.database.arm).end_effector_link
+    hand = robot.tree.fk_batch(plan.q[: plan.stroke_index + 1], placed.base_pose)[:, eef, :3, 3]
+    views = render_scene(out_dir / "light_switch_views.png", robot, plan.q[plan.stroke_index], placed.base_pose,
+                         scene, hand_path=hand, title="light_switch: the planned press at the stroke")
+    search = render_plan_problem(out_dir / "light_switch_search.png", robot, placed.base_pose, scene, plan,
+                                 placed.database)
+    log_path = out_dir / "light_switch_dryrun.mcap"
+    with TrajectoryLog(log_path) as log:
+        log.write("/plan", {"summary": {"scene": scene.name, "robot": robot.name, "action": scene.target.action,
+                                        "placement": [placed.placement.x_m, placed.placement.y_m,
+                                                      placed.placement.yaw_rad],
+                                        "residual_mm": plan.residual_m * 1e3, "expansions": plan.stats.expansions},
+                            "joint_names": list(robot.joint_names), "times_s": plan.times_s.tolist(),
+                            "q_rad": plan.q.round(6).tolist()})
+        result = dry_run(plan.times_s, plan.q, robot.joint_names, cfg.servo_map, log, name="demo")
+    rep = result.report
+    say(f"dry run on the simulated bus ({len(cfg.servo_map.servos)} servos, protocol {cfg.servo_map.bus.protocol}): "
+        f"{rep.cycles} cycles at 100 Hz, {'completed' if rep.completed else 'stopped: ' + rep.stopped_reason}, "
+        f"re-timed x{result.scaling.stretch:.2f} for the servo limits, {result.limit_violations} limit violations, "
+        f"torque {rep.torque_on_exit} at the end")
+    say(f"pictures: {views}\n          {search}")
+    say(f"log: {log_path}")
+    say("coming next: locomotion to the placement (issue 5); review of the log and the rest of the CLI (issue 7).")
+    return {"views": str(views), "search": str(search), "log": str(log_path), "residual_m": plan.residual_m,
+            "seconds": time.perf_counter() - t0, "violations": result.limit_violations}

@@ -146,3 +146,89 @@ def render_database(path: Path, robot: planner.Robot, db: planner.ActionDatabase
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
+
+
+def render_plan_problem(path: Path, robot: planner.Robot, base: np.ndarray, scene: planner.Scene,
+                        plan: planner.ActionPlan, db: planner.ActionDatabase) -> Path:
+    """Like the paper's Figs. 5 and 8: the colliding initial blend, the two trees (wrist positions of the
+    nodes, seeded branches thicker) and the solution."""
+    arm = robot.arm(db.arm)
+    eef = arm.end_effector_link
+    wrist = robot.tree.parent_of_link(eef)
+    fig = plt.figure(figsize=(14, 7))
+    meshes = [o.render_mesh() for o in scene.obstacles]
+    initial_hand = robot.tree.fk_batch(plan.initial_motion, base)[:, eef, :3, 3] if len(plan.initial_motion) else None
+
+    def obstacles(ax) -> None:  # type: ignore[no-untyped-def]
+        for verts, faces in meshes:
+            if faces.shape[0]:
+                step = max(1, faces.shape[0] // 1200)
+                ax.add_collection3d(Poly3DCollection(verts[faces[::step]], facecolor=_OBSTACLE_COLOR, alpha=0.3,
+                                                     edgecolor="none"))
+            else:
+                ax.scatter(*verts[::3].T, s=1, c=_OBSTACLE_COLOR)
+
+    def robot_at(ax, q: np.ndarray, color: str, alpha: float = 1.0) -> None:  # type: ignore[no-untyped-def]
+        a, b, r = _robot_segments(robot, q, base)
+        for i in range(a.shape[0]):
+            ax.plot(*np.stack([a[i], b[i]]).T, color=color, lw=max(1.0, r[i] * _POINTS_PER_METRE * 0.45),
+                    solid_capstyle="round", alpha=alpha)
+
+    target = scene.target.position_in_world_m
+    hand_goal = base[:3, :3] @ plan.hand_goal_m + base[:3, 3]
+    ax1 = fig.add_subplot(1, 2, 1, projection="3d")
+    obstacles(ax1)
+    if initial_hand is not None:
+        bad = plan.initial_collisions
+        ax1.plot(*initial_hand.T, color="0.4", lw=1.5)
+        ax1.scatter(*initial_hand[bad].T, color=_TARGET_COLOR, s=14, label="colliding frames")
+        first_bad = int(np.argmax(bad)) if bad.any() else len(bad) - 1
+        robot_at(ax1, plan.initial_motion[first_bad], _TARGET_COLOR, 0.8)
+    ax1.scatter(*target, color="k", marker="*", s=120, label="target")
+    ax1.set_title(f"inverse blending: M(w_g) (residual {plan.residual_m * 1e3:.2f} mm), "
+                  f"{int(plan.initial_collisions.sum())} colliding samples")
+    ax1.legend(loc="upper left", fontsize=8)
+    ax2 = fig.add_subplot(1, 2, 2, projection="3d")
+    obstacles(ax2)
+    by_frame = np.ascontiguousarray(db.motions.transpose(1, 0, 2))
+    for tree, color in zip(plan.trees, ("#1f77b4", "#ff7f0e"), strict=True):
+        if not tree:
+            continue
+        W = np.stack([n.w for n in tree])
+        T = np.array([n.t for n in tree])
+        i0 = np.clip(np.floor(T).astype(int), 0, db.n_frames - 2)
+        f = (T - i0)[:, None]
+        Q = (np.einsum("ne,neq->nq", W, by_frame[i0]) * (1 - f) + np.einsum("ne,neq->nq", W, by_frame[i0 + 1]) * f)
+        P = robot.tree.fk_batch(Q, base)[:, wrist, :3, 3]
+        for i, n in enumerate(tree):
+            if n.parent >= 0 and n.alive:
+                seeded = n.seed and tree[n.parent].seed
+                ax2.plot(*np.stack([P[n.parent], P[i]]).T, color=color, lw=3.0 if seeded else 0.8,
+                         alpha=1.0 if seeded else 0.6)
+        ax2.scatter(*P[[i for i, n in enumerate(tree) if n.alive]].T, color=color, s=4)
+    if plan.success:
+        reach = plan.q[: plan.stroke_index + 1]
+        hand = robot.tree.fk_batch(reach, base)[:, eef, :3, 3]
+        ax2.plot(*hand.T, color=_PATH_COLOR, lw=2.5, label="solution (hand)")
+        robot_at(ax2, reach[-1], _ROBOT_COLOR)
+    ax2.scatter(*hand_goal, color="k", marker="*", s=120, label="hand goal")
+    ax2.set_title(("solution: " if plan.success else f"failed ({plan.reason}): ")
+                  + f"{plan.stats.expansions} expansions, T1 blue, T2 orange (wrists; seeds thick)")
+    ax2.legend(loc="upper left", fontsize=8)
+    pts = [target[None], hand_goal[None]] + ([initial_hand] if initial_hand is not None else [])
+    allp = np.concatenate(pts)
+    c, h = allp.mean(axis=0), max(0.25, float(np.ptp(allp, axis=0).max()))
+    for ax in (ax1, ax2):
+        ax.set_xlim(c[0] - h, c[0] + h)
+        ax.set_ylim(c[1] - h, c[1] + h)
+        ax.set_zlim(max(0.0, c[2] - h), max(0.0, c[2] - h) + 2 * h)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_zlabel("z [m]")
+        ax.view_init(elev=20, azim=-120)
+    fig.tight_layout()
+    fig.subplots_adjust(top=0.9)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path

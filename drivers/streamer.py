@@ -32,9 +32,14 @@ ON_EXIT = ("release", "hold")
 
 
 class TrajectoryLike(Protocol):
-    times_s: np.ndarray
-    ids: tuple[int, ...]
-    goal_ticks: np.ndarray
+    @property
+    def times_s(self) -> np.ndarray: ...
+
+    @property
+    def ids(self) -> tuple[int, ...]: ...
+
+    @property
+    def goal_ticks(self) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)

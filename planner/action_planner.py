@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .action_db import ActionDatabase
+from .blend_search import STATUS_EXHAUSTED, STATUS_FOUND, search_kernel
 from .collision import CollisionChecker
 from .inverse_blending import DEFAULT_K, inverse_blend
 from .robot import Robot
@@ -71,6 +72,7 @@ class PlannerParams:
     hold_s: float = 0.3  # at the stroke before the return
     retime: bool = True
     gaze: bool = True
+    time_limit_s: float = float("inf")  # wall-clock budget of the search (on top of N_max)
 
 
 @dataclass
@@ -121,47 +123,30 @@ class ActionPlan:
     hand_goal_m: np.ndarray = field(default_factory=lambda: np.zeros(3))  # where the end effector goes at t_g
 
 
-def _bisection_order(n: int) -> np.ndarray:
-    """0..n-1 in the order middle, quarters, eighths... (cached)."""
-    cached = _BISECTION.get(n)
-    if cached is None:
-        order: list[int] = []
-        seen: set[int] = set()
-        level = 1
-        while len(order) < n:
-            for k in range(1, 2 * level, 2):
-                i = min(int(k * n / (2 * level)), n - 1)
-                if i not in seen:
-                    seen.add(i)
-                    order.append(i)
-            level *= 2
-            if level > 4 * n:
-                order += [i for i in range(n) if i not in seen]
-                break
-        cached = np.array(order, dtype=np.int64)
-        _BISECTION[n] = cached
-    return cached
-
-
-_BISECTION: dict[int, np.ndarray] = {}
+_CHUNK = 100  # expansions per compiled call (the time limit is checked between calls)
 
 
 class _Search:
-    def __init__(self, db: ActionDatabase, checker: CollisionChecker, params: PlannerParams, rng: np.random.Generator,
-                 stats: PlanStats, t_goal: float, used: np.ndarray, w_goal: np.ndarray,
-                 contact_checker: CollisionChecker | None = None) -> None:
-        self.db, self.checker, self.p, self.rng, self.stats = db, checker, params, rng, stats
+    """State of one bidirectional search: the trees (as arrays, for the compiled loop), postures, checks."""
+
+    def __init__(self, db: ActionDatabase, checker: CollisionChecker, params: PlannerParams, stats: PlanStats,
+                 t_goal: float, used: np.ndarray, w_goal: np.ndarray, contact_checker: CollisionChecker | None = None,
+                 seed: int = 0) -> None:
+        self.db, self.checker, self.p, self.stats = db, checker, params, stats
         self.contact_checker = contact_checker
+        self.seed_value = seed
         self.t_contact = (1.0 - params.contact_window_share) * t_goal
         self.t_goal = t_goal
-        self.used = used
-        self.outside = np.setdiff1d(np.arange(db.n_examples), used)
+        self.used = np.asarray(used, dtype=np.int64)
+        self.outside = np.setdiff1d(np.arange(db.n_examples), used).astype(np.int64)
         self.w_goal = w_goal
         self.step = 1.0 / params.samples_per_frame
         self.t_delta = max(params.t_delta_share * t_goal, 2 * self.step)
-        self.T1: list[Node] = []
-        self.T2: list[Node] = []
-        self.edge_cache: dict[tuple[int, int, int], bool] = {}
+        self.timed_out = False
+        self.by_frame = np.ascontiguousarray(db.motions.transpose(1, 0, 2))  # (T, E, n_q)
+        self.arrays: list[tuple[np.ndarray, ...]] = []
+        self.sizes = np.zeros(2, dtype=np.int64)
+        self.n_seeds = (0, 0)
 
     # -- postures -----------------------------------------------------------------------------
     def postures(self, w: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -169,9 +154,8 @@ class _Search:
         t = np.clip(t, 0.0, self.db.n_frames - 1.000001)
         i0 = np.floor(t).astype(np.int64)
         f = (t - i0)[:, None]
-        m = self.db.motions
-        a = np.einsum("ne,neq->nq", w, m[:, i0].transpose(1, 0, 2))
-        b = np.einsum("ne,neq->nq", w, m[:, i0 + 1].transpose(1, 0, 2))
+        a = np.einsum("ne,neq->nq", w, self.by_frame[i0])
+        b = np.einsum("ne,neq->nq", w, self.by_frame[i0 + 1])
         return a * (1 - f) + b * f
 
     def collides(self, Q: np.ndarray, T: np.ndarray) -> np.ndarray:
@@ -186,12 +170,6 @@ class _Search:
             out[late] = self.contact_checker.collides_batch(Q[late], self.p.margin_m)
         return out
 
-    def valid(self, w: np.ndarray, t: float) -> bool:
-        self.stats.node_checks += 1
-        q = self.postures(w[None], np.array([t]))[0]
-        c = self.contact_checker if self.contact_checker is not None and t >= self.t_contact else self.checker
-        return not c.collides(q, self.p.margin_m)
-
     def edge_samples(self, wa: np.ndarray, ta: float, wb: np.ndarray, tb: float, with_ends: bool = False,
                      ) -> tuple[np.ndarray, np.ndarray]:
         """Samples of the eased edge between two nodes (ta < tb) at the check resolution."""
@@ -202,41 +180,6 @@ class _Search:
         s = ease(u)[:, None]
         return wa[None] * (1 - s) + wb[None] * s, ta + (tb - ta) * u
 
-    def edge_valid(self, wa: np.ndarray, ta: float, wb: np.ndarray, tb: float) -> bool:
-        W, T = self.edge_samples(wa, ta, wb, tb)
-        if len(T) == 0:
-            return True
-        self.stats.edge_checks += 1
-        order = _bisection_order(len(T))  # midpoints first: a blocked edge is found in a few checks
-        Q, T = self.postures(W[order], T[order]), T[order]
-        if self.contact_checker is None:
-            return self.checker.first_collision(Q, self.p.margin_m) < 0
-        late = T >= self.t_contact
-        return (self.checker.first_collision(Q[~late], self.p.margin_m) < 0
-                and self.contact_checker.first_collision(Q[late], self.p.margin_m) < 0)
-
-    # -- sampling -----------------------------------------------------------------------------
-    def sample(self) -> tuple[np.ndarray, float]:
-        p, rng = self.p, self.rng
-        lo = p.dt_a_share * self.t_goal
-        hi = (1.0 - p.dt_b_share) * self.t_goal
-        failed = [n.t for n in self.T1 + self.T2 if n.alive and n.failures >= p.failed_node_threshold]
-        if failed and rng.random() < p.obstacle_bias:
-            t = float(np.clip(rng.choice(failed) + rng.uniform(-self.t_delta, self.t_delta), lo, hi))
-        else:
-            t = float(rng.uniform(lo, hi))
-        if self.outside.size and rng.random() < p.outside_k_bias:
-            m = int(rng.choice(self.outside))
-        else:
-            m = int(rng.choice(self.used))
-        weight = rng.uniform(0.5, 1.0)
-        rest = self.w_goal.copy()
-        rest[m] = 0.0
-        total = rest.sum()
-        w = rest * ((1.0 - weight) / total) if total > 0 else np.zeros_like(rest)
-        w[m] += weight if total > 0 else 1.0
-        return w, t
-
     # -- trees -------------------------------------------------------------------------------------
     def seed(self, first_invalid: int, last_invalid: int, n_samples: int) -> None:
         """Seed T1 on [0, first_invalid) and T2 on (last_invalid, end] (sample indices of M(w_g))."""
@@ -244,90 +187,76 @@ class _Search:
         idx1 = np.unique(np.linspace(0, max(first_invalid - 1, 0), k).round().astype(int))
         # T2's root is the goal sample: seeds from t_g backward
         idx2 = np.unique(np.linspace(n_samples - 1, min(last_invalid + 1, n_samples - 1), k).round().astype(int))[::-1]
-        for j, i in enumerate(idx1):
-            self.T1.append(Node(self.w_goal.copy(), float(i * self.step), j - 1, True, seed=True))
-        for j, i in enumerate(idx2):
-            self.T2.append(Node(self.w_goal.copy(), float(i * self.step), j - 1, True, seed=True))
-
-    @staticmethod
-    def nearest(tree: list[Node], t: float, before: bool) -> int:
-        best, best_d = -1, np.inf
-        for i, n in enumerate(tree):
-            if not n.alive or (before and n.t >= t) or (not before and n.t <= t):
-                continue
-            d = abs(n.t - t)
-            if d < best_d:
-                best, best_d = i, d
-        return best
-
-    def expand(self, tree: list[Node], i: int, w_rand: np.ndarray, t_rand: float, forward: bool) -> None:
-        n = tree[i]
-        span = t_rand - n.t
-        if abs(span) < 1e-9:
-            return
-        t_new = n.t + np.sign(span) * min(self.t_delta, abs(span))
-        u = (t_new - n.t) / span
-        w_new = n.w + (w_rand - n.w) * u
-        if self.valid(w_new, t_new):
-            tree.append(Node(w_new, float(t_new), i, False))
-        else:
-            n.failures += 1
-
-    def path(self, tree: list[Node], i: int) -> list[int]:
-        out = []
-        while i >= 0:
-            out.append(i)
-            i = tree[i].parent
-        return out  # from the node to its root
-
-    def drop_subtree(self, tree: list[Node], i: int) -> None:
-        tree[i].alive = False
-        changed = True
-        while changed:
-            changed = False
-            for n in tree:
-                if n.alive and n.parent >= 0 and not tree[n.parent].alive:
-                    n.alive = False
-                    changed = True
-
-    def try_connect(self, i1: int, i2: int) -> list[tuple[np.ndarray, float]] | None:
-        """Check the connecting edge and every unchecked edge on both root paths (lazily, now)."""
-        self.stats.connections_tried += 1
-        a, b = self.T1[i1], self.T2[i2]
-        if not self.edge_valid(a.w, a.t, b.w, b.t):
-            a.failures += 1
-            b.failures += 1
-            return None
-        for tree, start, forward in ((self.T1, i1, True), (self.T2, i2, False)):
-            for j in self.path(tree, start):
-                n = tree[j]
-                if n.parent < 0 or n.edge_checked:
-                    continue
-                par = tree[n.parent]
-                ta, wa, tb, wb = (par.t, par.w, n.t, n.w) if forward else (n.t, n.w, par.t, par.w)
-                if not self.edge_valid(wa, ta, wb, tb):
-                    self.stats.broken_edges += 1
-                    self.drop_subtree(tree, j)
-                    return None
-                n.edge_checked = True
-        chain1 = [(self.T1[j].w, self.T1[j].t) for j in reversed(self.path(self.T1, i1))]
-        chain2 = [(self.T2[j].w, self.T2[j].t) for j in self.path(self.T2, i2)]
-        return chain1 + chain2
+        capacity = len(idx1) + len(idx2) + 2 * self.p.n_max + 2
+        E = self.db.n_examples
+        self.arrays = []
+        for idx in (idx1, idx2):
+            W = np.zeros((capacity, E))
+            T = np.zeros(capacity)
+            P = np.full(capacity, -1, dtype=np.int64)
+            C = np.zeros(capacity, dtype=np.bool_)
+            F = np.zeros(capacity, dtype=np.int64)
+            A = np.zeros(capacity, dtype=np.bool_)
+            for j, i in enumerate(idx):
+                W[j] = self.w_goal
+                T[j] = i * self.step
+                P[j] = j - 1
+                C[j] = True
+                A[j] = True
+            self.arrays.append((W, T, P, C, F, A))
+        self.sizes = np.array([len(idx1), len(idx2)], dtype=np.int64)
+        self.n_seeds = (len(idx1), len(idx2))
 
     def run(self) -> list[tuple[np.ndarray, float]] | None:
-        for _ in range(self.p.n_max):
-            self.stats.expansions += 1
-            w_rand, t_rand = self.sample()
-            i1 = self.nearest(self.T1, t_rand, before=True)
-            i2 = self.nearest(self.T2, t_rand, before=False)
-            if i1 < 0 or i2 < 0:
-                continue
-            chain = self.try_connect(i1, i2)
-            if chain is not None:
-                return chain
-            self.expand(self.T1, i1, w_rand, t_rand, True)
-            self.expand(self.T2, i2, w_rand, t_rand, False)
-        return None
+        """Expansions in compiled chunks until the trees connect, N_max is reached or time runs out."""
+        p = self.p
+        cA = self.checker.kernel_args(p.margin_m)
+        cB = (self.contact_checker or self.checker).kernel_args(p.margin_m)
+        lo, hi = p.dt_a_share * self.t_goal, (1.0 - p.dt_b_share) * self.t_goal
+        counters = np.zeros(5, dtype=np.int64)
+        result = np.zeros(2, dtype=np.int64)
+        (W1, T1, P1, C1, F1, A1), (W2, T2, P2, C2, F2, A2) = self.arrays
+        deadline = time.perf_counter() + p.time_limit_s
+        done = 0
+        chunk = 0
+        status = STATUS_EXHAUSTED
+        while done < p.n_max:
+            n = min(_CHUNK, p.n_max - done)
+            status = search_kernel(self.by_frame, self.w_goal, self.used, self.outside, self.step, self.t_delta, lo, hi,
+                                   p.outside_k_bias, p.obstacle_bias, p.failed_node_threshold, n, self.t_contact,
+                                   self.contact_checker is not None, cA, cB, self.seed_value * 7919 + chunk,
+                                   W1, T1, P1, C1, F1, A1, W2, T2, P2, C2, F2, A2, self.sizes, counters, result)
+            done = int(counters[4])
+            chunk += 1
+            if status == STATUS_FOUND or time.perf_counter() > deadline:
+                break
+        st = self.stats
+        st.node_checks, st.edge_checks, st.connections_tried, st.broken_edges, st.expansions = (int(c) for c in counters)
+        if status != STATUS_FOUND:
+            self.timed_out = done < p.n_max
+            return None
+        i1, i2 = int(result[0]), int(result[1])
+
+        def root_path(P: np.ndarray, i: int) -> list[int]:
+            out = []
+            while i >= 0:
+                out.append(i)
+                i = int(P[i])
+            return out
+
+        chain1 = [(W1[j].copy(), float(T1[j])) for j in reversed(root_path(P1, i1))]
+        chain2 = [(W2[j].copy(), float(T2[j])) for j in root_path(P2, i2)]
+        return chain1 + chain2
+
+    def trees(self) -> tuple[list[Node], list[Node]]:
+        """The trees as node lists (for pictures and inspection)."""
+        if not self.arrays:
+            return [], []
+        out = []
+        for (W, T, P, C, F, A), n, seeds in zip(self.arrays, self.sizes, self.n_seeds, strict=True):
+            out.append([Node(W[i].copy(), float(T[i]), int(P[i]), bool(C[i]), i < seeds, int(F[i]), bool(A[i]))
+                        for i in range(int(n))])
+        return out[0], out[1]
 
 
 def _chain_samples(search: _Search, chain: list[tuple[np.ndarray, float]]) -> tuple[np.ndarray, np.ndarray]:
@@ -406,7 +335,6 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
                 q_a: np.ndarray | None = None, params: PlannerParams | None = None, seed: int = 0) -> ActionPlan:
     """Plan the action of ``db`` to ``target_in_root_m`` (robot root frame) among the checker's obstacles."""
     p = params or PlannerParams()
-    rng = np.random.default_rng(seed)
     stats = PlanStats()
     tree = robot.tree
     eef = robot.arm(db.arm).end_effector_link
@@ -422,14 +350,14 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
                 search: _Search | None = None) -> ActionPlan:
         return ActionPlan(False, reason, np.zeros(0), empty, -1, [], stats, ib.weights, ib.residual_m, initial,
                           np.zeros(len(initial), bool) if collisions is None else collisions,
-                          (search.T1, search.T2) if search else ([], []), used_examples=ib.used, hand_goal_m=hand_goal)
+                          search.trees() if search else ([], []), used_examples=ib.used, hand_goal_m=hand_goal)
 
     if not ib.success:
         return failure(f"inverse blending: {ib.reason} (residual {ib.residual_m * 1000:.1f} mm)")
     t1 = time.perf_counter()
     t_goal = float(db.stroke_frame)
     contact = contact_checker(robot, db, checker, target) if db.action in CONTACT_ACTIONS else None
-    search = _Search(db, checker, p, rng, stats, t_goal, ib.used, ib.weights, contact)
+    search = _Search(db, checker, p, stats, t_goal, ib.used, ib.weights, contact, seed)
     n_samples = int(round(t_goal * p.samples_per_frame)) + 1
     T = np.linspace(0.0, t_goal, n_samples)
     initial = search.postures(np.tile(ib.weights, (n_samples, 1)), T)
@@ -448,7 +376,9 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
         found = search.run()
         stats.ms_search = (time.perf_counter() - t2) * 1e3
         if found is None:
-            return failure(f"no connection within N_max = {p.n_max} expansions", initial, collisions, search)
+            why = (f"time limit of {p.time_limit_s * 1e3:.0f} ms reached after {stats.expansions} expansions"
+                   if search.timed_out else f"no connection within N_max = {p.n_max} expansions")
+            return failure(why, initial, collisions, search)
         chain = found
     t3 = time.perf_counter()
     W, Tc = _chain_samples(search, chain)
@@ -484,5 +414,5 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     dt = frame_dt / p.samples_per_frame
     stats.ms_output = (time.perf_counter() - t3) * 1e3
     return ActionPlan(True, "", np.arange(len(q)) * dt, q, len(reach) - 1, [(w, t * frame_dt) for w, t in chain], stats,
-                      ib.weights, ib.residual_m, initial, collisions, (search.T1, search.T2), retimed, ib.used, W,
+                      ib.weights, ib.residual_m, initial, collisions, search.trees(), retimed, ib.used, W,
                       hand_goal)

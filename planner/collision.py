@@ -163,6 +163,17 @@ def _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mas
     for p in range(pairs.shape[0]):
         i = pairs[p, 0]
         j = pairs[p, 1]
+        # bounding spheres first: most pairs are far apart
+        dx = 0.5 * (wa[i, 0] + wb[i, 0] - wa[j, 0] - wb[j, 0])
+        dy = 0.5 * (wa[i, 1] + wb[i, 1] - wa[j, 1] - wb[j, 1])
+        dz = 0.5 * (wa[i, 2] + wb[i, 2] - wa[j, 2] - wb[j, 2])
+        hi_x, hi_y, hi_z = wb[i, 0] - wa[i, 0], wb[i, 1] - wa[i, 1], wb[i, 2] - wa[i, 2]
+        hj_x, hj_y, hj_z = wb[j, 0] - wa[j, 0], wb[j, 1] - wa[j, 1], wb[j, 2] - wa[j, 2]
+        reach = 0.5 * (math.sqrt(hi_x * hi_x + hi_y * hi_y + hi_z * hi_z)
+                       + math.sqrt(hj_x * hj_x + hj_y * hj_y + hj_z * hj_z)) + cap_r[i] + cap_r[j]
+        gap = math.sqrt(dx * dx + dy * dy + dz * dz) - reach
+        if gap >= best:
+            continue
         d = segment_segment_distance(wa[i], wb[i], wa[j], wb[j]) - cap_r[i] - cap_r[j]
         if d < best:
             best = d
@@ -321,6 +332,14 @@ class CollisionChecker:
                          o.grid_origin, o.grid_cell, o.grid_dims, o.grid_offset, o.grid_data, o.grid_band, self._pairs,
                          stop_below, out)
         return out
+
+    def kernel_args(self, margin_m: float = 0.0) -> tuple:  # type: ignore[type-arg]
+        """Everything the compiled kernels need, as one tuple (see planner.blend_search)."""
+        tree, caps, o = self.robot.tree, self.robot.capsules, self.obstacle_set
+        return (self.base_pose, tree.parent_link, tree.joint_type, tree.q_index, tree.origin, tree.axis, tree.n_links,
+                caps.link, caps.a_in_link, caps.b_in_link, caps.radius_m, self.env_capsules, self.pair_mask, o.kind,
+                o.world_to_local, o.param, o.center, o.radius, o.margin, o.grid_index, o.grid_origin, o.grid_cell,
+                o.grid_dims, o.grid_offset, o.grid_data, o.grid_band, self._pairs, float(margin_m))
 
     def first_collision(self, Q: np.ndarray, margin_m: float = 0.0) -> int:
         """Index of the first configuration (in the given order) that collides, -1 when none does; stops there."""

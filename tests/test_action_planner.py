@@ -7,15 +7,8 @@ import pytest
 
 import planner
 from blendwalk.databases import load_action_database
-from planner.action_planner import (
-    ACTION_TOLERANCE_M,
-    PlannerParams,
-    _bisection_order,
-    _Search,
-    ease,
-    plan_action,
-    pointing_goal,
-)
+from planner.action_planner import ACTION_TOLERANCE_M, PlannerParams, ease, plan_action, pointing_goal
+from planner.blend_search import sample_weight_time, seed_rng
 from tests.conftest import ROBOTS, SCENES
 
 UPPER_BODY = ["r_upper_arm", "r_forearm", "r_hand", "l_upper_arm", "l_forearm", "l_hand", "head"]
@@ -125,15 +118,17 @@ def test_same_seed_same_motion_and_different_seeds_explore(setup) -> None:  # ty
 def test_sampler_follows_the_paper(setup) -> None:  # type: ignore[no-untyped-def]
     robot, dbs = setup
     db = dbs["point"]
-    checker = planner.CollisionChecker(robot, [], links=UPPER_BODY)
     w_goal = np.zeros(db.n_examples)
-    used = np.arange(10)
+    used = np.arange(10, dtype=np.int64)
+    outside = np.arange(10, db.n_examples, dtype=np.int64)
     w_goal[used] = 0.1
     p = PlannerParams()
-    search = _Search(db, checker, p, np.random.default_rng(0), planner.PlanStats(), 40.0, used, w_goal)
+    lo, hi = p.dt_a_share * 40, (1 - p.dt_b_share) * 40
+    seed_rng(0)
+    w = np.zeros(db.n_examples)
     ms, ts = [], []
     for _ in range(2000):
-        w, t = search.sample()
+        t = sample_weight_time(w_goal, used, outside, lo, hi, p.outside_k_bias, np.zeros(1), 0, p.obstacle_bias, 4.0, w)
         assert abs(w.sum() - 1) < 1e-12 and np.all(w >= 0)
         m = int(np.argmax(w))
         assert 0.5 <= w[m] <= 1.0
@@ -145,14 +140,16 @@ def test_sampler_follows_the_paper(setup) -> None:  # type: ignore[no-untyped-de
         np.testing.assert_allclose(rest, ref * (rest.sum() / ref.sum()), atol=1e-12)
         ms.append(m)
         ts.append(t)
-    outside = np.mean([m >= 10 for m in ms])
-    assert 0.6 < outside < 0.8  # biased toward examples outside the k of inverse blending
-    assert min(ts) >= p.dt_a_share * 40 and max(ts) <= (1 - p.dt_b_share) * 40
+    outside_share = np.mean([m >= 10 for m in ms])
+    assert 0.6 < outside_share < 0.8  # biased toward examples outside the k of inverse blending
+    assert min(ts) >= lo and max(ts) <= hi
+    # near failed nodes: with only the obstacle bias, times stay within t_delta of the failed node
+    seed_rng(1)
+    near = [sample_weight_time(w_goal, used, outside, lo, hi, 0.7, np.array([20.0]), 1, 1.0, 4.0, w) for _ in range(200)]
+    assert min(near) >= 16.0 and max(near) <= 24.0
 
 
 def test_helpers() -> None:
     assert ease(0.0) == 0.0 and ease(1.0) == 1.0 and abs(ease(0.5) - 0.5) < 1e-12
     u = np.linspace(0, 1, 11)
     assert np.all(np.diff(ease(u)) >= 0)
-    for n in (1, 2, 7, 16, 33):
-        assert sorted(_bisection_order(n).tolist()) == list(range(n))

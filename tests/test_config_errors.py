@@ -129,9 +129,9 @@ def _copy_scene(tmp_path: Path, name: str) -> Path:
 SCENE_CASES = [
     ("unknown action", 'action = "pour"', 'action = "juggle"',
      r"target\.action: expected one of 'point', 'reach', 'press', 'pour' \(got 'juggle'\)"),
-    ("missing target position", "position_m = [0.98, -0.10, 0.36]     # above the cup", "",
+    ("missing target position", "position_m = [0.90, -0.08, 0.40]     # above the cup", "",
      r"target\.position_m: expected this field to be present"),
-    ("NaN in a position", "xyz_m = [1.05, 0.0, 0.25]", "xyz_m = [1.05, nan, 0.25]",
+    ("NaN in a position", "xyz_m = [1.05, 0.0, 0.28]", "xyz_m = [1.05, nan, 0.28]",
      r"obstacle\[0\]\.xyz_m: expected a list of 3 finite numbers"),
     ("wrong vector size", "size_m = [0.5, 0.8, 0.02]", "size_m = [0.5, 0.8]",
      r"obstacle\[0\]\.size_m: expected a list of 3 numbers"),

@@ -43,10 +43,10 @@ def test_obstacle_poses_apply(tmp_path: Path) -> None:
     verts, faces = mug.render_mesh()
     assert faces.shape[0] == mug.triangle_count > 0
     centre = verts.mean(axis=0)
-    assert np.linalg.norm(centre[:2] - np.array([0.88, -0.20])) < 0.05
+    assert np.linalg.norm(centre[:2] - np.array([0.86, -0.20])) < 0.05
     cloud = scene.obstacle("fruit_bowl")
     pts, _ = cloud.render_mesh()
-    assert pts.min(axis=0)[2] > 0.25
+    assert pts.min(axis=0)[2] > 0.28  # the bowl stands on the table top
 
 
 def test_demo_runs_and_draws(tmp_path: Path) -> None:
@@ -54,7 +54,14 @@ def test_demo_runs_and_draws(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "blendwalk", "demo", "--out", str(out)], capture_output=True,
                           text=True, cwd=ROOT, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    png = out / "light_switch_scene.png"
-    assert png.is_file() and png.stat().st_size > 20_000
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "coming next" in proc.stdout
+    for name in ("light_switch_views.png", "light_switch_search.png"):
+        png = out / name
+        assert png.is_file() and png.stat().st_size > 20_000
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "0 limit violations" in proc.stdout and "completed" in proc.stdout
+    from blendwalk.log import read_log
+
+    log = read_log(out / "light_switch_dryrun.mcap")
+    assert len(log["/plan"]) == 1 and len(log["/joint_commands"]) > 100 and len(log["/joint_states"]) > 100
+    kinds = [e["kind"] for e in log["/events"]]
+    assert kinds[0] == "start" and kinds[-1] == "stop"

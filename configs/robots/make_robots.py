@@ -204,9 +204,11 @@ def add_leg(b: Builder, d: Dims, torso: str, side: str) -> list[str]:
 
 
 def servo_block(joint: str, sid: int, model: str, lower: float, upper: float, vel: float, acc: float) -> str:
-    margin = 0.02  # servo limits sit just inside the URDF's
+    margin = 0.02  # servo limits sit just inside the URDF's, except at 0: the rest pose (elbow, knee) is there
+    lo = lower if lower == 0.0 else lower + margin
+    hi = upper if upper == 0.0 else upper - margin
     return (f"[servos.{joint}]\nid = {sid}\nmodel = \"{model}\"\nzero_offset_ticks = 0\ndirection = 1\n"
-            f"min_position_rad = {lower + margin:.3f}\nmax_position_rad = {upper - margin:.3f}\n"
+            f"min_position_rad = {lo:.3f}\nmax_position_rad = {hi:.3f}\n"
             f"max_velocity_rad_s = {vel}\nmax_acceleration_rad_s2 = {acc}\n")
 
 

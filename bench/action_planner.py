@@ -1,0 +1,245 @@
+"""Benchmark: the blending-space action planner against OMPL's RRT-Connect on random problems.
+
+    python bench/action_planner.py --trials N --seed S --json PATH [--budget-ms B]
+
+Each trial: a target drawn inside the reach of the 36-example pointing database (the
+hand of a random convex blend of an example and its neighbours), then one obstacle
+drawn from a set of meshes (about 5,000 triangles in all) at a random pose chosen so
+that it crosses the inverse-blended motion M(w_g) while q_a (rest) and q_g stay free.
+The same trial is also tried with the obstacle at a uniformly random pose to count how
+often inverse blending alone would have sufficed.
+
+Ours: ``planner.plan_action`` (N_max = 500, the time budget). Baseline: OMPL RRT-Connect
+(``pip install ompl``; bench only) in the acting arm's joint space from q_a to q_g with
+the same collision checker and the same time budget; its path is timed uniformly over
+the same duration. Metrics (DESIGN.md section 9) over the reach [t_a, t_g].
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import planner  # noqa: E402
+from blendwalk.databases import load_action_database  # noqa: E402
+from planner.action_planner import PlannerParams, plan_action  # noqa: E402
+from planner.metrics import motion_quality  # noqa: E402
+
+UPPER_BODY = ["r_upper_arm", "r_forearm", "r_hand", "l_upper_arm", "l_forearm", "l_hand", "head"]
+PLACEMENT_ATTEMPTS = 60
+
+
+def meshes() -> list[tuple[np.ndarray, np.ndarray]]:
+    import open3d as o3d
+
+    out = []
+    for mesh in (o3d.geometry.TriangleMesh.create_torus(0.045, 0.015, 40, 20),
+                 o3d.geometry.TriangleMesh.create_sphere(0.04, 20),
+                 o3d.geometry.TriangleMesh.create_box(0.05, 0.09, 0.03).subdivide_midpoint(3),
+                 o3d.geometry.TriangleMesh.create_cylinder(0.025, 0.12, 40, 4),
+                 o3d.geometry.TriangleMesh.create_cone(0.04, 0.09, 40, 4)):
+        v = np.asarray(mesh.vertices)
+        out.append((v - 0.5 * (v.min(0) + v.max(0)), np.asarray(mesh.triangles)))
+    return out
+
+
+def random_rotation(rng: np.random.Generator) -> np.ndarray:
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def rrt_connect(robot: planner.Robot, checker: planner.CollisionChecker, q_a: np.ndarray, q_g: np.ndarray,
+                arm_idx: list[int], budget_s: float) -> tuple[np.ndarray | None, float]:
+    from ompl import base as ob
+    from ompl import geometric as og
+
+    n = len(arm_idx)
+    space = ob.RealVectorStateSpace(n)
+    bounds = ob.RealVectorBounds(n)
+    for i, j in enumerate(arm_idx):
+        bounds.setLow(i, float(robot.tree.lower[j]))
+        bounds.setHigh(i, float(robot.tree.upper[j]))
+    space.setBounds(bounds)
+    ss = og.SimpleSetup(space)
+    base_q = q_a.copy()
+
+    def valid(state) -> bool:  # type: ignore[no-untyped-def]
+        q = base_q.copy()
+        for i, j in enumerate(arm_idx):
+            q[j] = state[i]
+        return not checker.collides(q)
+
+    ss.setStateValidityChecker(valid)
+    ss.getSpaceInformation().setStateValidityCheckingResolution(0.01)
+    start, goal = space.allocState(), space.allocState()
+    for i, j in enumerate(arm_idx):
+        start[i], goal[i] = float(q_a[j]), float(q_g[j])
+    ss.setStartAndGoalStates(start, goal)
+    ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))
+    t0 = time.perf_counter()
+    solved = ss.solve(budget_s)
+    elapsed = time.perf_counter() - t0
+    if not solved or not ss.haveExactSolutionPath():
+        return None, elapsed
+    path = ss.getSolutionPath()
+    pts = np.array([[path.getState(k)[i] for i in range(n)] for k in range(path.getStateCount())])
+    return pts, elapsed
+
+
+def resample_path(points: np.ndarray, n: int) -> np.ndarray:
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] <= 0:
+        return np.repeat(points[:1], n, axis=0)
+    u = np.linspace(0.0, s[-1], n)
+    return np.stack([np.interp(u, s, points[:, i]) for i in range(points.shape[1])], axis=1)
+
+
+def summarise(rows: list[dict[str, float]], trials: int) -> dict[str, float]:
+    solved = [r for r in rows if r["solved"]]
+    failed = [r for r in rows if not r["solved"]]
+
+    def mean(key: str, rs: list[dict[str, float]]) -> float:
+        vals = [r[key] for r in rs if np.isfinite(r.get(key, np.nan))]
+        return float(np.mean(vals)) if vals else float("nan")
+
+    phases = {f"mean_{k}": mean(k, rows) for k in ("ms_ib", "ms_initial", "ms_search", "ms_output", "expansions")
+              if any(k in r for r in rows)}
+    return {**{"solved_rate": len(solved) / max(trials, 1), "mean_solved_ms": mean("ms", solved),
+            "median_solved_ms": float(np.median([r["ms"] for r in solved])) if solved else float("nan"),
+            "mean_failed_ms": mean("ms", failed), "precision_mm": mean("precision_mm", solved),
+            "example_distance_mean": mean("example_distance", solved), "ldlj_mean": mean("ldlj", solved),
+            "velocity_profile_corr": mean("corr", solved)}, **phases}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--trials", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--json", type=Path, required=True)
+    ap.add_argument("--budget-ms", type=float, default=50.0, help="time budget per planning call (both planners)")
+    ap.add_argument("--no-rrt", action="store_true", help="skip the OMPL baseline")
+    args = ap.parse_args()
+
+    robot = planner.load_robot(ROOT / "configs" / "robots" / "bw_humanoid.toml")
+    db = load_action_database(robot, "point", "right")
+    arm = robot.arm("right")
+    arm_idx = list(arm.q_indices)
+    eef = arm.end_effector_link
+    shapes = meshes()
+    probes = [planner.MeshObstacle(f"m{i}", np.eye(4), v, f) for i, (v, f) in enumerate(shapes)]
+    grids = [p.bake() for p in probes]
+    triangles = sum(len(f) for _, f in shapes)
+    rng = np.random.default_rng(args.seed)
+    q_a = robot.home()
+    params = PlannerParams(time_limit_s=args.budget_ms / 1e3)
+    budget_s = args.budget_ms / 1e3
+    dt = db.frame_time_s / params.samples_per_frame
+    # warm up (compile or load the compiled kernels) on a problem that needs the search
+    warm_target = db.reached_m[0]
+    warm_path = robot.tree.fk_batch(db.blend(planner.inverse_blend(db, robot, warm_target).weights))[:, eef, :3, 3]
+    warm = planner.SphereObstacle("warm", planner.make_transform(warm_path[db.stroke_frame // 2]), 0.03)
+    plan_action(robot, db, planner.CollisionChecker(robot, [warm], links=UPPER_BODY), warm_target, seed=0,
+                params=PlannerParams(n_max=20))
+    ours_rows, rrt_rows = [], []
+    ib_alone = 0
+    placed = 0
+    t_start = time.perf_counter()
+    for trial in range(args.trials):
+        near = db.nearest(db.reached_m[rng.integers(db.n_examples)], 4)
+        w = np.zeros(db.n_examples)
+        w[near] = rng.dirichlet(np.ones(len(near)))
+        target = robot.tree.fk(w @ db.stroke_postures)[eef, :3, 3]
+        ib = planner.inverse_blend(db, robot, target)
+        motion = db.blend(ib.weights)[: db.stroke_frame + 1]
+        hand_path = robot.tree.fk_batch(motion)[:, eef, :3, 3]
+        # obstacle at random (does inverse blending alone succeed?)
+        k = int(rng.integers(len(shapes)))
+        pose = np.eye(4)
+        pose[:3, :3] = random_rotation(rng)
+        pose[:3, 3] = rng.uniform([-0.05, -0.35, 0.0], [0.35, 0.2, 0.5])
+        obstacle = planner.MeshObstacle("obstacle", pose, *shapes[k])
+        chk = planner.CollisionChecker(robot, planner.ObstacleSet.from_obstacles([obstacle], {0: grids[k]}),
+                                       links=UPPER_BODY)
+        if not chk.collides_batch(motion).any():
+            ib_alone += 1
+        # obstacle crossing the blended motion, q_a and q_g free
+        checker = None
+        for _ in range(PLACEMENT_ATTEMPTS):
+            k = int(rng.integers(len(shapes)))
+            frame = int(rng.integers(int(0.25 * len(motion)), int(0.8 * len(motion))))
+            pose = np.eye(4)
+            pose[:3, :3] = random_rotation(rng)
+            pose[:3, 3] = hand_path[frame] + rng.normal(scale=0.02, size=3)
+            obstacle = planner.MeshObstacle("obstacle", pose, *shapes[k])
+            chk = planner.CollisionChecker(robot, planner.ObstacleSet.from_obstacles([obstacle], {0: grids[k]}),
+                                           links=UPPER_BODY)
+            hits = chk.collides_batch(motion)
+            if hits.any() and not hits[0] and not hits[-1]:
+                checker = chk
+                break
+        if checker is None:
+            continue
+        placed += 1
+        t0 = time.perf_counter()
+        plan = plan_action(robot, db, checker, target, q_a=q_a, params=params, seed=trial)
+        ms = (time.perf_counter() - t0) * 1e3
+        row: dict[str, float] = {"solved": float(plan.success), "ms": ms,
+                                 "ms_ib": plan.stats.ms_inverse_blending, "ms_initial": plan.stats.ms_initial_check,
+                                 "ms_search": plan.stats.ms_search, "ms_output": plan.stats.ms_output,
+                                 "expansions": plan.stats.expansions}
+        if plan.success:
+            reach = plan.q[: plan.stroke_index + 1]
+            mq = motion_quality(robot, db, reach, dt, plan.hand_goal_m)
+            row.update(precision_mm=mq.precision_mm, example_distance=mq.example_distance_mean, ldlj=mq.ldlj,
+                       corr=mq.velocity_profile_corr)
+        ours_rows.append(row)
+        if not args.no_rrt:
+            q_g = ib.weights @ db.stroke_postures
+            q_start = q_a.copy()
+            q_goal = q_start.copy()
+            q_goal[arm_idx] = q_g[arm_idx]
+            pts, elapsed = rrt_connect(robot, checker, q_start, q_goal, arm_idx, budget_s)
+            rrow: dict[str, float] = {"solved": float(pts is not None), "ms": elapsed * 1e3}
+            if pts is not None:
+                n = db.stroke_frame * params.samples_per_frame + 1
+                reach = np.tile(q_start, (n, 1))
+                reach[:, arm_idx] = resample_path(pts, n)
+                mq = motion_quality(robot, db, reach, dt, robot.tree.fk(q_goal)[eef, :3, 3])
+                rrow.update(precision_mm=mq.precision_mm, example_distance=mq.example_distance_mean, ldlj=mq.ldlj,
+                            corr=mq.velocity_profile_corr)
+            rrt_rows.append(rrow)
+        if (trial + 1) % max(1, args.trials // 10) == 0:
+            print(f"  {trial + 1}/{args.trials} trials ({time.perf_counter() - t_start:.0f} s)", file=sys.stderr)
+    out = {"trials": placed, "trials_drawn": args.trials, "seed": args.seed, "budget_ms": args.budget_ms,
+           "triangles": triangles, "inverse_blending_alone_rate": ib_alone / max(args.trials, 1),
+           "ours": summarise(ours_rows, placed), "rrtconnect": summarise(rrt_rows, placed) if rrt_rows else {}}
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(out, indent=2))
+    print(f"action planner: {placed} trials (seed {args.seed}), one mesh obstacle of {triangles} triangles in all, "
+          f"budget {args.budget_ms:g} ms; inverse blending alone with a random obstacle: "
+          f"{out['inverse_blending_alone_rate']:.1%}")
+    keys = list(out["ours"])
+    print(f"{'metric':<24}{'ours':>14}{'rrtconnect':>14}")
+    for key in keys:
+        a = out["ours"][key]
+        b = out["rrtconnect"].get(key, "") if out["rrtconnect"] else ""
+        print(f"{key:<24}{a:>14.3f}{b:>14.3f}" if isinstance(b, float) else f"{key:<24}{a:>14.3f}")
+    print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,103 @@
+"""Running a joint trajectory on a bus: the simulated one (dry run) or a real port, with a log."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+import sim
+from drivers import Clock, DynamixelBus, Item, ManualClock, ServoLimits, Streamer, StreamHooks, StreamReport
+from retarget.servo_map import ServoMap
+from retarget.servo_mapping import ServoTrajectory, TimeScaling, to_servo_trajectory
+
+from .log import TrajectoryLog
+
+__all__ = ["servo_limits", "DryRunResult", "stream_to_bus", "dry_run"]
+
+DEFAULT_RATE_HZ = 100.0
+
+
+def servo_limits(servo_map: ServoMap) -> list[ServoLimits]:
+    """Tick limits of every servo from the servo map (position limits and velocity limit)."""
+    out = []
+    for s in servo_map.servos:
+        a, b = s.rad_to_tick(s.min_position_rad), s.rad_to_tick(s.max_position_rad)
+        out.append(ServoLimits(s.id, min(a, b), max(a, b), s.max_velocity_rad_s / s.model.rad_per_tick))
+    return out
+
+
+@dataclass(frozen=True)
+class DryRunResult:
+    report: StreamReport
+    trajectory: ServoTrajectory
+    scaling: TimeScaling
+    limit_violations: int  # goals the (simulated) servos received outside limits or above the velocity limit
+
+
+def _hooks(log: TrajectoryLog | None, t0: float) -> StreamHooks:
+    if log is None:
+        return StreamHooks()
+
+    def command(t: float, goals: Mapping[int, int]) -> None:
+        log.write("/joint_commands", {"t_s": t - t0, "goals": {str(k): int(v) for k, v in goals.items()}})
+
+    def state(t: float, servos: Mapping[int, Mapping[Item, int]]) -> None:
+        log.write("/joint_states", {"t_s": t - t0, "servos": {str(k): {i.value: int(v) for i, v in row.items()}
+                                                              for k, row in servos.items()}})
+
+    def event(t: float, kind: str, data: Mapping[str, Any]) -> None:
+        log.write("/events", {"t_s": t - t0, "kind": kind, "data": json_safe(data)})
+
+    return StreamHooks(command, state, event)
+
+
+def json_safe(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def stream_to_bus(bus: DynamixelBus, trajectory: ServoTrajectory, servo_map: ServoMap, log: TrajectoryLog | None,
+                  clock: Clock | None = None, rate_hz: float = DEFAULT_RATE_HZ) -> StreamReport:
+    streamer = Streamer(bus, servo_limits(servo_map), rate_hz, clock=clock, on_exit=servo_map.bus.on_exit,
+                        hooks=_hooks(log, clock.now() if clock is not None else 0.0),
+                        state_items=(Item.PRESENT_POSITION, Item.PRESENT_VELOCITY, Item.PRESENT_CURRENT)
+                        if all(bus.table(s.id).has(Item.PRESENT_CURRENT) for s in servo_map.servos)
+                        else (Item.PRESENT_POSITION,))
+    return streamer.play(trajectory)
+
+
+def dry_run(times_s: np.ndarray, q: np.ndarray, joint_names: Sequence[str], servo_map: ServoMap,
+            log: TrajectoryLog | None = None, rate_hz: float = DEFAULT_RATE_HZ, name: str = "dryrun",
+            ) -> DryRunResult:
+    """Stream the trajectory to a simulated bus holding the servo map's servos, in simulated time."""
+    trajectory, scaling = to_servo_trajectory(times_s, q, joint_names, servo_map)
+    clock = ManualClock()
+    simbus = sim.SimBus([(s.id, s.model.name) for s in servo_map.servos], servo_map.bus.protocol,
+                        servo_map.bus.baud_rate, clock=clock)
+    url = sim.register(name, simbus)
+    bus = DynamixelBus(url, servo_map.bus.protocol, servo_map.bus.baud_rate,
+                       models={s.id: s.model.name for s in servo_map.servos}).open()
+    try:
+        report = stream_to_bus(bus, trajectory, servo_map, log, clock, rate_hz)
+    finally:
+        bus.close()
+        sim.unregister(name)
+    limits = {lim.id: lim for lim in servo_limits(servo_map)}
+    violations = 0
+    last: dict[int, int] = {}
+    for _, dxl_id, goal in simbus.goal_log:
+        lim = limits[dxl_id]
+        if not lim.min_tick <= goal <= lim.max_tick:
+            violations += 1
+        if dxl_id in last and abs(goal - last[dxl_id]) > max(1, int(lim.max_ticks_per_s / rate_hz)):
+            violations += 1
+        last[dxl_id] = goal
+    return DryRunResult(report, trajectory, scaling, violations)

@@ -1,0 +1,73 @@
+"""Trajectory logs: MCAP files with JSON-schema channels, written as the run goes.
+
+Channels: ``/plan`` (the plan's summary and joint trajectory), ``/joint_commands``,
+``/joint_states``, ``/events`` (bus events and errors). Small chunks are flushed to disk
+as they fill, so an interrupted run leaves a readable log of what came before.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import IO, Any
+
+from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
+
+__all__ = ["TrajectoryLog", "read_log", "TOPICS"]
+
+_CHUNK_BYTES = 16 * 1024
+TOPICS = {
+    "/plan": {"type": "object", "properties": {"summary": {"type": "object"}, "joint_names": {"type": "array"},
+                                               "times_s": {"type": "array"}, "q_rad": {"type": "array"}}},
+    "/joint_commands": {"type": "object", "properties": {"t_s": {"type": "number"}, "goals": {"type": "object"}}},
+    "/joint_states": {"type": "object", "properties": {"t_s": {"type": "number"}, "servos": {"type": "object"}}},
+    "/events": {"type": "object", "properties": {"t_s": {"type": "number"}, "kind": {"type": "string"},
+                                                 "data": {"type": "object"}}},
+}
+
+
+class TrajectoryLog:
+    """An MCAP log open for writing; use as a context manager or call :meth:`close`."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._stream: IO[bytes] = self.path.open("wb")
+        self._writer = Writer(self._stream, chunk_size=_CHUNK_BYTES, compression=CompressionType.NONE)
+        self._writer.start(profile="", library="blendwalk")
+        self._channels: dict[str, int] = {}
+        for topic, schema in TOPICS.items():
+            sid = self._writer.register_schema(name=topic.strip("/"), encoding="jsonschema",
+                                               data=json.dumps(schema).encode())
+            self._channels[topic] = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=sid)
+        self._closed = False
+
+    def write(self, topic: str, message: dict[str, Any], t_ns: int | None = None) -> None:
+        stamp = time.time_ns() if t_ns is None else t_ns
+        self._writer.add_message(self._channels[topic], log_time=stamp, data=json.dumps(message).encode(),
+                                 publish_time=stamp)
+        self._stream.flush()
+
+    def close(self) -> None:
+        if not self._closed:
+            self._writer.finish()
+            self._stream.close()
+            self._closed = True
+
+    def __enter__(self) -> TrajectoryLog:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def read_log(path: str | Path) -> dict[str, list[dict[str, Any]]]:
+    """All messages by topic. Reads a complete log, or what a killed run left (chunk by chunk)."""
+    out: dict[str, list[dict[str, Any]]] = {t: [] for t in TOPICS}
+    with Path(path).open("rb") as fh:
+        reader = make_reader(fh)
+        for _schema, channel, message in reader.iter_messages():
+            out.setdefault(channel.topic, []).append(json.loads(message.data))
+    return out

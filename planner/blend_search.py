@@ -1,0 +1,250 @@
+"""The compiled inner loop of the action planner: Algorithm 1's expansions over arrays (numba).
+
+Trees are preallocated arrays: weights W (capacity, E), times T (frames), parent P
+(-1 at a root), checked C (the edge to the parent has been checked at full resolution),
+failures F (failed expansions, for obstacle-biased sampling) and alive A. Children are
+always stored after their parents, so a subtree is dropped in one forward pass.
+Collision data come as two tuples (the full checker, and the contact checker used at
+times >= t_contact) in the layout of :meth:`planner.collision.CollisionChecker.kernel_args`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .collision import _clearance_of_poses
+from .kinematics import _fk_into
+
+__all__ = ["search_kernel", "sample_weight_time", "seed_rng", "STATUS_FOUND", "STATUS_EXHAUSTED"]
+
+STATUS_EXHAUSTED = 0
+STATUS_FOUND = 1
+
+
+@njit(cache=True)
+def seed_rng(seed):  # pragma: no cover - compiled
+    """Seed the compiled code's random generator (separate from NumPy's)."""
+    np.random.seed(seed)
+
+
+@njit(cache=True)
+def _collides(q, c, poses):  # pragma: no cover - compiled
+    _fk_into(q, c[0], c[1], c[2], c[3], c[4], c[5], poses)
+    margin = c[27]
+    d = _clearance_of_poses(poses, c[7], c[8], c[9], c[10], c[11], c[12], c[13], c[14], c[15], c[16], c[17], c[18],
+                            c[19], c[20], c[21], c[22], c[23], c[24], c[25], c[26], margin)
+    return d < margin
+
+
+@njit(cache=True)
+def _posture(by_frame, w, t, out):  # pragma: no cover - compiled
+    T = by_frame.shape[0]
+    tt = min(max(t, 0.0), T - 1.000001)
+    i0 = int(math.floor(tt))
+    f = tt - i0
+    E = by_frame.shape[1]
+    nq = by_frame.shape[2]
+    for j in range(nq):
+        out[j] = 0.0
+    for e in range(E):
+        we = w[e]
+        if we == 0.0:
+            continue
+        a = we * (1.0 - f)
+        b = we * f
+        for j in range(nq):
+            out[j] += a * by_frame[i0, e, j] + b * by_frame[i0 + 1, e, j]
+
+
+@njit(cache=True)
+def _ease(u):  # pragma: no cover - compiled
+    u = min(max(u, 0.0), 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
+@njit(cache=True)
+def _edge_free(by_frame, wa, ta, wb, tb, step, t_contact, use_contact, cA, cB, poses, q, w):  # pragma: no cover
+    """The eased edge between two nodes (ta < tb) is collision-free at the check resolution (midpoints first)."""
+    n = int(math.ceil((tb - ta) / step))
+    if n <= 1:
+        return True
+    seen = np.zeros(n, dtype=np.bool_)
+    seen[0] = True
+    remaining = n - 1
+    level = 1
+    while remaining > 0:
+        for k in range(1, 2 * level, 2):
+            i = int(k * n / (2 * level))
+            if i <= 0 or i >= n or seen[i]:
+                continue
+            seen[i] = True
+            remaining -= 1
+            u = i / n
+            s = _ease(u)
+            for e in range(w.shape[0]):
+                w[e] = wa[e] * (1.0 - s) + wb[e] * s
+            t = ta + (tb - ta) * u
+            _posture(by_frame, w, t, q)
+            if _collides(q, cB if (use_contact and t >= t_contact) else cA, poses):
+                return False
+        level *= 2
+    return True
+
+
+@njit(cache=True)
+def sample_weight_time(w_goal, used, outside, lo_t, hi_t, p_outside, failed_t, n_failed, p_obstacle, t_delta,
+                       w_out):  # pragma: no cover - compiled
+    """The paper's sampler: one example m (biased outside the k used), weight in [0.5, 1], the rest of w_goal
+    scaled down uniformly; t uniform in [lo_t, hi_t] or near a node that failed to expand."""
+    if n_failed > 0 and np.random.random() < p_obstacle:
+        t = failed_t[np.random.randint(n_failed)] + np.random.uniform(-t_delta, t_delta)
+        t = min(max(t, lo_t), hi_t)
+    else:
+        t = np.random.uniform(lo_t, hi_t)
+    if outside.shape[0] > 0 and np.random.random() < p_outside:
+        m = outside[np.random.randint(outside.shape[0])]
+    else:
+        m = used[np.random.randint(used.shape[0])]
+    weight = np.random.uniform(0.5, 1.0)
+    total = 0.0
+    for e in range(w_goal.shape[0]):
+        total += w_goal[e] if e != m else 0.0
+    for e in range(w_goal.shape[0]):
+        w_out[e] = (w_goal[e] * (1.0 - weight) / total) if (e != m and total > 0) else 0.0
+    w_out[m] = weight if total > 0 else 1.0
+    return t
+
+
+@njit(cache=True)
+def _nearest(T, A, n, t, before):  # pragma: no cover - compiled
+    best = -1
+    best_d = 1e300
+    for i in range(n):
+        if not A[i]:
+            continue
+        if before and T[i] >= t:
+            continue
+        if (not before) and T[i] <= t:
+            continue
+        d = abs(T[i] - t)
+        if d < best_d:
+            best = i
+            best_d = d
+    return best
+
+
+@njit(cache=True)
+def _drop_subtree(P, A, n, j):  # pragma: no cover - compiled
+    A[j] = False
+    for k in range(j + 1, n):
+        if P[k] >= 0 and not A[P[k]]:
+            A[k] = False
+
+
+@njit(cache=True)
+def _check_root_path(by_frame, W, T, P, C, A, n, start, forward, step, t_contact, use_contact, cA, cB, poses, q, w,
+                     counters):  # pragma: no cover - compiled
+    j = start
+    while P[j] >= 0:
+        if not C[j]:
+            p = P[j]
+            counters[1] += 1
+            if forward:
+                ok = _edge_free(by_frame, W[p], T[p], W[j], T[j], step, t_contact, use_contact, cA, cB, poses, q, w)
+            else:
+                ok = _edge_free(by_frame, W[j], T[j], W[p], T[p], step, t_contact, use_contact, cA, cB, poses, q, w)
+            if not ok:
+                counters[3] += 1
+                _drop_subtree(P, A, n, j)
+                return False
+            C[j] = True
+        j = P[j]
+    return True
+
+
+@njit(cache=True)
+def _expand(by_frame, W, T, P, C, F, A, n, i, w_rand, t_rand, t_delta, t_contact, use_contact, cA, cB, poses, q,
+            counters):  # pragma: no cover - compiled
+    span = t_rand - T[i]
+    if abs(span) < 1e-9 or n >= T.shape[0]:
+        return n
+    step = min(t_delta, abs(span))
+    t_new = T[i] + (step if span > 0 else -step)
+    u = (t_new - T[i]) / span
+    for e in range(W.shape[1]):
+        W[n, e] = W[i, e] + (w_rand[e] - W[i, e]) * u
+    counters[0] += 1
+    _posture(by_frame, W[n], t_new, q)
+    if _collides(q, cB if (use_contact and t_new >= t_contact) else cA, poses):
+        F[i] += 1
+        return n
+    T[n] = t_new
+    P[n] = i
+    C[n] = False
+    F[n] = 0
+    A[n] = True
+    return n + 1
+
+
+@njit(cache=True)
+def search_kernel(by_frame, w_goal, used, outside, step, t_delta, lo_t, hi_t, p_outside, p_obstacle, fail_threshold,
+                  n_expansions, t_contact, use_contact, cA, cB, seed,
+                  W1, T1, P1, C1, F1, A1, W2, T2, P2, C2, F2, A2, sizes, counters, result):  # pragma: no cover
+    """Run up to ``n_expansions`` expansions on the trees (sizes = [n1, n2], updated).
+
+    counters: [node checks, edge checks, connections tried, broken edges, expansions]. On success
+    result = [i1, i2] (the connected nodes) and STATUS_FOUND is returned.
+    """
+    np.random.seed(seed)
+    n_links = cA[6]
+    poses = np.empty((n_links, 4, 4))
+    nq = by_frame.shape[2]
+    q = np.empty(nq)
+    w = np.empty(by_frame.shape[1])
+    w_rand = np.empty(by_frame.shape[1])
+    cap = T1.shape[0] + T2.shape[0]
+    failed_t = np.empty(cap)
+    n1 = sizes[0]
+    n2 = sizes[1]
+    for _ in range(n_expansions):
+        counters[4] += 1
+        n_failed = 0
+        for i in range(n1):
+            if A1[i] and F1[i] >= fail_threshold:
+                failed_t[n_failed] = T1[i]
+                n_failed += 1
+        for i in range(n2):
+            if A2[i] and F2[i] >= fail_threshold:
+                failed_t[n_failed] = T2[i]
+                n_failed += 1
+        t_rand = sample_weight_time(w_goal, used, outside, lo_t, hi_t, p_outside, failed_t, n_failed, p_obstacle,
+                                    t_delta, w_rand)
+        i1 = _nearest(T1, A1, n1, t_rand, True)
+        i2 = _nearest(T2, A2, n2, t_rand, False)
+        if i1 < 0 or i2 < 0:
+            continue
+        counters[2] += 1
+        counters[1] += 1
+        if _edge_free(by_frame, W1[i1], T1[i1], W2[i2], T2[i2], step, t_contact, use_contact, cA, cB, poses, q, w):
+            if _check_root_path(by_frame, W1, T1, P1, C1, A1, n1, i1, True, step, t_contact, use_contact, cA, cB,
+                                poses, q, w, counters) and \
+                    _check_root_path(by_frame, W2, T2, P2, C2, A2, n2, i2, False, step, t_contact, use_contact, cA,
+                                     cB, poses, q, w, counters):
+                sizes[0] = n1
+                sizes[1] = n2
+                result[0] = i1
+                result[1] = i2
+                return STATUS_FOUND
+        else:
+            F1[i1] += 1
+            F2[i2] += 1
+        n1 = _expand(by_frame, W1, T1, P1, C1, F1, A1, n1, i1, w_rand, t_rand, t_delta, t_contact, use_contact, cA,
+                     cB, poses, q, counters)
+        n2 = _expand(by_frame, W2, T2, P2, C2, F2, A2, n2, i2, w_rand, t_rand, t_delta, t_contact, use_contact, cA,
+                     cB, poses, q, counters)
+    sizes[0] = n1
+    sizes[1] = n2
+    return STATUS_EXHAUSTED
