@@ -93,6 +93,7 @@ class PlanStats:
     edge_checks: int = 0
     connections_tried: int = 0
     broken_edges: int = 0
+    edge_samples: int = 0  # postures checked along edges
     ms_inverse_blending: float = 0.0
     ms_initial_check: float = 0.0
     ms_search: float = 0.0
@@ -213,7 +214,7 @@ class _Search:
         cA = self.checker.kernel_args(p.margin_m)
         cB = (self.contact_checker or self.checker).kernel_args(p.margin_m)
         lo, hi = p.dt_a_share * self.t_goal, (1.0 - p.dt_b_share) * self.t_goal
-        counters = np.zeros(5, dtype=np.int64)
+        counters = np.zeros(6, dtype=np.int64)
         result = np.zeros(2, dtype=np.int64)
         (W1, T1, P1, C1, F1, A1), (W2, T2, P2, C2, F2, A2) = self.arrays
         deadline = time.perf_counter() + p.time_limit_s
@@ -231,7 +232,8 @@ class _Search:
             if status == STATUS_FOUND or time.perf_counter() > deadline:
                 break
         st = self.stats
-        st.node_checks, st.edge_checks, st.connections_tried, st.broken_edges, st.expansions = (int(c) for c in counters)
+        st.node_checks, st.edge_checks, st.connections_tried, st.broken_edges, st.expansions, st.edge_samples = (
+            int(c) for c in counters)
         if status != STATUS_FOUND:
             self.timed_out = done < p.n_max
             return None

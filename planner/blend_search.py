@@ -66,7 +66,7 @@ def _ease(u):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _edge_free(by_frame, wa, ta, wb, tb, step, t_contact, use_contact, cA, cB, poses, q, w):  # pragma: no cover
+def _edge_free(by_frame, wa, ta, wb, tb, step, t_contact, use_contact, cA, cB, poses, q, w, counters):  # pragma: no cover
     """The eased edge between two nodes (ta < tb) is collision-free at the check resolution (midpoints first)."""
     n = int(math.ceil((tb - ta) / step))
     if n <= 1:
@@ -88,6 +88,7 @@ def _edge_free(by_frame, wa, ta, wb, tb, step, t_contact, use_contact, cA, cB, p
                 w[e] = wa[e] * (1.0 - s) + wb[e] * s
             t = ta + (tb - ta) * u
             _posture(by_frame, w, t, q)
+            counters[5] += 1
             if _collides(q, cB if (use_contact and t >= t_contact) else cA, poses):
                 return False
         level *= 2
@@ -153,9 +154,9 @@ def _check_root_path(by_frame, W, T, P, C, A, n, start, forward, step, t_contact
             p = P[j]
             counters[1] += 1
             if forward:
-                ok = _edge_free(by_frame, W[p], T[p], W[j], T[j], step, t_contact, use_contact, cA, cB, poses, q, w)
+                ok = _edge_free(by_frame, W[p], T[p], W[j], T[j], step, t_contact, use_contact, cA, cB, poses, q, w, counters)
             else:
-                ok = _edge_free(by_frame, W[j], T[j], W[p], T[p], step, t_contact, use_contact, cA, cB, poses, q, w)
+                ok = _edge_free(by_frame, W[j], T[j], W[p], T[p], step, t_contact, use_contact, cA, cB, poses, q, w, counters)
             if not ok:
                 counters[3] += 1
                 _drop_subtree(P, A, n, j)
@@ -228,7 +229,7 @@ def search_kernel(by_frame, w_goal, used, outside, step, t_delta, lo_t, hi_t, p_
             continue
         counters[2] += 1
         counters[1] += 1
-        if _edge_free(by_frame, W1[i1], T1[i1], W2[i2], T2[i2], step, t_contact, use_contact, cA, cB, poses, q, w):
+        if _edge_free(by_frame, W1[i1], T1[i1], W2[i2], T2[i2], step, t_contact, use_contact, cA, cB, poses, q, w, counters):
             if _check_root_path(by_frame, W1, T1, P1, C1, A1, n1, i1, True, step, t_contact, use_contact, cA, cB,
                                 poses, q, w, counters) and \
                     _check_root_path(by_frame, W2, T2, P2, C2, A2, n2, i2, False, step, t_contact, use_contact, cA,
