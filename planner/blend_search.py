@@ -153,10 +153,9 @@ def _check_root_path(by_frame, W, T, P, C, A, n, start, forward, step, t_contact
         if not C[j]:
             p = P[j]
             counters[1] += 1
-            if forward:
-                ok = _edge_free(by_frame, W[p], T[p], W[j], T[j], step, t_contact, use_contact, cA, cB, poses, q, w, counters)
-            else:
-                ok = _edge_free(by_frame, W[j], T[j], W[p], T[p], step, t_contact, use_contact, cA, cB, poses, q, w, counters)
+            a, b = (p, j) if forward else (j, p)
+            ok = _edge_free(by_frame, W[a], T[a], W[b], T[b], step, t_contact, use_contact, cA, cB, poses, q, w,
+                            counters)
             if not ok:
                 counters[3] += 1
                 _drop_subtree(P, A, n, j)
