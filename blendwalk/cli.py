@@ -264,6 +264,17 @@ def cmd_action(args: argparse.Namespace) -> int:
     return 0 if plan.success else 1
 
 
+def cmd_review(args: argparse.Namespace) -> int:
+    import json
+
+    from .review import format_summary, review_log
+
+    log = Path(args.log)
+    summary = review_log(log, Path(args.out) if args.out else log.parent)
+    print(json.dumps(summary.as_dict(), indent=2) if args.json else format_summary(summary))
+    return 0 if summary.limit_violations == 0 else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="blendwalk",
@@ -317,6 +328,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--png", help="write the picture of the search here")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=cmd_action)
+
+    p = sub.add_parser("review", help="plots and a summary of a trajectory log",
+                       description="Commanded against measured per joint, tracking error, speed against the limit, "
+                                   "the bus-event timeline; a summary table (max tracking error per joint, limit "
+                                   "violations, missed cycles). Exit code 1 when a limit was violated.",
+                       epilog="example:\n  blendwalk review out/demo/light_switch_dryrun.mcap --json",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("log", help="an MCAP log written by the demo, dry-run or execute")
+    p.add_argument("--out", help="folder for the PNG plots (default: beside the log)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=cmd_review)
 
     p = sub.add_parser("sim", help="the simulated Dynamixel bus",
                        description="Serve a simulated bus for a robot's servo map on a pseudo-terminal, so that any "

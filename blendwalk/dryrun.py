@@ -66,6 +66,13 @@ def json_safe(value: Any) -> Any:
 
 def stream_to_bus(bus: DynamixelBus, trajectory: ServoTrajectory, servo_map: ServoMap, log: TrajectoryLog | None,
                   clock: Clock | None = None, rate_hz: float = DEFAULT_RATE_HZ) -> StreamReport:
+    if log is not None:  # what the review needs to name joints and check limits
+        log.write("/events", {"t_s": 0.0, "kind": "servo_map", "data": {
+            "rate_hz": rate_hz, "servos": [{"id": s.id, "joint": s.joint, "model": s.model.name,
+                                            "min_tick": lim.min_tick, "max_tick": lim.max_tick,
+                                            "max_ticks_per_s": lim.max_ticks_per_s,
+                                            "rad_per_tick": s.model.rad_per_tick}
+                                           for s, lim in zip(servo_map.servos, servo_limits(servo_map), strict=True)]}})
     streamer = Streamer(bus, servo_limits(servo_map), rate_hz, clock=clock, on_exit=servo_map.bus.on_exit,
                         hooks=_hooks(log, clock.now() if clock is not None else 0.0),
                         state_items=(Item.PRESENT_POSITION, Item.PRESENT_VELOCITY, Item.PRESENT_CURRENT)

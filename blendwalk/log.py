@@ -10,12 +10,15 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from struct import error as struct_error
 from typing import IO, Any
 
-from mcap.reader import make_reader
+from mcap.exceptions import EndOfFile, McapError
+from mcap.records import Channel, Message
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-__all__ = ["TrajectoryLog", "read_log", "TOPICS"]
+__all__ = ["TrajectoryLog", "read_log", "is_complete", "TOPICS"]
 
 _CHUNK_BYTES = 16 * 1024
 TOPICS = {
@@ -64,10 +67,23 @@ class TrajectoryLog:
 
 
 def read_log(path: str | Path) -> dict[str, list[dict[str, Any]]]:
-    """All messages by topic. Reads a complete log, or what a killed run left (chunk by chunk)."""
+    """All messages by topic, in file order. Reads a complete log, or everything a killed run left
+    before the chunk it was writing (the reader stops at the first incomplete record)."""
     out: dict[str, list[dict[str, Any]]] = {t: [] for t in TOPICS}
+    topics: dict[int, str] = {}
     with Path(path).open("rb") as fh:
-        reader = make_reader(fh)
-        for _schema, channel, message in reader.iter_messages():
-            out.setdefault(channel.topic, []).append(json.loads(message.data))
+        try:
+            for record in StreamReader(fh).records:
+                if isinstance(record, Channel):
+                    topics[record.id] = record.topic
+                elif isinstance(record, Message):
+                    out.setdefault(topics.get(record.channel_id, "?"), []).append(json.loads(record.data))
+        except (EndOfFile, McapError, EOFError, ValueError, OSError, struct_error):
+            pass  # a truncated tail: keep what was complete
     return out
+
+
+def is_complete(path: str | Path) -> bool:
+    """True when the log was closed properly (it ends with the MCAP footer and magic)."""
+    data = Path(path).read_bytes()
+    return data.endswith(b"\x89MCAP0\r\n")

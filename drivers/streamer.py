@@ -254,4 +254,6 @@ class Streamer:
         except BusError as exc:
             report.torque_on_exit = "unknown (the bus failed; the watchdog stops the servos)"
             self._event("stop_failed", error=str(exc))
-        self._event("stop", reason=reason, torque=report.torque_on_exit)
+        self._event("stop", reason=reason, torque=report.torque_on_exit, cycles=report.cycles,
+                    missed_cycles=report.missed_cycles, clamped_goals=report.clamped_goals,
+                    limited_steps=report.limited_steps)

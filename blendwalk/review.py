@@ -1,0 +1,139 @@
+"""Reviewing a trajectory log: commanded against measured, tracking error, velocity against the limit, events."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from .errors import UserError
+from .log import is_complete, read_log
+
+__all__ = ["ReviewSummary", "review_log", "format_summary"]
+
+
+@dataclass
+class ReviewSummary:
+    log: str
+    complete: bool
+    commands: int
+    states: int
+    duration_s: float
+    max_tracking_error_deg: dict[str, float] = field(default_factory=dict)
+    limit_violations: int = 0
+    missed_cycles: int = 0
+    stop_reason: str = ""
+    errors: list[str] = field(default_factory=list)
+    pictures: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+def review_log(path: Path, out_dir: Path | None = None) -> ReviewSummary:
+    """Read a log, check it, and draw its plots (when ``out_dir`` is given)."""
+    if not path.is_file():
+        raise UserError(f"{path}: no such log file")
+    data = read_log(path)
+    events = data.get("/events", [])
+    maps = [e for e in events if e.get("kind") == "servo_map"]
+    if not maps:
+        raise UserError(f"{path}: no servo map in the log (was it written by 'blendwalk dry-run' or 'execute'?)")
+    servos = maps[0]["data"]["servos"]
+    rate = float(maps[0]["data"]["rate_hz"])
+    cmds, states = data.get("/joint_commands", []), data.get("/joint_states", [])
+    summary = ReviewSummary(str(path), is_complete(path), len(cmds), len(states),
+                            float(cmds[-1]["t_s"] - cmds[0]["t_s"]) if cmds else 0.0)
+    stops = [e for e in events if e.get("kind") == "stop"]
+    if stops:
+        summary.stop_reason = str(stops[-1]["data"].get("reason", ""))
+        summary.missed_cycles = int(stops[-1]["data"].get("missed_cycles", 0))
+    else:
+        summary.stop_reason = "no stop event: the run was interrupted before it ended"
+    summary.errors = [f"{e['t_s']:.3f} s {e['kind']}: {e['data']}" for e in events
+                      if e.get("kind") in ("refused", "stop_failed") or "error" in str(e.get("data", {})).lower()]
+    t_cmd = np.array([c["t_s"] for c in cmds])
+    t_state = np.array([s["t_s"] for s in states])
+    per_servo = {}
+    for s in servos:
+        key = str(s["id"])
+        goal = np.array([c["goals"].get(key, np.nan) for c in cmds], dtype=float)
+        meas = np.array([st["servos"].get(key, {}).get("present_position", np.nan) for st in states], dtype=float)
+        steps = np.abs(np.diff(goal))
+        bound = max(1, int(s["max_ticks_per_s"] / rate))
+        violations = int(np.sum((goal < s["min_tick"]) | (goal > s["max_tick"])) + np.sum(steps > bound))
+        summary.limit_violations += violations
+        err = np.abs(np.interp(t_state, t_cmd, goal) - meas) if len(t_state) and len(t_cmd) else np.zeros(0)
+        summary.max_tracking_error_deg[s["joint"]] = float(np.degrees(np.nanmax(err) * s["rad_per_tick"])) \
+            if err.size else float("nan")
+        per_servo[s["joint"]] = (goal, meas, err, steps * rate, s)
+    if out_dir is not None and cmds:
+        summary.pictures = _plots(out_dir, path.stem, t_cmd, t_state, per_servo, events)
+    return summary
+
+
+def _plots(out_dir: Path, stem: str, t_cmd: np.ndarray, t_state: np.ndarray, per_servo: dict[str, Any],
+           events: list[dict[str, Any]]) -> list[str]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    n = len(per_servo)
+    cols = 4
+    rows = int(np.ceil(n / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(16, 2.4 * rows), squeeze=False)
+    for ax, (joint, (goal, meas, _err, _vel, s)) in zip(axes.ravel(), per_servo.items(), strict=False):
+        k = np.degrees(s["rad_per_tick"])
+        centre = 0.5 * (s["min_tick"] + s["max_tick"])
+        ax.plot(t_cmd, (goal - centre) * k, lw=1.2, label="commanded")
+        ax.plot(t_state, (meas - centre) * k, lw=1.0, ls="--", label="measured")
+        ax.axhline((s["min_tick"] - centre) * k, color="r", lw=0.6)
+        ax.axhline((s["max_tick"] - centre) * k, color="r", lw=0.6)
+        ax.set_title(f"{joint} (ID {s['id']})", fontsize=9)
+        ax.tick_params(labelsize=7)
+    for ax in axes.ravel()[n:]:
+        ax.axis("off")
+    axes[0, 0].legend(fontsize=7)
+    fig.supxlabel("time [s]")
+    fig.supylabel("position about the centre of the limits [deg]")
+    fig.tight_layout()
+    p1 = out_dir / f"{stem}_positions.png"
+    fig.savefig(p1, dpi=80)
+    plt.close(fig)
+    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(12, 9), sharex=True)
+    for joint, (_goal, _meas, err, vel, s) in per_servo.items():
+        if err.size:
+            a1.plot(t_state, np.degrees(err * s["rad_per_tick"]), lw=0.8, label=joint)
+        if vel.size:
+            a2.plot(t_cmd[1:], vel / s["max_ticks_per_s"], lw=0.8)
+    a1.set_ylabel("tracking error [deg]")
+    a2.axhline(1.0, color="r", lw=1.0, label="velocity limit")
+    a2.set_ylabel("commanded speed / limit")
+    a2.legend(fontsize=8)
+    kinds = sorted({e["kind"] for e in events})
+    for e in events:
+        a3.scatter([e["t_s"]], [kinds.index(e["kind"])], s=25,
+                   color="r" if "error" in str(e["data"]).lower() or e["kind"] in ("refused", "stop_failed") else "k")
+    a3.set_yticks(range(len(kinds)))
+    a3.set_yticklabels(kinds, fontsize=8)
+    a3.set_xlabel("time [s]")
+    a3.set_title("bus events and errors")
+    fig.tight_layout()
+    p2 = out_dir / f"{stem}_tracking.png"
+    fig.savefig(p2, dpi=80)
+    plt.close(fig)
+    return [str(p1.resolve()), str(p2.resolve())]
+
+
+def format_summary(s: ReviewSummary) -> str:
+    lines = [f"log {s.log} ({'complete' if s.complete else 'INCOMPLETE: the run was cut short'}): {s.commands} "
+             f"commands, {s.states} state reads over {s.duration_s:.2f} s",
+             f"stop: {s.stop_reason}; missed cycles: {s.missed_cycles}; limit violations: {s.limit_violations}",
+             f"{'joint':<16}{'max tracking error [deg]':>26}"]
+    lines += [f"{j:<16}{e:>26.2f}" for j, e in s.max_tracking_error_deg.items()]
+    lines += [f"error: {e}" for e in s.errors]
+    lines += [f"picture: {p}" for p in s.pictures]
+    return "\n".join(lines)
