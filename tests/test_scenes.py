@@ -64,4 +64,4 @@ def test_demo_runs_and_draws(tmp_path: Path) -> None:
     log = read_log(out / "light_switch_dryrun.mcap")
     assert len(log["/plan"]) == 1 and len(log["/joint_commands"]) > 100 and len(log["/joint_states"]) > 100
     kinds = [e["kind"] for e in log["/events"]]
-    assert kinds[0] == "start" and kinds[-1] == "stop"
+    assert kinds[:2] == ["servo_map", "start"] and kinds[-1] == "stop"
