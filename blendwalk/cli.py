@@ -264,6 +264,80 @@ def cmd_action(args: argparse.Namespace) -> int:
     return 0 if plan.success else 1
 
 
+def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int):  # type: ignore[no-untyped-def]
+    import planner
+
+    from .action import plan_scene_action
+    from .config import load_robot_config, shipped_scene
+
+    scene_path = shipped_scene(scene_arg)
+    scene = planner.load_scene(scene_path)
+    robot_path = robot_arg or scene.robot_path or "bw_humanoid"
+    cfg = load_robot_config(robot_path)
+    placed = plan_scene_action(scene, cfg.robot, seed=seed)
+    if placed is None:
+        raise UserError(f"no free placement in front of the target of {scene.name!r} for {cfg.robot.name}")
+    return scene_path, scene, cfg, placed
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    import json
+
+    from .config import CONFIG_DIR
+    from .planfile import PlanFile, save_plan
+
+    scene_path, scene, cfg, placed = _plan_scene(args.scene, args.robot, args.seed)
+    plan = placed.plan
+    summary = {"scene": scene.name, "robot": cfg.robot.name, "action": scene.target.action, "success": plan.success,
+               "reason": plan.reason, "placement": [placed.placement.x_m, placed.placement.y_m,
+                                                    placed.placement.yaw_rad],
+               "residual_mm": plan.residual_m * 1e3, "expansions": plan.stats.expansions, "ms": plan.stats.ms_total,
+               "duration_s": float(plan.times_s[-1]) if plan.success else 0.0}
+    if plan.success:
+        robot_path = cfg.robot.source or (CONFIG_DIR / "robots" / "bw_humanoid.toml")
+        out = save_plan(Path(args.out), PlanFile(str(Path(robot_path).resolve()), str(Path(scene_path).resolve()),
+                                                 cfg.robot.joint_names, plan.times_s, plan.q, summary))
+        summary["plan_file"] = str(out.resolve())
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    elif plan.success:
+        print(f"{scene.name}: {scene.target.action} planned ({summary['duration_s']:.2f} s, residual "
+              f"{summary['residual_mm']:.2f} mm, {plan.stats.expansions} expansions, {summary['ms']:.1f} ms); "
+              f"plan: {summary['plan_file']}")
+    else:
+        print(f"{scene.name}: planning failed: {plan.reason}", file=sys.stderr)
+    return 0 if plan.success else 1
+
+
+def cmd_dry_run(args: argparse.Namespace) -> int:
+    from .config import load_robot_config
+    from .dryrun import dry_run
+    from .log import TrajectoryLog
+    from .planfile import load_plan
+
+    source = Path(args.source)
+    if source.suffix == ".npz":
+        pf = load_plan(source)
+        cfg = load_robot_config(args.robot or pf.robot)
+        times, q, names, label = pf.times_s, pf.q_rad, pf.joint_names, pf.summary.get("scene", source.stem)
+    else:
+        _, scene, cfg, placed = _plan_scene(args.source, args.robot, args.seed)
+        if not placed.plan.success:
+            raise UserError(f"planning {scene.name!r} failed: {placed.plan.reason}")
+        times, q, names, label = placed.plan.times_s, placed.plan.q, cfg.robot.joint_names, scene.name
+    log_path = Path(args.log) if args.log else Path("out") / f"{label}_dryrun.mcap"
+    with TrajectoryLog(log_path) as log:
+        log.write("/plan", {"summary": {"source": str(source), "robot": cfg.robot.name},
+                            "joint_names": list(names), "times_s": list(map(float, times)),
+                            "q_rad": [list(map(float, row)) for row in q]})
+        result = dry_run(times, q, names, cfg.servo_map, log, rate_hz=args.rate)
+    rep = result.report
+    print(f"dry run of {label} on the simulated bus: {rep.cycles} cycles at {args.rate:g} Hz, "
+          f"{'completed' if rep.completed else 'stopped: ' + rep.stopped_reason}, re-timed x{result.scaling.stretch:.2f}, "
+          f"{result.limit_violations} limit violations, torque {rep.torque_on_exit}; log: {log_path.resolve()}")
+    return 0 if rep.completed and result.limit_violations == 0 else 1
+
+
 def cmd_review(args: argparse.Namespace) -> int:
     import json
 
@@ -315,6 +389,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=2011, help="random seed (default 2011)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=cmd_examples)
+
+    p = sub.add_parser("plan", help="plan a scene and write a plan file",
+                       description="Plan the scene's action from a placement in front of the target and save the "
+                                   "joint trajectory (all joints, radians) to a plan file.",
+                       epilog="example:\n  blendwalk plan light_switch --out out/light_switch.npz --json",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("scene", help="scene TOML or shipped name")
+    p.add_argument("--robot", help="robot TOML or shipped name (default: the scene's)")
+    p.add_argument("--out", default="out/plan.npz", help="plan file to write (default out/plan.npz)")
+    p.add_argument("--seed", type=int, default=0, help="planner seed (default 0)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=cmd_plan)
+
+    p = sub.add_parser("dry-run", help="stream a plan (or a scene, planned first) to the simulated bus, with a log",
+                       description="The same driver code as 'execute', against the byte-level simulated bus built "
+                                   "from the robot's servo map, in simulated time; every command, state and event "
+                                   "goes to an MCAP log.",
+                       epilog="examples:\n  blendwalk dry-run out/light_switch.npz --log out/run.mcap\n"
+                              "  blendwalk dry-run point_over",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("source", help="a plan file (.npz) or a scene")
+    p.add_argument("--robot", help="robot TOML or shipped name (default: the plan's or the scene's)")
+    p.add_argument("--log", help="MCAP log to write (default out/<scene>_dryrun.mcap)")
+    p.add_argument("--rate", type=float, default=100.0, help="streaming rate in Hz (default 100)")
+    p.add_argument("--seed", type=int, default=0, help="planner seed when a scene is given (default 0)")
+    p.set_defaults(func=cmd_dry_run)
 
     p = sub.add_parser("action", help="plan a scene's upper-body action and draw the search (paper Figs. 5, 8)",
                        description="Place the robot in front of the target, plan the action in the blending space "

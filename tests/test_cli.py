@@ -1,0 +1,59 @@
+"""The CLI in a subprocess: success paths, and bad input as exit code 2 with one clear line."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import ROOT
+
+COMMANDS = ["demo", "check", "examples", "retarget", "database", "plan", "dry-run", "action", "review", "sim",
+            "scan"]
+
+
+def run(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "blendwalk", *args], capture_output=True, text=True, cwd=ROOT,
+                          timeout=timeout)
+
+
+def one_clear_line(proc: subprocess.CompletedProcess[str]) -> str:
+    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
+    lines = [ln for ln in proc.stderr.strip().splitlines() if ln]
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_every_command_has_help_with_an_example(command: str) -> None:
+    proc = run(command, "--help", timeout=60)
+    assert proc.returncode == 0 and "example" in proc.stdout.lower(), proc.stdout
+
+
+def test_plan_then_dry_run_then_review(tmp_path: Path) -> None:
+    plan = tmp_path / "p.npz"
+    proc = run("plan", "point_over", "--out", str(plan), "--json")
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary["success"] and Path(summary["plan_file"]).is_file()
+    log = tmp_path / "run.mcap"
+    proc = run("dry-run", str(plan), "--log", str(log))
+    assert proc.returncode == 0 and "completed" in proc.stdout and "0 limit violations" in proc.stdout, proc.stdout
+    proc = run("review", str(log), "--json")
+    assert proc.returncode == 0 and json.loads(proc.stdout)["limit_violations"] == 0
+
+
+def test_bad_inputs_give_one_line_and_exit_2(tmp_path: Path) -> None:
+    assert "no such plan file" in one_clear_line(run("dry-run", str(tmp_path / "none.npz")))
+    bad = tmp_path / "bad.npz"
+    bad.write_text("not a plan")
+    assert "not a blendwalk plan file" in one_clear_line(run("dry-run", str(bad)))
+    assert "no such file" in one_clear_line(run("plan", str(tmp_path / "none.toml")))
+    scene = tmp_path / "s.toml"
+    scene.write_text("[scene]\nname = 's'\n[target]\naction = 'wave'\nposition_m = [1, 0, 0.4]\n")
+    assert "expected one of 'point', 'reach', 'press', 'pour'" in one_clear_line(run("action", str(scene)))
+    assert "cannot open /dev/ttyNOPE" in one_clear_line(run("scan", "--port", "/dev/ttyNOPE", "--last", "2"))
+    assert "unknown action 'juggle'" in one_clear_line(run("database", "juggle"))
