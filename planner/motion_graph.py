@@ -1,0 +1,206 @@
+"""Motion graphs of walking clips (paper Section III; Kovar, Gleicher and Pighin 2002).
+
+Input: per clip the positions (frames, joints, 3; z up, metres or any unit) of the
+skeleton's joints. Each frame takes the foot-crossing test — is the right ankle in front
+of or behind the plane through the left hip, the right hip and the left ankle? — and
+the frames where it flips are the candidate transitions. Every clip is cut there into
+segments, and transitions are tested only between segment ends and segment starts,
+with Kovar's windowed point-cloud distance after the closed-form 2D rigid alignment
+(rotation about the vertical and a translation on the floor). Candidate pairs are found
+with a k-d tree on heading-normalised window descriptors, so only near pairs get the
+exact distance; the graph keeps its largest strongly connected component.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+__all__ = ["WalkClip", "Segment", "Transition", "MotionGraph", "foot_crossing", "segment_clip", "kovar_distance",
+           "build_motion_graph", "naive_transition_count"]
+
+DEFAULT_WINDOW = 5  # frames on each side of a transition
+MIN_SEGMENT_FRAMES = 4
+
+
+@dataclass(frozen=True)
+class WalkClip:
+    """Joint positions of a clip and where the joints of the crossing test are."""
+
+    name: str
+    positions: np.ndarray  # (frames, joints, 3), z up
+    left_hip: int
+    right_hip: int
+    left_ankle: int
+    right_ankle: int
+    root: int = 0
+
+
+@dataclass(frozen=True)
+class Segment:
+    clip: int
+    start: int  # first frame
+    end: int  # last frame (inclusive)
+    phase: int  # the crossing test's sign inside the segment
+
+
+@dataclass(frozen=True)
+class Transition:
+    source: int  # segment whose end leads...
+    target: int  # ...into this segment's start
+    distance: float
+    rotation_rad: float  # alignment of the target clip onto the source (about z)
+    translation: tuple[float, float]
+
+
+@dataclass
+class MotionGraph:
+    clips: list[WalkClip]
+    segments: list[Segment]
+    transitions: list[Transition]
+    kept: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # segments in the largest SCC
+
+    @property
+    def n_nodes(self) -> int:
+        return int(self.kept.size)
+
+    @property
+    def n_edges(self) -> int:
+        keep = set(self.kept.tolist())
+        return sum(1 for t in self.transitions if t.source in keep and t.target in keep)
+
+    def successors(self, segment: int) -> list[Transition]:
+        keep = set(self.kept.tolist())
+        return [t for t in self.transitions if t.source == segment and t.target in keep]
+
+
+def foot_crossing(clip: WalkClip) -> np.ndarray:
+    """+1 / -1 per frame: the right ankle's side of the plane (left hip, right hip, left ankle)."""
+    P = clip.positions
+    lh, rh, la, ra = P[:, clip.left_hip], P[:, clip.right_hip], P[:, clip.left_ankle], P[:, clip.right_ankle]
+    normal = np.cross(rh - lh, la - lh)
+    side = np.einsum("ij,ij->i", ra - lh, normal)
+    return np.where(side >= 0, 1, -1)
+
+
+def segment_clip(clip: WalkClip, clip_index: int = 0) -> list[Segment]:
+    """Segments between the frames where the foot-crossing test flips."""
+    s = foot_crossing(clip)
+    flips = np.nonzero(s[1:] != s[:-1])[0] + 1
+    bounds = [0, *flips.tolist(), len(s) - 1]
+    out = []
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        if b - a + 1 >= MIN_SEGMENT_FRAMES:
+            out.append(Segment(clip_index, a, b, int(s[a])))
+    return out
+
+
+def _window(clip: WalkClip, frame: int, before: bool, k: int) -> np.ndarray:
+    n = clip.positions.shape[0]
+    idx = np.clip(np.arange(frame - k + 1, frame + 1) if before else np.arange(frame, frame + k), 0, n - 1)
+    return clip.positions[idx].reshape(-1, 3)
+
+
+def _align_2d(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float, float]:
+    """Kovar's closed form: rotation theta about z and translation (x0, y0) taking b onto a (equal weights),
+    and the remaining squared distance."""
+    n = a.shape[0]
+    xa, ya, xb, yb = a[:, 0], a[:, 1], b[:, 0], b[:, 1]
+    mxa, mya, mxb, myb = xa.mean(), ya.mean(), xb.mean(), yb.mean()
+    num = np.sum(xa * yb - xb * ya) - n * (mxa * myb - mxb * mya)
+    den = np.sum(xa * xb + ya * yb) - n * (mxa * mxb + mya * myb)
+    theta = -np.arctan2(num, den)
+    c, s = np.cos(theta), np.sin(theta)
+    x0 = mxa - (c * mxb - s * myb)
+    y0 = mya - (s * mxb + c * myb)
+    bx = c * xb - s * yb + x0
+    by = s * xb + c * yb + y0
+    d = float(np.sum((xa - bx) ** 2 + (ya - by) ** 2 + (a[:, 2] - b[:, 2]) ** 2))
+    return float(theta), float(x0), float(y0), d
+
+
+def kovar_distance(a: np.ndarray, b: np.ndarray) -> tuple[float, float, tuple[float, float]]:
+    """Windowed point-cloud distance of two (N, 3) clouds after the best 2D rigid alignment (mean squared)."""
+    theta, x0, y0, d = _align_2d(a, b)
+    return d / a.shape[0], theta, (x0, y0)
+
+
+def _descriptor(cloud: np.ndarray, heading_from: np.ndarray) -> np.ndarray:
+    """The cloud in a frame on the floor at its centroid, turned to its heading: invariant to 2D rigid motions."""
+    c = cloud.mean(axis=0)
+    h = np.arctan2(heading_from[1], heading_from[0])
+    ch, sh = np.cos(-h), np.sin(-h)
+    local = cloud - np.array([c[0], c[1], 0.0])
+    x = ch * local[:, 0] - sh * local[:, 1]
+    y = sh * local[:, 0] + ch * local[:, 1]
+    return np.stack([x, y, local[:, 2]], axis=1).ravel()
+
+
+def _heading(clip: WalkClip, frame: int) -> np.ndarray:
+    P = clip.positions[frame]
+    left = P[clip.left_hip] - P[clip.right_hip]
+    return np.array([left[1], -left[0]])  # forward = left x up
+
+
+def build_motion_graph(clips: Sequence[WalkClip], threshold: float, window: int = DEFAULT_WINDOW,
+                       radius_factor: float = 1.5) -> MotionGraph:
+    """Segments, transitions under ``threshold`` (mean squared distance per point), the largest SCC.
+
+    ``radius_factor`` widens the k-d tree search over descriptors (a superset of the pairs whose
+    aligned distance can pass the threshold, since the descriptor alignment is not the optimal one).
+    """
+    segments: list[Segment] = []
+    for ci, clip in enumerate(clips):
+        segments += segment_clip(clip, ci)
+    n = len(segments)
+    if n == 0:
+        return MotionGraph(list(clips), [], [], np.zeros(0, dtype=np.int64))
+    ends = [_window(clips[s.clip], s.end, True, window) for s in segments]
+    starts = [_window(clips[s.clip], s.start, False, window) for s in segments]
+    d_end = np.stack([_descriptor(c, _heading(clips[s.clip], s.end)) for c, s in zip(ends, segments, strict=True)])
+    d_start = np.stack([_descriptor(c, _heading(clips[s.clip], s.start))
+                        for c, s in zip(starts, segments, strict=True)])
+    points = ends[0].shape[0]
+    tree = cKDTree(d_start)
+    radius = float(np.sqrt(threshold * points) * radius_factor)
+    transitions: list[Transition] = []
+    candidates = tree.query_ball_point(d_end, r=radius)
+    for i, near in enumerate(candidates):
+        si = segments[i]
+        for j in near:
+            sj = segments[j]
+            if sj.phase == si.phase:  # the crossing test flips at every transition
+                continue
+            if sj.clip == si.clip and sj.start == si.end + 1:
+                continue  # the clip's own continuation is added below
+            d, theta, tr = kovar_distance(ends[i], starts[j])
+            if d <= threshold:
+                transitions.append(Transition(i, j, d, theta, tr))
+    for i in range(n - 1):  # consecutive segments of one clip are connected as recorded
+        a, b = segments[i], segments[i + 1]
+        if a.clip == b.clip:
+            transitions.append(Transition(i, i + 1, 0.0, 0.0, (0.0, 0.0)))
+    rows = np.array([t.source for t in transitions], dtype=np.int64)
+    cols = np.array([t.target for t in transitions], dtype=np.int64)
+    adj = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n)).tocsr()
+    _, labels = connected_components(adj, directed=True, connection="strong")
+    biggest = np.bincount(labels).argmax()
+    return MotionGraph(list(clips), segments, transitions, np.nonzero(labels == biggest)[0])
+
+
+def naive_transition_count(clips: Sequence[WalkClip], threshold: float, window: int = DEFAULT_WINDOW) -> int:
+    """The original motion-graph test: every pair of frames of every pair of clips (for comparison only)."""
+    frames = [(ci, f) for ci, c in enumerate(clips) for f in range(window, c.positions.shape[0] - window)]
+    clouds_end = [_window(clips[ci], f, True, window) for ci, f in frames]
+    clouds_start = [_window(clips[ci], f, False, window) for ci, f in frames]
+    count = 0
+    for a in clouds_end:
+        for b in clouds_start:
+            if kovar_distance(a, b)[0] <= threshold:
+                count += 1
+    return count
