@@ -13,6 +13,7 @@ exact distance; the graph keeps its largest strongly connected component.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -94,7 +95,7 @@ def segment_clip(clip: WalkClip, clip_index: int = 0) -> list[Segment]:
     flips = np.nonzero(s[1:] != s[:-1])[0] + 1
     bounds = [0, *flips.tolist(), len(s) - 1]
     out = []
-    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+    for a, b in itertools.pairwise(bounds):
         if b - a + 1 >= MIN_SEGMENT_FRAMES:
             out.append(Segment(clip_index, a, b, int(s[a])))
     return out

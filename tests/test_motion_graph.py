@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
@@ -24,7 +26,7 @@ def test_segmentation_finds_the_steps_of_a_generated_walk() -> None:
         # one crossing per step (mid-swing), so segments = crossings + 1 (short end pieces aside)
         assert abs(len(segments) - n_steps) <= 2, (spec.name, len(segments), n_steps)
         phases = [s.phase for s in segments]
-        assert all(a != b for a, b in zip(phases[:-1], phases[1:], strict=True))  # the sign flips each time
+        assert all(a != b for a, b in itertools.pairwise(phases))  # the sign flips each time
 
 
 def test_kovar_alignment_recovers_a_rigid_motion() -> None:
