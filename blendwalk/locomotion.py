@@ -27,7 +27,9 @@ def walk_clip(motion: BvhMotion, smap: SkeletonMap, name: str = "") -> WalkClip:
     rh, _, ra = (motion.joint_index(n) for n in smap.legs["right"])
     leg = float(np.linalg.norm(motion.joints[lk].offset) + np.linalg.norm(motion.joints[la].offset))
     P = _to_z_up(motion.positions(), smap.up_axis) / leg
-    return WalkClip(name or (motion.source.stem if motion.source else "clip"), P, lh, rh, la, ra)
+    rk = motion.joint_index(smap.legs["right"][1])
+    cloud = (0, lh, lk, la, rh, rk, ra)  # root and legs: what a walk's similarity is about
+    return WalkClip(name or (motion.source.stem if motion.source else "clip"), P, lh, rh, la, ra, 0, cloud)
 
 
 def load_walk_clips(folder: Path | None = None, skeleton_map: Path = DEFAULT_SKELETON_MAP) -> list[WalkClip]:

@@ -8,7 +8,8 @@ segments, and transitions are tested only between segment ends and segment start
 with Kovar's windowed point-cloud distance after the closed-form 2D rigid alignment
 (rotation about the vertical and a translation on the floor). Candidate pairs are found
 with a k-d tree on heading-normalised window descriptors, so only near pairs get the
-exact distance; the graph keeps its largest strongly connected component.
+exact distance (vectorised, in blocks); the graph keeps its largest strongly connected
+component.
 """
 
 from __future__ import annotations
@@ -27,6 +28,9 @@ __all__ = ["WalkClip", "Segment", "Transition", "MotionGraph", "foot_crossing", 
 
 DEFAULT_WINDOW = 5  # frames on each side of a transition
 MIN_SEGMENT_FRAMES = 4
+DEFAULT_NEIGHBOURS = 32  # candidate starts examined per segment end (Kovar keeps only the best matches too)
+_SEARCH_DIMS = 10  # the descriptors are projected on their first principal axes for the k-d tree
+_BLOCK = 4096  # candidate pairs aligned per vectorised batch
 
 
 @dataclass(frozen=True)
@@ -40,6 +44,7 @@ class WalkClip:
     left_ankle: int
     right_ankle: int
     root: int = 0
+    cloud_joints: tuple[int, ...] = ()  # joints of the point clouds (all when empty)
 
 
 @dataclass(frozen=True)
@@ -104,7 +109,27 @@ def segment_clip(clip: WalkClip, clip_index: int = 0) -> list[Segment]:
 def _window(clip: WalkClip, frame: int, before: bool, k: int) -> np.ndarray:
     n = clip.positions.shape[0]
     idx = np.clip(np.arange(frame - k + 1, frame + 1) if before else np.arange(frame, frame + k), 0, n - 1)
-    return clip.positions[idx].reshape(-1, 3)
+    P = clip.positions[idx]
+    if clip.cloud_joints:
+        P = P[:, list(clip.cloud_joints)]
+    return P.reshape(-1, 3)
+
+
+def _align_batch(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_align_2d` for stacks of clouds (M, N, 3): theta, x0, y0 and the mean squared distance."""
+    n = A.shape[1]
+    xa, ya, xb, yb = A[..., 0], A[..., 1], B[..., 0], B[..., 1]
+    mxa, mya, mxb, myb = xa.mean(1), ya.mean(1), xb.mean(1), yb.mean(1)
+    num = (xa * yb - xb * ya).sum(1) - n * (mxa * myb - mxb * mya)
+    den = (xa * xb + ya * yb).sum(1) - n * (mxa * mxb + mya * myb)
+    theta = -np.arctan2(num, den)
+    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    x0 = mxa - (c[:, 0] * mxb - s[:, 0] * myb)
+    y0 = mya - (s[:, 0] * mxb + c[:, 0] * myb)
+    bx = c * xb - s * yb + x0[:, None]
+    by = s * xb + c * yb + y0[:, None]
+    d = ((xa - bx) ** 2 + (ya - by) ** 2 + (A[..., 2] - B[..., 2]) ** 2).mean(1)
+    return theta, x0, y0, d
 
 
 def _align_2d(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float, float]:
@@ -149,11 +174,12 @@ def _heading(clip: WalkClip, frame: int) -> np.ndarray:
 
 
 def build_motion_graph(clips: Sequence[WalkClip], threshold: float, window: int = DEFAULT_WINDOW,
-                       radius_factor: float = 1.5) -> MotionGraph:
+                       neighbours: int = DEFAULT_NEIGHBOURS) -> MotionGraph:
     """Segments, transitions under ``threshold`` (mean squared distance per point), the largest SCC.
 
-    ``radius_factor`` widens the k-d tree search over descriptors (a superset of the pairs whose
-    aligned distance can pass the threshold, since the descriptor alignment is not the optimal one).
+    For every segment end, the ``neighbours`` segment starts nearest in a heading-normalised
+    descriptor space are aligned exactly (vectorised); those under the threshold become transitions.
+    The work grows linearly with the number of clips.
     """
     segments: list[Segment] = []
     for ci, clip in enumerate(clips):
@@ -161,30 +187,40 @@ def build_motion_graph(clips: Sequence[WalkClip], threshold: float, window: int 
     n = len(segments)
     if n == 0:
         return MotionGraph(list(clips), [], [], np.zeros(0, dtype=np.int64))
-    ends = [_window(clips[s.clip], s.end, True, window) for s in segments]
-    starts = [_window(clips[s.clip], s.start, False, window) for s in segments]
-    d_end = np.stack([_descriptor(c, _heading(clips[s.clip], s.end)) for c, s in zip(ends, segments, strict=True)])
-    d_start = np.stack([_descriptor(c, _heading(clips[s.clip], s.start))
-                        for c, s in zip(starts, segments, strict=True)])
-    points = ends[0].shape[0]
-    tree = cKDTree(d_start)
-    radius = float(np.sqrt(threshold * points) * radius_factor)
+    ends = np.stack([_window(clips[s.clip], s.end, True, window) for s in segments])
+    starts = np.stack([_window(clips[s.clip], s.start, False, window) for s in segments])
+    d_end = np.stack([_descriptor(ends[i], _heading(clips[s.clip], s.end)) for i, s in enumerate(segments)])
+    d_start = np.stack([_descriptor(starts[i], _heading(clips[s.clip], s.start)) for i, s in enumerate(segments)])
+    phase = np.array([s.phase for s in segments])
+    clip_of = np.array([s.clip for s in segments])
+    start_of = np.array([s.start for s in segments])
+    end_of = np.array([s.end for s in segments])
+    # a k-d tree works in few dimensions: search on the principal axes, then align exactly
+    both = np.concatenate([d_end, d_start])
+    mean = both.mean(axis=0)
+    _, _, vt = np.linalg.svd(both - mean, full_matrices=False)
+    axes = vt[: min(_SEARCH_DIMS, vt.shape[0])].T
+    p_end, p_start = (d_end - mean) @ axes, (d_start - mean) @ axes
     transitions: list[Transition] = []
-    candidates = tree.query_ball_point(d_end, r=radius)
-    for i, near in enumerate(candidates):
-        si = segments[i]
-        for j in near:
-            sj = segments[j]
-            if sj.phase == si.phase:  # the crossing test flips at every transition
-                continue
-            if sj.clip == si.clip and sj.start == si.end + 1:
-                continue  # the clip's own continuation is added below
-            d, theta, tr = kovar_distance(ends[i], starts[j])
-            if d <= threshold:
-                transitions.append(Transition(i, j, d, theta, tr))
+    for ph in (1, -1):  # a transition joins an end to a start of the opposite crossing sign
+        src = np.nonzero(phase == ph)[0]
+        dst = np.nonzero(phase == -ph)[0]
+        if src.size == 0 or dst.size == 0:
+            continue
+        k = min(neighbours, dst.size)
+        _, nn = cKDTree(p_start[dst]).query(p_end[src], k=k)
+        pairs_i = np.repeat(src, k)
+        pairs_j = dst[np.asarray(nn).reshape(len(src), k).ravel()]
+        own = (clip_of[pairs_i] == clip_of[pairs_j]) & (start_of[pairs_j] == end_of[pairs_i] + 1)
+        pairs_i, pairs_j = pairs_i[~own], pairs_j[~own]
+        for b0 in range(0, len(pairs_i), _BLOCK):
+            bi, bj = pairs_i[b0:b0 + _BLOCK], pairs_j[b0:b0 + _BLOCK]
+            theta, x0, y0, d = _align_batch(ends[bi], starts[bj])
+            for m in np.nonzero(d <= threshold)[0]:
+                transitions.append(Transition(int(bi[m]), int(bj[m]), float(d[m]), float(theta[m]),
+                                              (float(x0[m]), float(y0[m]))))
     for i in range(n - 1):  # consecutive segments of one clip are connected as recorded
-        a, b = segments[i], segments[i + 1]
-        if a.clip == b.clip:
+        if segments[i].clip == segments[i + 1].clip:
             transitions.append(Transition(i, i + 1, 0.0, 0.0, (0.0, 0.0)))
     rows = np.array([t.source for t in transitions], dtype=np.int64)
     cols = np.array([t.target for t in transitions], dtype=np.int64)
