@@ -220,25 +220,12 @@ def cmd_scan(args: argparse.Namespace) -> int:
 def cmd_action(args: argparse.Namespace) -> int:
     import json
 
-    import planner
-
-    from .action import plan_scene_action
-    from .config import load_robot_config, shipped_scene
     from .render import render_plan_problem, render_scene
 
-    scene = planner.load_scene(shipped_scene(args.scene))
-    robot = load_robot_config(args.robot or scene.robot_path or "bw_humanoid").robot
-    placed = plan_scene_action(scene, robot, seed=args.seed)
-    if placed is None:
-        raise UserError(f"no free placement in front of the target of {scene.name!r} for {robot.name}")
+    _, scene, cfg, placed = _plan_scene(args.scene, args.robot, args.seed)
+    robot = cfg.robot
     plan = placed.plan
-    summary: dict[str, Any] = {
-               "scene": scene.name, "robot": robot.name, "action": scene.target.action, "success": plan.success,
-               "reason": plan.reason, "placement": [placed.placement.x_m, placed.placement.y_m,
-                                                    placed.placement.yaw_rad],
-               "placements_tried": placed.tried, "residual_mm": plan.residual_m * 1e3,
-               "initial_colliding_samples": int(plan.initial_collisions.sum()), "expansions": plan.stats.expansions,
-               "ms": plan.stats.ms_total, "duration_s": float(plan.times_s[-1]) if plan.success else 0.0}
+    summary = _plan_summary(scene, robot.name, placed)
     if args.png:
         png = Path(args.png)
         render_plan_problem(png, robot, placed.base_pose, scene, plan, placed.database)
@@ -280,6 +267,15 @@ def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int):  # type: igno
     return scene_path, scene, cfg, placed
 
 
+def _plan_summary(scene: Any, robot_name: str, placed: Any) -> dict[str, Any]:
+    plan = placed.plan
+    return {"scene": scene.name, "robot": robot_name, "action": scene.target.action, "success": plan.success,
+            "reason": plan.reason, "placement": [placed.placement.x_m, placed.placement.y_m, placed.placement.yaw_rad],
+            "placements_tried": placed.tried, "residual_mm": plan.residual_m * 1e3,
+            "initial_colliding_samples": int(plan.initial_collisions.sum()), "expansions": plan.stats.expansions,
+            "ms": plan.stats.ms_total, "duration_s": float(plan.times_s[-1]) if plan.success else 0.0}
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     import json
 
@@ -288,11 +284,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     scene_path, scene, cfg, placed = _plan_scene(args.scene, args.robot, args.seed)
     plan = placed.plan
-    summary = {"scene": scene.name, "robot": cfg.robot.name, "action": scene.target.action, "success": plan.success,
-               "reason": plan.reason, "placement": [placed.placement.x_m, placed.placement.y_m,
-                                                    placed.placement.yaw_rad],
-               "residual_mm": plan.residual_m * 1e3, "expansions": plan.stats.expansions, "ms": plan.stats.ms_total,
-               "duration_s": float(plan.times_s[-1]) if plan.success else 0.0}
+    summary = _plan_summary(scene, cfg.robot.name, placed)
     if plan.success:
         robot_path = cfg.robot.source or (CONFIG_DIR / "robots" / "bw_humanoid.toml")
         out = save_plan(Path(args.out), PlanFile(str(Path(robot_path).resolve()), str(Path(scene_path).resolve()),

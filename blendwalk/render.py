@@ -27,6 +27,17 @@ _PATH_COLOR = "#2ca02c"
 _POINTS_PER_METRE = 260.0  # capsule radius -> matplotlib line width
 
 
+def _draw_obstacles_3d(ax, meshes: list[tuple[np.ndarray, np.ndarray]], max_faces: int, alpha: float) -> None:  # type: ignore[no-untyped-def]
+    """Meshes as translucent faces (thinned to ``max_faces``), point clouds as dots."""
+    for verts, faces in meshes:
+        if faces.shape[0]:
+            step = max(1, faces.shape[0] // max_faces)
+            ax.add_collection3d(Poly3DCollection(verts[faces[::step]], facecolor=_OBSTACLE_COLOR, alpha=alpha,
+                                                 edgecolor="none"))
+        else:
+            ax.scatter(*verts[::3].T, s=1, c=_OBSTACLE_COLOR)
+
+
 def _robot_segments(robot: planner.Robot, q: np.ndarray, base: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     poses = robot.tree.fk(q, base)
     a, b = robot.capsules.world_segments(poses)
@@ -45,13 +56,7 @@ def render_scene(path: Path, robot: planner.Robot, q: np.ndarray, base: np.ndarr
     centre, half = 0.5 * (lo + hi), 0.5 * float((hi - lo).max()) + 0.05
 
     ax3 = fig.add_subplot(2, 2, 1, projection="3d")
-    for verts, faces in meshes:
-        if faces.shape[0]:
-            step = max(1, faces.shape[0] // 1500)
-            ax3.add_collection3d(Poly3DCollection(verts[faces[::step]], facecolor=_OBSTACLE_COLOR, alpha=0.35,
-                                                  edgecolor="none"))
-        else:
-            ax3.scatter(*verts[::3].T, s=1, c=_OBSTACLE_COLOR)
+    _draw_obstacles_3d(ax3, meshes, 1500, 0.35)
     for extra in extra_configs:
         ea, eb, _ = _robot_segments(robot, extra, base)
         for i in range(ea.shape[0]):
@@ -159,15 +164,6 @@ def render_plan_problem(path: Path, robot: planner.Robot, base: np.ndarray, scen
     meshes = [o.render_mesh() for o in scene.obstacles]
     initial_hand = robot.tree.fk_batch(plan.initial_motion, base)[:, eef, :3, 3] if len(plan.initial_motion) else None
 
-    def obstacles(ax) -> None:  # type: ignore[no-untyped-def]
-        for verts, faces in meshes:
-            if faces.shape[0]:
-                step = max(1, faces.shape[0] // 1200)
-                ax.add_collection3d(Poly3DCollection(verts[faces[::step]], facecolor=_OBSTACLE_COLOR, alpha=0.3,
-                                                     edgecolor="none"))
-            else:
-                ax.scatter(*verts[::3].T, s=1, c=_OBSTACLE_COLOR)
-
     def robot_at(ax, q: np.ndarray, color: str, alpha: float = 1.0) -> None:  # type: ignore[no-untyped-def]
         a, b, r = _robot_segments(robot, q, base)
         for i in range(a.shape[0]):
@@ -177,7 +173,7 @@ def render_plan_problem(path: Path, robot: planner.Robot, base: np.ndarray, scen
     target = scene.target.position_in_world_m
     hand_goal = base[:3, :3] @ plan.hand_goal_m + base[:3, 3]
     ax1 = fig.add_subplot(1, 2, 1, projection="3d")
-    obstacles(ax1)
+    _draw_obstacles_3d(ax1, meshes, 1200, 0.3)
     if initial_hand is not None:
         bad = plan.initial_collisions
         ax1.plot(*initial_hand.T, color="0.4", lw=1.5)
@@ -189,7 +185,7 @@ def render_plan_problem(path: Path, robot: planner.Robot, base: np.ndarray, scen
                   f"{int(plan.initial_collisions.sum())} colliding samples")
     ax1.legend(loc="upper left", fontsize=8)
     ax2 = fig.add_subplot(1, 2, 2, projection="3d")
-    obstacles(ax2)
+    _draw_obstacles_3d(ax2, meshes, 1200, 0.3)
     by_frame = np.ascontiguousarray(db.motions.transpose(1, 0, 2))
     for tree, color in zip(plan.trees, ("#1f77b4", "#ff7f0e"), strict=True):
         if not tree:

@@ -25,8 +25,8 @@ from planner.robot import Robot
 from .bvh import BvhMotion
 from .errors import RetargetError
 
-__all__ = ["SkeletonMap", "load_skeleton_map", "ArmRetarget", "retarget_arms", "body_frames", "LegRetarget",
-           "retarget_legs", "RootPath", "retarget_root"]
+__all__ = ["SkeletonMap", "load_skeleton_map", "LimbRetarget", "retarget_arms", "body_frames", "retarget_legs",
+           "RootPath", "retarget_root"]
 
 UP_AXES = ("x", "y", "z")
 # IK: iterations per frame, damping, weight of the elbow target against the hand's.
@@ -93,19 +93,22 @@ def body_frames(motion: BvhMotion, smap: SkeletonMap, positions: np.ndarray | No
 
 
 @dataclass(frozen=True)
-class ArmRetarget:
-    """Result for one arm: joint angles (frames, n_arm), the hand path and its target, residuals (m)."""
+class LimbRetarget:
+    """Result for one arm or leg: its joint angles (frames, n), the path of its end (hand or ankle) and the
+    path it should have followed (in the torso / root frame), the per-frame residual (m)."""
 
-    arm: str
-    q_arm: np.ndarray
-    hand_in_torso_m: np.ndarray
-    target_in_torso_m: np.ndarray
+    limb: str
+    q: np.ndarray
+    end_path_m: np.ndarray
+    target_path_m: np.ndarray
     residual_m: np.ndarray
     clamped_frames: int
 
     @property
     def mean_deviation_m(self) -> float:
         return float(self.residual_m.mean())
+
+
 
 
 @njit(cache=True)
@@ -196,7 +199,7 @@ def _arm_geometry(robot: Robot, arm: str) -> tuple[int, int, int, float, float]:
 
 
 def retarget_arms(motion: BvhMotion, smap: SkeletonMap, robot: Robot, arms: list[str] | None = None,
-                  q_start: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, ArmRetarget]]:
+                  q_start: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, LimbRetarget]]:
     """Robot configurations (frames, n_q) driven by the human arms; other joints stay at ``q_start``."""
     arms = list(robot.arms) if arms is None else arms
     positions = motion.positions()
@@ -205,7 +208,7 @@ def retarget_arms(motion: BvhMotion, smap: SkeletonMap, robot: Robot, arms: list
     tree = robot.tree
     n = motion.n_frames
     Q = np.tile(robot.home() if q_start is None else q_start, (n, 1))
-    results: dict[str, ArmRetarget] = {}
+    results: dict[str, LimbRetarget] = {}
     torso_of = {a: robot.arm(a).shoulder_link for a in arms}
     for arm in arms:
         if arm not in smap.arms:
@@ -232,24 +235,8 @@ def retarget_arms(motion: BvhMotion, smap: SkeletonMap, robot: Robot, arms: list
                              tree.parent_link, tree.joint_type, tree.q_index, tree.origin, tree.axis, tree.n_links,
                              q_arm, hands, targets, residual)
         Q[:, idx] = q_arm
-        results[arm] = ArmRetarget(arm, q_arm, hands, targets, residual, int(clamped))
+        results[arm] = LimbRetarget(arm, q_arm, hands, targets, residual, int(clamped))
     return Q, results
-
-
-@dataclass(frozen=True)
-class LegRetarget:
-    """One leg: joint angles (frames, 6), ankle path and its target in the root frame, residuals (m)."""
-
-    leg: str
-    q_leg: np.ndarray
-    ankle_in_root_m: np.ndarray
-    target_in_root_m: np.ndarray
-    residual_m: np.ndarray
-    clamped_frames: int
-
-    @property
-    def mean_deviation_m(self) -> float:
-        return float(self.residual_m.mean())
 
 
 @dataclass(frozen=True)
@@ -299,7 +286,7 @@ def _chain_geometry(robot: Robot, joint_names: tuple[str, ...], tip_link: int, l
 
 
 def retarget_legs(motion: BvhMotion, smap: SkeletonMap, robot: Robot, q_start: np.ndarray | None = None,
-                  ) -> tuple[np.ndarray, dict[str, LegRetarget]]:
+                  ) -> tuple[np.ndarray, dict[str, LimbRetarget]]:
     """Robot configurations (frames, n_q) with the legs following the human thigh and shin directions.
 
     The knee and ankle targets are the robot's hip plus its thigh and shin lengths along the
@@ -313,7 +300,7 @@ def retarget_legs(motion: BvhMotion, smap: SkeletonMap, robot: Robot, q_start: n
     tree = robot.tree
     n = motion.n_frames
     Q = np.tile(robot.home() if q_start is None else q_start, (n, 1))
-    results: dict[str, LegRetarget] = {}
+    results: dict[str, LimbRetarget] = {}
     for leg, spec in robot.legs.items():
         if leg not in smap.legs:
             raise RetargetError(f"the skeleton map has no leg {leg!r}; it maps: {', '.join(smap.legs) or 'none'}")
@@ -353,5 +340,5 @@ def retarget_legs(motion: BvhMotion, smap: SkeletonMap, robot: Robot, q_start: n
         Q[:, ip] = np.clip(a * sy, tree.lower[ip], tree.upper[ip])
         Q[:, ir] = np.clip(b * sx, tree.lower[ir], tree.upper[ir])
         q_leg = Q[:, list(spec.q_indices)].copy()
-        results[leg] = LegRetarget(leg, q_leg, ankles, targets, residual, int(clamped))
+        results[leg] = LimbRetarget(leg, q_leg, ankles, targets, residual, int(clamped))
     return Q, results
