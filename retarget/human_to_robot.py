@@ -198,6 +198,20 @@ def _arm_geometry(robot: Robot, arm: str) -> tuple[int, int, int, float, float]:
     return shoulder_link, elbow_link, spec.end_effector_link, float(np.linalg.norm(e - s)), float(np.linalg.norm(h - e))
 
 
+def _limb_directions(motion: BvhMotion, P: np.ndarray, R_body: np.ndarray, names: tuple[str, str, str],
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Unit directions, in the body frame, of the upper and lower limb (shoulder-elbow-wrist or hip-knee-ankle)."""
+    try:
+        a, b, c = (motion.joint_index(nm) for nm in names)
+    except KeyError as exc:
+        raise RetargetError(str(exc)) from None
+    u = np.einsum("nji,nj->ni", R_body, P[:, b] - P[:, a])
+    f = np.einsum("nji,nj->ni", R_body, P[:, c] - P[:, b])
+    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
+    f /= np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-12)
+    return u, f
+
+
 def retarget_arms(motion: BvhMotion, smap: SkeletonMap, robot: Robot, arms: list[str] | None = None,
                   q_start: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, LimbRetarget]]:
     """Robot configurations (frames, n_q) driven by the human arms; other joints stay at ``q_start``."""
@@ -213,15 +227,7 @@ def retarget_arms(motion: BvhMotion, smap: SkeletonMap, robot: Robot, arms: list
     for arm in arms:
         if arm not in smap.arms:
             raise RetargetError(f"the skeleton map has no arm {arm!r}; it maps: {', '.join(smap.arms)}")
-        names = smap.arms[arm]
-        try:
-            js, je, jw = (motion.joint_index(nm) for nm in names)
-        except KeyError as exc:
-            raise RetargetError(str(exc)) from None
-        u = np.einsum("nji,nj->ni", R_body, P[:, je] - P[:, js])
-        f = np.einsum("nji,nj->ni", R_body, P[:, jw] - P[:, je])
-        u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
-        f /= np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-12)
+        u, f = _limb_directions(motion, P, R_body, smap.arms[arm])
         shoulder_link, elbow_link, hand_link, l1, l2 = _arm_geometry(robot, arm)
         spec = robot.arm(arm)
         idx = np.array(spec.q_indices, dtype=np.int64)
@@ -304,14 +310,7 @@ def retarget_legs(motion: BvhMotion, smap: SkeletonMap, robot: Robot, q_start: n
     for leg, spec in robot.legs.items():
         if leg not in smap.legs:
             raise RetargetError(f"the skeleton map has no leg {leg!r}; it maps: {', '.join(smap.legs) or 'none'}")
-        try:
-            jh, jk, ja = (motion.joint_index(nm) for nm in smap.legs[leg])
-        except KeyError as exc:
-            raise RetargetError(str(exc)) from None
-        u = np.einsum("nji,nj->ni", R_body, P[:, jk] - P[:, jh])
-        f = np.einsum("nji,nj->ni", R_body, P[:, ja] - P[:, jk])
-        u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
-        f /= np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-12)
+        u, f = _limb_directions(motion, P, R_body, smap.legs[leg])
         hip_link, knee_link, ankle_link, l1, l2 = _chain_geometry(robot, spec.joint_names, spec.sole_link, leg=True)
         idx = np.array(spec.q_indices[:4], dtype=np.int64)
         lo, hi = tree.lower[idx], tree.upper[idx]
