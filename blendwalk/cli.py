@@ -330,6 +330,60 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
     return 0 if rep.completed and result.limit_violations == 0 else 1
 
 
+def check_bus_matches(found: dict, servo_map) -> list[str]:  # type: ignore[no-untyped-def,type-arg]
+    """What differs between the servos found on the bus and the servo map (empty when they match)."""
+    problems = []
+    for spec in servo_map.servos:
+        info = found.get(spec.id)
+        if info is None:
+            problems.append(f"servo {spec.id} ({spec.joint}, {spec.model.name}) does not answer")
+        elif info.model and info.model != spec.model.name:
+            problems.append(f"servo {spec.id} ({spec.joint}) is a {info.model}, the servo map says {spec.model.name}")
+    return problems
+
+
+def cmd_execute(args: argparse.Namespace) -> int:
+    from drivers import DynamixelBus, MonotonicClock, ServoMismatch, latency_warning
+    from retarget.servo_mapping import to_servo_trajectory
+
+    from .config import load_robot_config
+    from .dryrun import stream_to_bus
+    from .log import TrajectoryLog
+    from .planfile import load_plan
+
+    pf = load_plan(Path(args.plan))
+    cfg = load_robot_config(args.robot or pf.robot)
+    smap = cfg.servo_map
+    port = args.port or smap.bus.port
+    warning = latency_warning(port)
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
+    trajectory, scaling = to_servo_trajectory(pf.times_s, pf.q_rad, pf.joint_names, smap)
+    models = {s.id: s.model.name for s in smap.servos}
+    with DynamixelBus(port, smap.bus.protocol, smap.bus.baud_rate, models=models) as bus:
+        found = bus.scan([s.id for s in smap.servos])
+        problems = check_bus_matches(found, smap)
+        if problems:
+            raise ServoMismatch(f"the servos on {port} do not match the servo map of {cfg.robot.name}: "
+                                + "; ".join(problems))
+        if not args.yes:
+            if not sys.stdin.isatty():
+                raise UserError("refusing to move the robot without confirmation: run in a terminal or pass --yes")
+            answer = input(f"move {len(smap.servos)} servos on {port} through {pf.summary.get('scene', 'the plan')} "
+                           f"({trajectory.duration_s:.1f} s)? [y/N] ")
+            if answer.strip().lower() not in ("y", "yes"):
+                print("not moving")
+                return 1
+        log_path = Path(args.log) if args.log else Path("out") / f"{Path(args.plan).stem}_execute.mcap"
+        with TrajectoryLog(log_path) as log:
+            report = stream_to_bus(bus, trajectory, smap, log, MonotonicClock(), args.rate)
+    print(f"executed on {port}: {report.cycles} cycles at {args.rate:g} Hz, "
+          f"{'completed' if report.completed else 'stopped: ' + report.stopped_reason}, re-timed "
+          f"x{scaling.stretch:.2f}, {report.missed_cycles} missed cycles, torque {report.torque_on_exit}; "
+          f"log: {log_path.resolve()}")
+    return 0 if report.completed else 1
+
+
 def cmd_review(args: argparse.Namespace) -> int:
     import json
 
@@ -407,6 +461,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=100.0, help="streaming rate in Hz (default 100)")
     p.add_argument("--seed", type=int, default=0, help="planner seed when a scene is given (default 0)")
     p.set_defaults(func=cmd_dry_run)
+
+    p = sub.add_parser("execute", help="stream a plan to the real servos (asks first)",
+                       description="Check that the servos on the port match the servo map (IDs and models), ask for "
+                                   "confirmation, then stream the plan at a fixed rate with the safety limits and the "
+                                   "bus watchdog, logging every command, state and event.",
+                       epilog="examples:\n  blendwalk execute out/light_switch.npz --port /dev/ttyUSB0\n"
+                              "  blendwalk execute out/plan.npz --port /dev/pts/3 --yes   # against 'sim serve'",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("plan", help="a plan file written by 'blendwalk plan'")
+    p.add_argument("--robot", help="robot TOML or shipped name (default: the plan's)")
+    p.add_argument("--port", help="serial port (default: the servo map's)")
+    p.add_argument("--log", help="MCAP log to write (default out/<plan>_execute.mcap)")
+    p.add_argument("--rate", type=float, default=100.0, help="streaming rate in Hz (default 100)")
+    p.add_argument("--yes", action="store_true", help="do not ask for confirmation")
+    p.set_defaults(func=cmd_execute)
 
     p = sub.add_parser("action", help="plan a scene's upper-body action and draw the search (paper Figs. 5, 8)",
                        description="Place the robot in front of the target, plan the action in the blending space "

@@ -57,3 +57,36 @@ def test_bad_inputs_give_one_line_and_exit_2(tmp_path: Path) -> None:
     assert "expected one of 'point', 'reach', 'press', 'pour'" in one_clear_line(run("action", str(scene)))
     assert "cannot open /dev/ttyNOPE" in one_clear_line(run("scan", "--port", "/dev/ttyNOPE", "--last", "2"))
     assert "unknown action 'juggle'" in one_clear_line(run("database", "juggle"))
+
+
+def _serve(robot: str) -> tuple[subprocess.Popen[str], str]:
+    server = subprocess.Popen([sys.executable, "-m", "blendwalk", "sim", "serve", "--robot", robot],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    assert server.stdout is not None
+    server.stdout.readline()
+    return server, server.stdout.readline().strip()
+
+
+def test_execute_on_the_pty_simulator_and_its_refusals(tmp_path: Path) -> None:
+    plan = tmp_path / "p.npz"
+    assert run("plan", "point_over", "--out", str(plan)).returncode == 0
+    server, device = _serve("bw_humanoid")
+    try:
+        refused = run("execute", str(plan), "--port", device)  # no terminal, no --yes
+        assert "refusing to move the robot without confirmation" in one_clear_line(refused)
+        log = tmp_path / "exec.mcap"
+        proc = run("execute", str(plan), "--port", device, "--yes", "--log", str(log))
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        assert "completed" in proc.stdout and "torque released" in proc.stdout
+        review = run("review", str(log), "--json")
+        assert review.returncode == 0 and json.loads(review.stdout)["limit_violations"] == 0
+    finally:
+        server.terminate()
+        server.wait(timeout=10)
+    server, device = _serve("bw_upper")  # ten XL430s where the plan expects 22 XM430s
+    try:
+        line = one_clear_line(run("execute", str(plan), "--port", device, "--yes"))
+        assert "do not match the servo map" in line and "does not answer" in line and "is a XL430-W250" in line
+    finally:
+        server.terminate()
+        server.wait(timeout=10)
