@@ -384,6 +384,37 @@ def cmd_execute(args: argparse.Namespace) -> int:
     return 0 if report.completed else 1
 
 
+def cmd_render(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    import planner
+
+    from .config import load_robot_config
+    from .planfile import load_plan
+    from .render import render_animation, render_scene
+
+    pf = load_plan(Path(args.plan))
+    robot = load_robot_config(args.robot or pf.robot).robot
+    scene = planner.load_scene(pf.scene)
+    x, y, yaw = pf.summary.get("placement", [0.0, 0.0, 0.0])
+    base = robot.base_pose(float(x), float(y), float(yaw))
+    q = pf.q_rad
+    if list(pf.joint_names) != list(robot.joint_names):
+        raise UserError(f"{args.plan}: the plan's joints do not match robot {robot.name!r}")
+    out = Path(args.out) if args.out else Path(args.plan).with_suffix("")
+    arm = scene.target.arm or next(iter(robot.arms))
+    eef = robot.arm(arm).end_effector_link
+    hand = robot.tree.fk_batch(q, base)[:, eef, :3, 3]
+    stroke = int(np.argmin(np.linalg.norm(hand - scene.target.position_in_world_m, axis=1)))
+    views = render_scene(out.with_name(out.name + "_views.png"), robot, q[stroke], base, scene,
+                         hand_path=hand[: stroke + 1], title=f"{scene.name}: the plan at its stroke")
+    print(f"views: {views.resolve()}")
+    if not args.no_gif:
+        gif = render_animation(out.with_name(out.name + ".gif"), robot, q, base, scene)
+        print(f"animation: {gif.resolve()}")
+    return 0
+
+
 def cmd_review(args: argparse.Namespace) -> int:
     import json
 
@@ -461,6 +492,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=100.0, help="streaming rate in Hz (default 100)")
     p.add_argument("--seed", type=int, default=0, help="planner seed when a scene is given (default 0)")
     p.set_defaults(func=cmd_dry_run)
+
+    p = sub.add_parser("render", help="pictures of a plan file: front, side, top and perspective views, and a GIF",
+                       description="Draw the robot at the plan's stroke with the obstacles, the target and the hand "
+                                   "path (four views in one PNG), and an animated GIF of the whole motion.",
+                       epilog="example:\n  blendwalk render out/light_switch.npz --out out/light_switch",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("plan", help="a plan file written by 'blendwalk plan'")
+    p.add_argument("--robot", help="robot TOML or shipped name (default: the plan's)")
+    p.add_argument("--out", help="path prefix of the pictures (default: the plan's path without .npz)")
+    p.add_argument("--no-gif", action="store_true", help="skip the animation")
+    p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("execute", help="stream a plan to the real servos (asks first)",
                        description="Check that the servos on the port match the servo map (IDs and models), ask for "

@@ -228,3 +228,40 @@ def render_plan_problem(path: Path, robot: planner.Robot, base: np.ndarray, scen
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
+
+
+def render_animation(path: Path, robot: planner.Robot, q: np.ndarray, base: np.ndarray, scene: planner.Scene,
+                     frames: int = 40, fps: int = 10) -> Path:
+    """An animated GIF of the robot moving through ``q`` (samples, n_q) in the scene."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    idx = np.unique(np.linspace(0, len(q) - 1, min(frames, len(q))).round().astype(int))
+    fig = plt.figure(figsize=(6, 5))
+    ax = fig.add_subplot(1, 1, 1, projection="3d")
+    meshes = [o.render_mesh() for o in scene.obstacles]
+    _draw_obstacles_3d(ax, meshes, 800, 0.3)
+    target = scene.target.position_in_world_m
+    ax.scatter(*target, color=_TARGET_COLOR, s=60, marker="*")
+    a0, b0, r = _robot_segments(robot, q[0], base)
+    lines = [ax.plot(*np.stack([a0[i], b0[i]]).T, color=_ROBOT_COLOR, lw=max(1.0, r[i] * _POINTS_PER_METRE * 0.4),
+                     solid_capstyle="round")[0] for i in range(a0.shape[0])]
+    pts = np.concatenate([a0, b0, target[None]])
+    c, h = pts.mean(axis=0), 0.5 * float(np.ptp(pts, axis=0).max()) + 0.1
+    ax.set_xlim(c[0] - h, c[0] + h)
+    ax.set_ylim(c[1] - h, c[1] + h)
+    ax.set_zlim(0.0, 2 * h)
+    ax.view_init(elev=18, azim=-130)
+    title = ax.set_title("")
+
+    def update(k: int):  # type: ignore[no-untyped-def]
+        a, b, _ = _robot_segments(robot, q[idx[k]], base)
+        for i, line in enumerate(lines):
+            line.set_data_3d(*np.stack([a[i], b[i]]).T)
+        title.set_text(f"{scene.name}: sample {idx[k]} of {len(q) - 1}")
+        return [*lines, title]
+
+    anim = FuncAnimation(fig, update, frames=len(idx), blit=False)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    anim.save(str(path), writer=PillowWriter(fps=fps))
+    plt.close(fig)
+    return path

@@ -11,8 +11,8 @@ import pytest
 
 from tests.conftest import ROOT
 
-COMMANDS = ["demo", "check", "examples", "retarget", "database", "plan", "dry-run", "action", "review", "sim",
-            "scan"]
+COMMANDS = ["demo", "check", "examples", "retarget", "database", "plan", "dry-run", "execute", "render", "action",
+            "review", "sim", "scan"]
 
 
 def run(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
@@ -90,3 +90,16 @@ def test_execute_on_the_pty_simulator_and_its_refusals(tmp_path: Path) -> None:
     finally:
         server.terminate()
         server.wait(timeout=10)
+
+
+def test_render_a_plan_file(tmp_path: Path) -> None:
+    plan = tmp_path / "p.npz"
+    assert run("plan", "point_over", "--out", str(plan)).returncode == 0
+    proc = run("render", str(plan), "--out", str(tmp_path / "pics"))
+    assert proc.returncode == 0, proc.stderr
+    views, gif = tmp_path / "pics_views.png", tmp_path / "pics.gif"
+    assert views.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and views.stat().st_size > 20_000
+    from PIL import Image
+
+    with Image.open(gif) as im:
+        assert im.n_frames > 10
