@@ -415,6 +415,31 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+BENCHMARKS = ("collision", "inverse_blending", "action_planner", "bus", "motion_graph")
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    import runpy
+
+    from .config import CONFIG_DIR
+
+    if args.name not in BENCHMARKS:
+        raise UserError(f"unknown benchmark {args.name!r}; choose one of {', '.join(BENCHMARKS)}")
+    script = CONFIG_DIR.parent / "bench" / f"{args.name}.py"
+    if not script.is_file():
+        raise UserError(f"{script}: the benchmark scripts come with a checkout of the repository")
+    json_path = args.json or f"out/bench/{args.name}.json"
+    saved = sys.argv
+    sys.argv = [str(script), "--json", json_path, *args.options]
+    try:
+        runpy.run_path(str(script), run_name="__main__")
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    finally:
+        sys.argv = saved
+    return 0
+
+
 def cmd_review(args: argparse.Namespace) -> int:
     import json
 
@@ -492,6 +517,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=100.0, help="streaming rate in Hz (default 100)")
     p.add_argument("--seed", type=int, default=0, help="planner seed when a scene is given (default 0)")
     p.set_defaults(func=cmd_dry_run)
+
+    p = sub.add_parser("bench", help="run a benchmark (JSON out, a table printed)",
+                       description="Run one of the scripts in bench/: " + ", ".join(BENCHMARKS) + ". Options after "
+                                   "the name go to the script (see 'python bench/NAME.py --help').",
+                       epilog="examples:\n  blendwalk bench collision\n"
+                              "  blendwalk bench inverse_blending --json out/ib.json --targets 500",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("name", help="one of " + ", ".join(BENCHMARKS))
+    p.add_argument("--json", help="where the results go (default out/bench/NAME.json)")
+    p.add_argument("options", nargs=argparse.REMAINDER, help="options passed to the benchmark")
+    p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("render", help="pictures of a plan file: front, side, top and perspective views, and a GIF",
                        description="Draw the robot at the plan's stroke with the obstacles, the target and the hand "

@@ -12,7 +12,7 @@ import pytest
 from tests.conftest import ROOT
 
 COMMANDS = ["demo", "check", "examples", "retarget", "database", "plan", "dry-run", "execute", "render", "action",
-            "review", "sim", "scan"]
+            "review", "sim", "scan", "bench"]
 
 
 def run(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
@@ -103,3 +103,12 @@ def test_render_a_plan_file(tmp_path: Path) -> None:
 
     with Image.open(gif) as im:
         assert im.n_frames > 10
+
+
+def test_bench_subcommand(tmp_path: Path) -> None:
+    out = tmp_path / "ib.json"
+    proc = run("bench", "inverse_blending", "--json", str(out), "--targets", "50", "--baseline-targets", "5")
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(out.read_text())
+    assert data["n"] == 50 and 0.0 <= data["hit_rate"] <= 1.0
+    assert "unknown benchmark 'nope'" in one_clear_line(run("bench", "nope"))
