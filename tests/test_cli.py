@@ -112,3 +112,21 @@ def test_bench_subcommand(tmp_path: Path) -> None:
     data = json.loads(out.read_text())
     assert data["n"] == 50 and 0.0 <= data["hit_rate"] <= 1.0
     assert "unknown benchmark 'nope'" in one_clear_line(run("bench", "nope"))
+
+
+def test_busy_port_is_refused() -> None:
+    import serial
+
+    server, device = _serve("bw_upper")
+    try:
+        holder = serial.Serial(device, 1_000_000, timeout=0, exclusive=True)  # another program has the port
+        try:
+            line = one_clear_line(run("scan", "--port", device, "--last", "3"))
+            assert "the port is busy" in line
+        finally:
+            holder.close()
+        proc = run("scan", "--port", device, "--first", "1", "--last", "3")
+        assert proc.returncode == 0 and "ID   1: XL430-W250" in proc.stdout, proc.stdout + proc.stderr
+    finally:
+        server.terminate()
+        server.wait(timeout=10)
