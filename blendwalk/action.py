@@ -16,7 +16,7 @@ from planner.action_planner import ActionPlan, PlannerParams, plan_action
 
 from .databases import load_action_database
 
-__all__ = ["PlacedPlan", "plan_scene_action", "UPPER_BODY_LINKS"]
+__all__ = ["PlacedPlan", "plan_scene_action", "upper_body_links"]
 
 # Sideways offsets (toward the robot's left, m) and distances short of the target (m) tried, in order;
 # pointing works from further away (the paper: the proximity threshold is action-dependent).
@@ -25,7 +25,7 @@ _STANDOFF_DISTANCES_M = {"point": (0.6, 0.5, 0.7, 0.4, 0.8, 0.3),
                          "default": (0.16, 0.14, 0.18, 0.12, 0.10, 0.20, 0.08, 0.22, 0.26)}
 
 
-def UPPER_BODY_LINKS(robot: planner.Robot) -> list[str]:
+def upper_body_links(robot: planner.Robot) -> list[str]:
     """Links that move during an action: both arms (from the shoulder down) and the head."""
     names = set()
     for arm in robot.arms.values():
@@ -64,7 +64,7 @@ def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0,
     forward = np.array([np.cos(heading), np.sin(heading)])
     left = np.array([-forward[1], forward[0]])
     whole_body = planner.CollisionChecker(robot, scene.obstacles)
-    upper = planner.CollisionChecker(robot, whole_body.obstacle_set, links=UPPER_BODY_LINKS(robot))
+    upper = planner.CollisionChecker(robot, whole_body.obstacle_set, links=upper_body_links(robot))
     if not robot.legged:  # a robot on a stand stays where the scene puts it
         candidates = [(scene.start.x_m, scene.start.y_m)]
         heading = scene.start.yaw_rad

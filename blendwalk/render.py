@@ -38,6 +38,18 @@ def _draw_obstacles_3d(ax, meshes: list[tuple[np.ndarray, np.ndarray]], max_face
             ax.scatter(*verts[::3].T, s=1, c=_OBSTACLE_COLOR)
 
 
+def _frame_3d(ax, centre: np.ndarray, half: float, elev: float, azim: float) -> None:  # type: ignore[no-untyped-def]
+    """A cube of side 2*half around ``centre`` (standing on the floor), labelled axes, a viewpoint."""
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    floor = max(0.0, centre[2] - half)
+    ax.set_zlim(floor, floor + 2 * half)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.view_init(elev=elev, azim=azim)
+
+
 def _robot_segments(robot: planner.Robot, q: np.ndarray, base: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     poses = robot.tree.fk(q, base)
     a, b = robot.capsules.world_segments(poses)
@@ -67,14 +79,8 @@ def render_scene(path: Path, robot: planner.Robot, q: np.ndarray, base: np.ndarr
     ax3.scatter(*target, color=_TARGET_COLOR, s=60, marker="*", depthshade=False)
     if hand_path is not None:
         ax3.plot(*hand_path.T, color=_PATH_COLOR, lw=2)
-    ax3.set_xlim(centre[0] - half, centre[0] + half)
-    ax3.set_ylim(centre[1] - half, centre[1] + half)
-    ax3.set_zlim(max(0.0, centre[2] - half), max(0.0, centre[2] - half) + 2 * half)
-    ax3.set_xlabel("x [m]")
-    ax3.set_ylabel("y [m]")
-    ax3.set_zlabel("z [m]")
+    _frame_3d(ax3, centre, half, elev=22, azim=-130)
     ax3.set_title("perspective")
-    ax3.view_init(elev=22, azim=-130)
 
     for k, (name, h, v, hl, vl) in enumerate(_VIEWS):
         ax = fig.add_subplot(2, 2, k + 2)
@@ -215,13 +221,7 @@ def render_plan_problem(path: Path, robot: planner.Robot, base: np.ndarray, scen
     allp = np.concatenate(pts)
     c, h = allp.mean(axis=0), max(0.25, float(np.ptp(allp, axis=0).max()))
     for ax in (ax1, ax2):
-        ax.set_xlim(c[0] - h, c[0] + h)
-        ax.set_ylim(c[1] - h, c[1] + h)
-        ax.set_zlim(max(0.0, c[2] - h), max(0.0, c[2] - h) + 2 * h)
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.set_zlabel("z [m]")
-        ax.view_init(elev=20, azim=-120)
+        _frame_3d(ax, c, h, elev=20, azim=-120)
     fig.tight_layout()
     fig.subplots_adjust(top=0.9)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -36,6 +36,11 @@ class ReviewSummary:
         return dict(self.__dict__)
 
 
+def _is_error(event: dict[str, Any]) -> bool:
+    """An event that reports a failure: a refusal, a failed stop, or anything mentioning an error."""
+    return event.get("kind") in ("refused", "stop_failed") or "error" in str(event.get("data", {})).lower()
+
+
 def review_log(path: Path, out_dir: Path | None = None) -> ReviewSummary:
     """Read a log, check it, and draw its plots (when ``out_dir`` is given)."""
     if not path.is_file():
@@ -56,8 +61,7 @@ def review_log(path: Path, out_dir: Path | None = None) -> ReviewSummary:
         summary.missed_cycles = int(stops[-1]["data"].get("missed_cycles", 0))
     else:
         summary.stop_reason = "no stop event: the run was interrupted before it ended"
-    summary.errors = [f"{e['t_s']:.3f} s {e['kind']}: {e['data']}" for e in events
-                      if e.get("kind") in ("refused", "stop_failed") or "error" in str(e.get("data", {})).lower()]
+    summary.errors = [f"{e['t_s']:.3f} s {e['kind']}: {e['data']}" for e in events if _is_error(e)]
     t_cmd = np.array([c["t_s"] for c in cmds])
     t_state = np.array([s["t_s"] for s in states])
     per_servo = {}
@@ -115,8 +119,7 @@ def _plots(out_dir: Path, stem: str, t_cmd: np.ndarray, t_state: np.ndarray, per
     a2.legend(fontsize=8)
     kinds = sorted({e["kind"] for e in events})
     for e in events:
-        a3.scatter([e["t_s"]], [kinds.index(e["kind"])], s=25,
-                   color="r" if "error" in str(e["data"]).lower() or e["kind"] in ("refused", "stop_failed") else "k")
+        a3.scatter([e["t_s"]], [kinds.index(e["kind"])], s=25, color="r" if _is_error(e) else "k")
     a3.set_yticks(range(len(kinds)))
     a3.set_yticklabels(kinds, fontsize=8)
     a3.set_xlabel("time [s]")

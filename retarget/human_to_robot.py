@@ -198,6 +198,15 @@ def _arm_geometry(robot: Robot, arm: str) -> tuple[int, int, int, float, float]:
     return shoulder_link, elbow_link, spec.end_effector_link, float(np.linalg.norm(e - s)), float(np.linalg.norm(h - e))
 
 
+def _prepare(motion: BvhMotion, smap: SkeletonMap, robot: Robot, q_start: np.ndarray | None,
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Joint positions (z up), body frames, and the robot configurations to fill (frames, n_q)."""
+    positions = motion.positions()
+    R_body = body_frames(motion, smap, positions)
+    Q = np.tile(robot.home() if q_start is None else q_start, (motion.n_frames, 1))
+    return _to_z_up(positions, smap.up_axis), R_body, Q
+
+
 def _limb_directions(motion: BvhMotion, P: np.ndarray, R_body: np.ndarray, names: tuple[str, str, str],
                      ) -> tuple[np.ndarray, np.ndarray]:
     """Unit directions, in the body frame, of the upper and lower limb (shoulder-elbow-wrist or hip-knee-ankle)."""
@@ -216,12 +225,9 @@ def retarget_arms(motion: BvhMotion, smap: SkeletonMap, robot: Robot, arms: list
                   q_start: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, LimbRetarget]]:
     """Robot configurations (frames, n_q) driven by the human arms; other joints stay at ``q_start``."""
     arms = list(robot.arms) if arms is None else arms
-    positions = motion.positions()
-    R_body = body_frames(motion, smap, positions)
-    P = _to_z_up(positions, smap.up_axis)
+    P, R_body, Q = _prepare(motion, smap, robot, q_start)
     tree = robot.tree
     n = motion.n_frames
-    Q = np.tile(robot.home() if q_start is None else q_start, (n, 1))
     results: dict[str, LimbRetarget] = {}
     torso_of = {a: robot.arm(a).shoulder_link for a in arms}
     for arm in arms:
@@ -300,12 +306,9 @@ def retarget_legs(motion: BvhMotion, smap: SkeletonMap, robot: Robot, q_start: n
     """
     if not robot.legs:
         raise RetargetError(f"robot {robot.name!r} has no legs to retarget")
-    positions = motion.positions()
-    R_body = body_frames(motion, smap, positions)
-    P = _to_z_up(positions, smap.up_axis)
+    P, R_body, Q = _prepare(motion, smap, robot, q_start)
     tree = robot.tree
     n = motion.n_frames
-    Q = np.tile(robot.home() if q_start is None else q_start, (n, 1))
     results: dict[str, LimbRetarget] = {}
     for leg, spec in robot.legs.items():
         if leg not in smap.legs:
