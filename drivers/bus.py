@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
+import fastcrc
 from dynamixel_sdk import (
     COMM_RX_CORRUPT,
     COMM_RX_TIMEOUT,
@@ -19,6 +20,7 @@ from dynamixel_sdk import (
     PacketHandler,
     PortHandler,
 )
+from dynamixel_sdk.protocol2_packet_handler import Protocol2PacketHandler
 
 from .control_table import ControlTable, HardwareError, Item, control_table, model_by_number
 from .errors import BaudRateError, BusError, CommError, HardwareFault, PortError, ServoError
@@ -44,6 +46,23 @@ def _signed(value: int, size: int) -> int:
     return value - (1 << (8 * size)) if value >= 1 << (8 * size - 1) else value
 
 
+class _Protocol2Handler(Protocol2PacketHandler):  # type: ignore[misc]
+    """The SDK's Protocol 2.0 handler with its CRC computed natively.
+
+    The SDK's ``updateCRC`` rebuilds a 256-entry table and loops in Python for every packet
+    (about 27 us for a 20-servo fast sync read reply); Protocol 2.0's CRC is CRC-16/UMTS
+    (polynomial 0x8005, no reflection, initial value 0), which ``fastcrc`` computes in
+    well under a microsecond. Everything else is the SDK's own code.
+    """
+
+    def updateCRC(self, crc_accum: int, data_blk_ptr: Sequence[int], data_blk_size: int) -> int:
+        return int(fastcrc.crc16.umts(bytes(data_blk_ptr[:data_blk_size]), initial=crc_accum))
+
+
+def _packet_handler(protocol: float) -> object:
+    return _Protocol2Handler() if protocol == 2.0 else PacketHandler(protocol)
+
+
 class DynamixelBus:
     """One serial bus. ``models`` (ID -> model name) may be given or found by :meth:`scan`."""
 
@@ -53,12 +72,14 @@ class DynamixelBus:
             raise BusError(f"protocol must be 1.0 or 2.0, got {protocol}")
         self.port = make_port_handler(port) if isinstance(port, str) else port
         self.protocol = protocol
-        self.packet = PacketHandler(protocol)
+        self.packet = _packet_handler(protocol)
         self.baud_rate = baud_rate
         self.retries = retries
         self.tables: dict[int, ControlTable] = {i: control_table(m) for i, m in (models or {}).items()}
         self.retry_count = 0
         self.alerts: set[int] = set()  # servos whose status packets carried the alert bit
+        self._write_groups: dict[tuple[int, int], GroupSyncWrite] = {}
+        self._read_groups: dict[tuple[int, int, tuple[int, ...]], GroupSyncRead] = {}
 
     # -- port --------------------------------------------------------------------------------
     def open(self) -> DynamixelBus:
@@ -218,7 +239,10 @@ class DynamixelBus:
             return
         first = next(iter(values))
         e = self.table(first).entry(item)
-        group = GroupSyncWrite(self.port, self.packet, e.address, e.size)
+        group = self._write_groups.get((e.address, e.size))
+        if group is None:
+            group = self._write_groups[(e.address, e.size)] = GroupSyncWrite(self.port, self.packet, e.address, e.size)
+        group.clearParam()
         for dxl_id, value in values.items():
             raw = int(value) & ((1 << (8 * e.size)) - 1)
             group.addParam(dxl_id, list(raw.to_bytes(e.size, "little")))
@@ -248,9 +272,12 @@ class DynamixelBus:
                 self._check(dxl_id, result, error, "read")
                 raw[dxl_id] = bytes(data)
         else:
-            group = GroupSyncRead(self.port, self.packet, start, length)
-            for dxl_id in ids:
-                group.addParam(dxl_id)
+            key = (start, length, tuple(ids))
+            group = self._read_groups.get(key)
+            if group is None:  # the SDK's groups are kept: they are built once per set of servos and span
+                group = self._read_groups[key] = GroupSyncRead(self.port, self.packet, start, length)
+                for dxl_id in ids:
+                    group.addParam(dxl_id)
             attempt = 0
             while True:
                 try:
@@ -267,8 +294,7 @@ class DynamixelBus:
                 missing = [i for i in ids if not self._answers(i)]
                 raise CommError("sync read failed", missing[0] if missing else None, self._text(result))
             for dxl_id in ids:
-                raw[dxl_id] = bytes(group.getData(dxl_id, start, length).to_bytes(length, "little")) \
-                    if length <= 4 else bytes(group.data_dict[dxl_id])
+                raw[dxl_id] = bytes(group.data_dict[dxl_id])
         out: dict[int, dict[Item, int]] = {}
         for dxl_id, data in raw.items():
             row = {}

@@ -15,6 +15,10 @@ __all__ = ["Item", "Access", "Entry", "ControlTable", "CONTROL_TABLES", "control
 
 
 class Item(enum.Enum):
+    # members are singletons: identity hashing keeps the per-packet dict lookups cheap
+    # (Enum's own __hash__ hashes the name in Python on every lookup)
+    __hash__ = object.__hash__
+
     MODEL_NUMBER = "model_number"
     FIRMWARE_VERSION = "firmware_version"
     ID = "id"

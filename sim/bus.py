@@ -110,7 +110,7 @@ class SimBus:
                 self.received_packets += 1
                 for dxl_id, reply in self._handle(pkt, ok, t):
                     s = self.servos.get(dxl_id)
-                    delay = (s.raw_item(Item.RETURN_DELAY_TIME) * RETURN_DELAY_UNIT_S if s is not None else 0.0)
+                    delay = s.settings()[2] * RETURN_DELAY_UNIT_S if s is not None else 0.0
                     if self.wire_timing:
                         wire_t += delay + len(reply) * self.byte_time_s()
                     reply = self._maybe_fault(reply)
@@ -145,7 +145,7 @@ class SimBus:
         return s.id, pr.build_p1(s.id, err | hw, params)
 
     def _level_allows(self, s: SimServo, inst: int) -> bool:
-        level = s.raw_item(Item.STATUS_RETURN_LEVEL)
+        level = s.settings()[1]
         if inst == pr.INST.PING:
             return True
         if level == 0:

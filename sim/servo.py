@@ -41,6 +41,13 @@ class SimServo:
             if e.access.value == "r":
                 self._readonly[e.address:e.address + e.size] = b"\x01" * e.size
         self.registered: tuple[int, bytes] | None = None
+        self._id_address = table.entry(Item.ID).address
+        goal = table.entry(Item.GOAL_POSITION)
+        self._goal_span = (goal.address, goal.address + goal.size)
+        self._stale = True  # the control inputs of step() must be re-read from memory
+        self._inputs = (False, 0, 0.0, 0.0, 0.0)
+        self._limits_cached = (0, 0)
+        self._hardware_error = self._status_level = self._return_delay = 0
         self.factory_reset()
         self.write_item(Item.ID, dxl_id)
         self.silent = False
@@ -61,11 +68,12 @@ class SimServo:
             self.memory[self.table.entry(Item.ID).address] = old_id
 
     def _put(self, address: int, size: int, value: int) -> None:
+        self._stale = True
         self.memory[address:address + size] = int(value & ((1 << (8 * size)) - 1)).to_bytes(size, "little")
 
     @property
     def id(self) -> int:
-        return self.memory[self.table.entry(Item.ID).address]
+        return self.memory[self._id_address]
 
     def read_item(self, item: Item) -> int:
         """An item's value as the host would read it (present values brought up to date first)."""
@@ -84,7 +92,13 @@ class SimServo:
             raw -= 1 << (8 * size)
         return raw
 
+    def _set_present(self, item: Item, value: int) -> None:
+        """Write a present-value item (read-only to the host, never an input of step())."""
+        address, size, _ = self._layout[item]
+        self.memory[address:address + size] = int(value & ((1 << (8 * size)) - 1)).to_bytes(size, "little")
+
     def write_item(self, item: Item, value: int) -> None:
+        self._stale = True
         address, size, _ = self._layout[item]
         self.memory[address:address + size] = int(value & ((1 << (8 * size)) - 1)).to_bytes(size, "little")
 
@@ -97,6 +111,8 @@ class SimServo:
 
     def write(self, address: int, data: bytes) -> str:
         """Write from the wire. Returns "" or the reason it was refused ("range", "access", "eeprom", "watchdog")."""
+        if address == self._goal_span[0] and address + len(data) == self._goal_span[1]:
+            return self._write_goal(data)
         if address < 0 or address + len(data) > self.table.size:
             return "range"
         torque = self._get(Item.TORQUE_ENABLE)
@@ -113,6 +129,8 @@ class SimServo:
             if address <= te.address < address + len(data) and data[te.address - address] == 1:
                 return "access"  # torque cannot come back while a hardware error stands (reboot clears it)
         self.memory[address:address + len(data)] = data
+        if not (self._goal_span[0] <= address and address + len(data) <= self._goal_span[1]):
+            self._stale = True  # anything but a goal write may change step()'s inputs
         if self.table.has(Item.GOAL_POSITION):
             goal = self.table.entry(Item.GOAL_POSITION)
             if address <= goal.address < address + len(data):
@@ -123,13 +141,27 @@ class SimServo:
                     return "limit"
         return ""
 
+    def _write_goal(self, data: bytes) -> str:
+        """The every-cycle case of write(): exactly the goal position (RAM, writable, no side effects)."""
+        if self._stale:
+            self._read_inputs()
+        if self._inputs[1] == 0xFF:
+            return "watchdog"
+        self.memory[self._goal_span[0]:self._goal_span[1]] = data
+        lo, hi = self._limits_cached
+        g = self._get(Item.GOAL_POSITION)
+        if not lo <= g <= hi:  # the firmware refuses goals outside its position limits
+            self.write_item(Item.GOAL_POSITION, min(max(g, lo), hi))
+            return "limit"
+        return ""
+
     def _limits(self) -> tuple[int, int]:
         if self.table.has(Item.MIN_POSITION_LIMIT):
             return self._get(Item.MIN_POSITION_LIMIT), self._get(Item.MAX_POSITION_LIMIT)
         return self._get(Item.CW_ANGLE_LIMIT), self._get(Item.CCW_ANGLE_LIMIT)
 
     def hardware_error(self) -> int:
-        return self._get(Item.HARDWARE_ERROR_STATUS) if self.table.has(Item.HARDWARE_ERROR_STATUS) else 0
+        return self.settings()[0]
 
     def raise_hardware_error(self, bits: HardwareError) -> None:
         if self.table.has(Item.HARDWARE_ERROR_STATUS):
@@ -149,14 +181,33 @@ class SimServo:
         self.watchdog_idle_s = 0.0
 
     # -- motion ---------------------------------------------------------------------------------
+    def _read_inputs(self) -> tuple[bool, int, float, float, float]:
+        """What step() and the wire need from the control table, re-read only after a write that may change it
+        (a goal write cannot; goal writes come every cycle, the others rarely)."""
+        t = self.table
+        self._stale = False
+        self._inputs = (self._get(Item.TORQUE_ENABLE) == 1,
+                        self._get(Item.BUS_WATCHDOG) if t.has(Item.BUS_WATCHDOG) else 0,
+                        self._velocity_limit_ticks_s(), self._accel_limit_ticks_s2(),
+                        float(self._get(Item.TEMPERATURE_LIMIT)))
+        self._limits_cached = self._limits()
+        self._hardware_error = self._get(Item.HARDWARE_ERROR_STATUS) if t.has(Item.HARDWARE_ERROR_STATUS) else 0
+        self._status_level = self._get(Item.STATUS_RETURN_LEVEL)
+        self._return_delay = self._get(Item.RETURN_DELAY_TIME)
+        return self._inputs
+
+    def settings(self) -> tuple[int, int, int]:
+        """(hardware error status, status return level, return delay) as the firmware holds them now."""
+        if self._stale:
+            self._read_inputs()
+        return self._hardware_error, self._status_level, self._return_delay
+
     def step(self, dt: float) -> None:
         if dt <= 0:
             return
         m = self.model
-        t = self.table
-        torque = self._get(Item.TORQUE_ENABLE) == 1
-        if t.has(Item.BUS_WATCHDOG):
-            wd = self._get(Item.BUS_WATCHDOG)
+        torque, wd, vmax, amax, temperature_limit = self._read_inputs() if self._stale else self._inputs
+        if wd:
             if torque and 0 < wd < 0xFF:
                 self.watchdog_idle_s += dt
                 if self.watchdog_idle_s > wd * 0.020:
@@ -167,8 +218,6 @@ class SimServo:
         accel = 0.0
         if torque:
             goal = float(self._get(Item.GOAL_POSITION))
-            vmax = self._velocity_limit_ticks_s()
-            amax = self._accel_limit_ticks_s2()
             err = goal - self.profile_position
             stop_dist = self.velocity**2 / (2 * amax) if math.isfinite(amax) else 0.0
             direction = math.copysign(1.0, err) if err != 0 else 0.0
@@ -196,7 +245,7 @@ class SimServo:
                                   - m.cooling_per_s * (self.temperature - m.ambient_c))
         self._current_ma = current
         self._dirty = True
-        if torque and self.temperature > self._get(Item.TEMPERATURE_LIMIT):
+        if torque and self.temperature > temperature_limit:
             self.raise_hardware_error(HardwareError.OVERHEATING)
 
     def _velocity_limit_ticks_s(self) -> float:
@@ -221,16 +270,16 @@ class SimServo:
         self._dirty = False
         current_ma = self._current_ma
         t = self.table
-        self.write_item(Item.PRESENT_POSITION, int(round(self.position)))
+        self._set_present(Item.PRESENT_POSITION, int(round(self.position)))
         ticks_per_rev = t.position_resolution * (360.0 / 300.0 if t.position_resolution == 1024 else 1.0)
         v_units = int(round(self.velocity / (t.velocity_unit_rpm * ticks_per_rev / 60.0)))
         goal = self._get(Item.GOAL_POSITION)
         moving = abs(self.velocity) > 1.0 or abs(goal - self.position) > 2.0
-        self.write_item(Item.MOVING, 1 if (moving and self._get(Item.TORQUE_ENABLE)) else 0)
-        self.write_item(Item.PRESENT_TEMPERATURE, int(round(self.temperature)))
+        self._set_present(Item.MOVING, 1 if (moving and self._get(Item.TORQUE_ENABLE)) else 0)
+        self._set_present(Item.PRESENT_TEMPERATURE, int(round(self.temperature)))
         if t.has(Item.PRESENT_VELOCITY):
-            self.write_item(Item.PRESENT_VELOCITY, v_units)
-            self.write_item(Item.PRESENT_CURRENT, int(round(current_ma / t.current_unit_ma)))
+            self._set_present(Item.PRESENT_VELOCITY, v_units)
+            self._set_present(Item.PRESENT_CURRENT, int(round(current_ma / t.current_unit_ma)))
         else:
-            self.write_item(Item.PRESENT_SPEED, min(abs(v_units), 1023) | (1024 if v_units < 0 else 0))
-            self.write_item(Item.PRESENT_LOAD, min(int(current_ma / 2), 1023))
+            self._set_present(Item.PRESENT_SPEED, min(abs(v_units), 1023) | (1024 if v_units < 0 else 0))
+            self._set_present(Item.PRESENT_LOAD, min(int(current_ma / 2), 1023))

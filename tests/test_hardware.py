@@ -45,6 +45,16 @@ def test_crc_and_checksum_vectors() -> None:
     assert pr.build_p1(1, pr.INST.PING) == bytes.fromhex("ff ff 01 02 01 fb")
 
 
+@given(st.binary(max_size=300), st.integers(0, 0xFFFF))
+def test_driver_crc_equals_the_sdks_and_the_simulators(data: bytes, initial: int) -> None:
+    from dynamixel_sdk.protocol2_packet_handler import Protocol2PacketHandler
+
+    from drivers.bus import _Protocol2Handler
+    ours = _Protocol2Handler().updateCRC(initial, list(data), len(data))
+    assert ours == Protocol2PacketHandler().updateCRC(initial, list(data), len(data))
+    assert ours == pr.crc16(data, initial)
+
+
 @given(st.binary(max_size=64))
 def test_stuffing_round_trip(data: bytes) -> None:
     stuffed = pr.stuff(data)
