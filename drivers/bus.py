@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import fastcrc
 from dynamixel_sdk import (
@@ -59,7 +60,7 @@ class _Protocol2Handler(Protocol2PacketHandler):  # type: ignore[misc]
         return int(fastcrc.crc16.umts(bytes(data_blk_ptr[:data_blk_size]), initial=crc_accum))
 
 
-def _packet_handler(protocol: float) -> object:
+def _packet_handler(protocol: float) -> Any:  # the SDK is untyped
     return _Protocol2Handler() if protocol == 2.0 else PacketHandler(protocol)
 
 
