@@ -115,7 +115,8 @@ def summarise(rows: list[dict[str, float]], trials: int) -> dict[str, float]:
         vals = [r[key] for r in rs if np.isfinite(r.get(key, np.nan))]
         return float(np.mean(vals)) if vals else float("nan")
 
-    phases = {f"mean_{k}": mean(k, rows) for k in ("ms_ib", "ms_initial", "ms_search", "ms_output", "expansions")
+    phases = {f"mean_{k}": mean(k, rows) for k in ("ms_ib", "ms_initial", "ms_search", "ms_output", "expansions",
+                                                       "node_checks", "edge_samples", "connections")
               if any(k in r for r in rows)}
     return {**{"solved_rate": len(solved) / max(trials, 1), "mean_solved_ms": mean("ms", solved),
             "median_solved_ms": float(np.median([r["ms"] for r in solved])) if solved else float("nan"),
@@ -131,6 +132,7 @@ def main() -> int:
     ap.add_argument("--json", type=Path, required=True)
     ap.add_argument("--budget-ms", type=float, default=50.0, help="time budget per planning call (both planners)")
     ap.add_argument("--no-rrt", action="store_true", help="skip the OMPL baseline")
+    ap.add_argument("--n-max", type=int, default=500, help="N_max, the expansion limit (default 500, the paper's)")
     args = ap.parse_args()
 
     robot = planner.load_robot(ROOT / "configs" / "robots" / "bw_humanoid.toml")
@@ -144,7 +146,7 @@ def main() -> int:
     triangles = sum(len(f) for _, f in shapes)
     rng = np.random.default_rng(args.seed)
     q_a = robot.home()
-    params = PlannerParams(time_limit_s=args.budget_ms / 1e3)
+    params = PlannerParams(time_limit_s=args.budget_ms / 1e3, n_max=args.n_max)
     budget_s = args.budget_ms / 1e3
     dt = db.frame_time_s / params.samples_per_frame
     # warm up (compile or load the compiled kernels) on a problem that needs the search
@@ -154,6 +156,7 @@ def main() -> int:
     plan_action(robot, db, planner.CollisionChecker(robot, [warm], links=UPPER_BODY), warm_target, seed=0,
                 params=PlannerParams(n_max=20))
     ours_rows, rrt_rows = [], []
+    reasons: dict[str, int] = {}
     ib_alone = 0
     placed = 0
     t_start = time.perf_counter()
@@ -187,7 +190,7 @@ def main() -> int:
             chk = planner.CollisionChecker(robot, planner.ObstacleSet.from_obstacles([obstacle], {0: grids[k]}),
                                            links=UPPER_BODY)
             hits = chk.collides_batch(motion)
-            if hits.any() and not hits[0] and not hits[-1]:
+            if hits.any() and not hits[0] and not hits[-1] and not chk.collides(q_a):
                 checker = chk
                 break
         if checker is None:
@@ -199,13 +202,17 @@ def main() -> int:
         row: dict[str, float] = {"solved": float(plan.success), "ms": ms,
                                  "ms_ib": plan.stats.ms_inverse_blending, "ms_initial": plan.stats.ms_initial_check,
                                  "ms_search": plan.stats.ms_search, "ms_output": plan.stats.ms_output,
-                                 "expansions": plan.stats.expansions}
+                                 "expansions": plan.stats.expansions, "node_checks": plan.stats.node_checks,
+                                 "edge_samples": plan.stats.edge_samples, "connections": plan.stats.connections_tried}
         if plan.success:
             reach = plan.q[: plan.stroke_index + 1]
             mq = motion_quality(robot, db, reach, dt, plan.hand_goal_m)
             row.update(precision_mm=mq.precision_mm, example_distance=mq.example_distance_mean, ldlj=mq.ldlj,
                        corr=mq.velocity_profile_corr)
         ours_rows.append(row)
+        if not plan.success:
+            why = plan.reason.split(" after ")[0].split(" (")[0]
+            reasons[why] = reasons.get(why, 0) + 1
         if not args.no_rrt:
             q_g = ib.weights @ db.stroke_postures
             q_start = q_a.copy()
@@ -225,7 +232,8 @@ def main() -> int:
             print(f"  {trial + 1}/{args.trials} trials ({time.perf_counter() - t_start:.0f} s)", file=sys.stderr)
     out = {"trials": placed, "trials_drawn": args.trials, "seed": args.seed, "budget_ms": args.budget_ms,
            "triangles": triangles, "inverse_blending_alone_rate": ib_alone / max(args.trials, 1),
-           "ours": summarise(ours_rows, placed), "rrtconnect": summarise(rrt_rows, placed) if rrt_rows else {}}
+           "ours": summarise(ours_rows, placed), "ours_failure_reasons": reasons,
+           "rrtconnect": summarise(rrt_rows, placed) if rrt_rows else {}}
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(out, indent=2))
     print(f"action planner: {placed} trials (seed {args.seed}), one mesh obstacle of {triangles} triangles in all, "

@@ -55,16 +55,21 @@ def ease(u: np.ndarray | float) -> np.ndarray:
     return v * v * (3.0 - 2.0 * v)
 
 
+START_FADE_SHARE = 0.4  # the offset from q_a to the blended motion fades out over this share of [t_a, t_g]
+
+
 @dataclass(frozen=True)
 class PlannerParams:
     k: int = DEFAULT_K
     n_max: int = 500
     t_delta_share: float = 0.12  # t_delta as a share of [t_a, t_g]
+    w_step: float = 0.0  # > 0: weights may move this far (L1) per expansion; 0: in proportion to the time step
+    w_metric_frames: float = 5.0  # nearest node: |dt| (frames) + this x |dw|_1; 0: nearest in time only (the paper)
     dt_a_share: float = 0.08  # sampling margins at both ends (share of [t_a, t_g])
     dt_b_share: float = 0.08
     seeds_per_piece: int = 3
     outside_k_bias: float = 0.7  # probability of sampling an example outside the k of inverse blending
-    obstacle_bias: float = 0.3  # probability of sampling time near nodes that failed to expand
+    obstacle_bias: float = 0.5  # probability of sampling time near nodes that failed to expand
     failed_node_threshold: int = 2  # failed expansions before a node counts as close to an obstacle
     samples_per_frame: int = 2  # check and output resolution: samples per database frame
     margin_m: float = 0.0  # extra clearance demanded by the fast checker
@@ -132,7 +137,7 @@ class _Search:
 
     def __init__(self, db: ActionDatabase, checker: CollisionChecker, params: PlannerParams, stats: PlanStats,
                  t_goal: float, used: np.ndarray, w_goal: np.ndarray, contact_checker: CollisionChecker | None = None,
-                 seed: int = 0) -> None:
+                 seed: int = 0, start_offset: np.ndarray | None = None) -> None:
         self.db, self.checker, self.p, self.stats = db, checker, params, stats
         self.contact_checker = contact_checker
         self.seed_value = seed
@@ -145,6 +150,9 @@ class _Search:
         self.t_delta = max(params.t_delta_share * t_goal, 2 * self.step)
         self.timed_out = False
         self.by_frame = np.ascontiguousarray(db.motions.transpose(1, 0, 2))  # (T, E, n_q)
+        # the motion starts from the body's posture q_a: q_a - M(w_g)(t_a), faded out by START_FADE_SHARE of the reach
+        self.start_offset = np.zeros(db.motions.shape[2]) if start_offset is None else np.asarray(start_offset, float)
+        self.fade_frames = START_FADE_SHARE * t_goal
         self.arrays: list[tuple[np.ndarray, ...]] = []
         self.sizes = np.zeros(2, dtype=np.int64)
         self.n_seeds = (0, 0)
@@ -157,7 +165,8 @@ class _Search:
         f = (t - i0)[:, None]
         a = np.einsum("ne,neq->nq", w, self.by_frame[i0])
         b = np.einsum("ne,neq->nq", w, self.by_frame[i0 + 1])
-        return a * (1 - f) + b * f
+        keep = 1.0 - ease(t / self.fade_frames) if self.fade_frames > 0 else np.zeros_like(t)
+        return a * (1 - f) + b * f + keep[:, None] * self.start_offset[None]
 
     def collides(self, Q: np.ndarray, T: np.ndarray) -> np.ndarray:
         """Fast collision check of postures at times T (the contact checker near the stroke)."""
@@ -218,12 +227,15 @@ class _Search:
         result = np.zeros(2, dtype=np.int64)
         (W1, T1, P1, C1, F1, A1), (W2, T2, P2, C2, F2, A2) = self.arrays
         deadline = time.perf_counter() + p.time_limit_s
+        md = (self.by_frame, self.start_offset, float(self.fade_frames))
         done = 0
         chunk = 0
         status = STATUS_EXHAUSTED
         while done < p.n_max:
             n = min(_CHUNK, p.n_max - done)
-            status = search_kernel(self.by_frame, self.w_goal, self.used, self.outside, self.step, self.t_delta, lo, hi,
+            status = search_kernel(md, self.w_goal, self.used, self.outside, self.step, self.t_delta, p.w_step,
+                                   p.w_metric_frames,
+                                   lo, hi,
                                    p.outside_k_bias, p.obstacle_bias, p.failed_node_threshold, n, self.t_contact,
                                    self.contact_checker is not None, cA, cB, self.seed_value * 7919 + chunk,
                                    W1, T1, P1, C1, F1, A1, W2, T2, P2, C2, F2, A2, self.sizes, counters, result)
@@ -270,8 +282,10 @@ def _chain_samples(search: _Search, chain: list[tuple[np.ndarray, float]]) -> tu
     return np.concatenate(Ws), np.concatenate(Ts)
 
 
-def _retime(robot: Robot, db: ActionDatabase, q: np.ndarray, weights: np.ndarray, eef: int) -> np.ndarray:
-    """Resample ``q`` so that the end effector's arc-length progress follows the example closest in duration."""
+def _retime(robot: Robot, db: ActionDatabase, q: np.ndarray, weights: np.ndarray, eef: int,
+            apply_to: np.ndarray | None = None) -> np.ndarray:
+    """Resample ``q`` (or ``apply_to``, sampled like it) so that the end effector's arc-length progress along ``q``
+    follows the example closest in duration."""
     duration = float(weights @ db.durations_s)
     ref = int(np.argmin(np.abs(db.durations_s - duration)))
     ref_path = robot.tree.fk_batch(db.motions[ref, : db.stroke_frame + 1])[:, eef, :3, 3]
@@ -285,7 +299,8 @@ def _retime(robot: Robot, db: ActionDatabase, q: np.ndarray, weights: np.ndarray
     sigma = np.interp(progress * sol_s[-1], sol_s, np.arange(len(q)))
     i0 = np.clip(np.floor(sigma).astype(int), 0, len(q) - 2)
     f = (sigma - i0)[:, None]
-    return q[i0] * (1 - f) + q[i0 + 1] * f
+    src = q if apply_to is None else apply_to
+    return src[i0] * (1 - f) + src[i0 + 1] * f
 
 
 def _gaze(robot: Robot, q: np.ndarray, target_in_root: np.ndarray) -> np.ndarray:
@@ -359,7 +374,8 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     t1 = time.perf_counter()
     t_goal = float(db.stroke_frame)
     contact = contact_checker(robot, db, checker, target) if db.action in CONTACT_ACTIONS else None
-    search = _Search(db, checker, p, stats, t_goal, ib.used, ib.weights, contact, seed)
+    offset = None if q_a is None else np.asarray(q_a, dtype=float) - ib.weights @ db.motions[:, 0]
+    search = _Search(db, checker, p, stats, t_goal, ib.used, ib.weights, contact, seed, offset)
     n_samples = int(round(t_goal * p.samples_per_frame)) + 1
     T = np.linspace(0.0, t_goal, n_samples)
     initial = search.postures(np.tile(ib.weights, (n_samples, 1)), T)
@@ -387,18 +403,16 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     planned = search.postures(W, Tc)
 
     def finish(motion: np.ndarray, use_gaze: bool) -> np.ndarray:
-        if use_gaze:
+        if use_gaze:  # (the blend from q_a is part of every posture of the search, see _Search.postures)
             motion = _gaze(robot, motion, target)
-        if q_a is not None:  # blend from the body's actual posture into the planned motion
-            offset = np.asarray(q_a, dtype=float) - motion[0]
-            fade = 1.0 - ease(np.linspace(0.0, 2.5, len(motion)))
-            motion = motion + offset[None] * fade[:, None]
         return np.clip(motion, tree.lower, tree.upper)
 
     # the post-processing passes are kept only when the result stays collision-free
     options = []
     if p.retime:
-        options.append((_retime(robot, db, planned, ib.weights, eef), True, p.gaze))
+        # the speed profile is measured on the blend itself (without the fade from q_a), the warp applied to the plan
+        unfaded = planned - (1.0 - ease(Tc / search.fade_frames))[:, None] * search.start_offset[None]
+        options.append((_retime(robot, db, unfaded, ib.weights, eef, apply_to=planned), True, p.gaze))
     options += [(planned, False, p.gaze), (planned, False, False)]
     reach = None
     retimed = False
@@ -410,7 +424,8 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
             break
     if reach is None:
         stats.ms_output = (time.perf_counter() - t3) * 1e3
-        return failure("blending from q_a into the planned motion collides", initial, collisions, search)
+        return failure("the output motion collides (gaze, re-timing and joint clipping all tried)", initial, collisions,
+                       search)
     hold = np.repeat(reach[-1:], max(int(round(p.hold_s / (frame_dt / p.samples_per_frame))), 1), axis=0)
     q = np.concatenate([reach, hold, reach[::-1]])
     dt = frame_dt / p.samples_per_frame

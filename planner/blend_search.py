@@ -40,7 +40,9 @@ def _collides(q, c, poses):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _posture(by_frame, w, t, out):  # pragma: no cover - compiled
+def _posture(md, w, t, out):  # pragma: no cover - compiled
+    """Frame t of M(w), plus the start offset faded out by t = md[2] (md = (by_frame, offset, fade_frames))."""
+    by_frame = md[0]
     T = by_frame.shape[0]
     tt = min(max(t, 0.0), T - 1.000001)
     i0 = int(math.floor(tt))
@@ -57,6 +59,13 @@ def _posture(by_frame, w, t, out):  # pragma: no cover - compiled
         b = we * f
         for j in range(nq):
             out[j] += a * by_frame[i0, e, j] + b * by_frame[i0 + 1, e, j]
+    fade_frames = md[2]
+    if t < fade_frames:
+        u = t / fade_frames
+        keep = 1.0 - u * u * (3.0 - 2.0 * u)
+        offset = md[1]
+        for j in range(nq):
+            out[j] += keep * offset[j]
 
 
 @njit(cache=True)
@@ -66,7 +75,7 @@ def _ease(u):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _edge_free(by_frame, wa, ta, wb, tb, step, t_contact, use_contact, cA, cB, poses, q, w, counters):  # pragma: no cover
+def _edge_free(md, wa, ta, wb, tb, step, t_contact, use_contact, cA, cB, poses, q, w, counters):  # pragma: no cover
     """The eased edge between two nodes (ta < tb) is collision-free at the check resolution (midpoints first)."""
     n = int(math.ceil((tb - ta) / step))
     if n <= 1:
@@ -87,7 +96,7 @@ def _edge_free(by_frame, wa, ta, wb, tb, step, t_contact, use_contact, cA, cB, p
             for e in range(w.shape[0]):
                 w[e] = wa[e] * (1.0 - s) + wb[e] * s
             t = ta + (tb - ta) * u
-            _posture(by_frame, w, t, q)
+            _posture(md, w, t, q)
             counters[5] += 1
             if _collides(q, cB if (use_contact and t >= t_contact) else cA, poses):
                 return False
@@ -120,7 +129,8 @@ def sample_weight_time(w_goal, used, outside, lo_t, hi_t, p_outside, failed_t, n
 
 
 @njit(cache=True)
-def _nearest(T, A, n, t, before):  # pragma: no cover - compiled
+def _nearest(T, W, A, n, t, w, w_metric, before):  # pragma: no cover - compiled
+    """The node nearest to (w, t) on the given side of t: |dt| in frames, plus w_metric x |dw|_1 when > 0."""
     best = -1
     best_d = 1e300
     for i in range(n):
@@ -131,6 +141,11 @@ def _nearest(T, A, n, t, before):  # pragma: no cover - compiled
         if (not before) and T[i] <= t:
             continue
         d = abs(T[i] - t)
+        if w_metric > 0.0:
+            dw = 0.0
+            for e in range(w.shape[0]):
+                dw += abs(W[i, e] - w[e])
+            d += w_metric * dw
         if d < best_d:
             best = i
             best_d = d
@@ -146,7 +161,7 @@ def _drop_subtree(P, A, n, j):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _check_root_path(by_frame, W, T, P, C, A, n, start, forward, step, t_contact, use_contact, cA, cB, poses, q, w,
+def _check_root_path(md, W, T, P, C, A, n, start, forward, step, t_contact, use_contact, cA, cB, poses, q, w,
                      counters):  # pragma: no cover - compiled
     j = start
     while P[j] >= 0:
@@ -154,7 +169,7 @@ def _check_root_path(by_frame, W, T, P, C, A, n, start, forward, step, t_contact
             p = P[j]
             counters[1] += 1
             a, b = (p, j) if forward else (j, p)
-            ok = _edge_free(by_frame, W[a], T[a], W[b], T[b], step, t_contact, use_contact, cA, cB, poses, q, w,
+            ok = _edge_free(md, W[a], T[a], W[b], T[b], step, t_contact, use_contact, cA, cB, poses, q, w,
                             counters)
             if not ok:
                 counters[3] += 1
@@ -166,18 +181,24 @@ def _check_root_path(by_frame, W, T, P, C, A, n, start, forward, step, t_contact
 
 
 @njit(cache=True)
-def _expand(by_frame, W, T, P, C, F, A, n, i, w_rand, t_rand, t_delta, t_contact, use_contact, cA, cB, poses, q,
-            counters):  # pragma: no cover - compiled
+def _expand(md, W, T, P, C, F, A, n, i, w_rand, t_rand, t_delta, w_step, t_contact, use_contact, cA, cB, poses,
+            q, counters):  # pragma: no cover - compiled
     span = t_rand - T[i]
     if abs(span) < 1e-9 or n >= T.shape[0]:
         return n
     step = min(t_delta, abs(span))
     t_new = T[i] + (step if span > 0 else -step)
     u = (t_new - T[i]) / span
+    if w_step > 0.0:  # weights may move up to w_step (L1) per expansion, whatever the time step
+        dist = 0.0
+        for e in range(W.shape[1]):
+            dist += abs(w_rand[e] - W[i, e])
+        if dist > 0.0:
+            u = max(u, min(1.0, w_step / dist))
     for e in range(W.shape[1]):
         W[n, e] = W[i, e] + (w_rand[e] - W[i, e]) * u
     counters[0] += 1
-    _posture(by_frame, W[n], t_new, q)
+    _posture(md, W[n], t_new, q)
     if _collides(q, cB if (use_contact and t_new >= t_contact) else cA, poses):
         F[i] += 1
         return n
@@ -190,7 +211,8 @@ def _expand(by_frame, W, T, P, C, F, A, n, i, w_rand, t_rand, t_delta, t_contact
 
 
 @njit(cache=True)
-def search_kernel(by_frame, w_goal, used, outside, step, t_delta, lo_t, hi_t, p_outside, p_obstacle, fail_threshold,
+def search_kernel(md, w_goal, used, outside, step, t_delta, w_step, w_metric, lo_t, hi_t, p_outside, p_obstacle,
+                  fail_threshold,
                   n_expansions, t_contact, use_contact, cA, cB, seed,
                   W1, T1, P1, C1, F1, A1, W2, T2, P2, C2, F2, A2, sizes, counters, result):  # pragma: no cover
     """Run up to ``n_expansions`` expansions on the trees (sizes = [n1, n2], updated).
@@ -201,10 +223,10 @@ def search_kernel(by_frame, w_goal, used, outside, step, t_delta, lo_t, hi_t, p_
     np.random.seed(seed)
     n_links = cA[6]
     poses = np.empty((n_links, 4, 4))
-    nq = by_frame.shape[2]
+    nq = md[0].shape[2]
     q = np.empty(nq)
-    w = np.empty(by_frame.shape[1])
-    w_rand = np.empty(by_frame.shape[1])
+    w = np.empty(md[0].shape[1])
+    w_rand = np.empty(md[0].shape[1])
     cap = T1.shape[0] + T2.shape[0]
     failed_t = np.empty(cap)
     n1 = sizes[0]
@@ -222,16 +244,16 @@ def search_kernel(by_frame, w_goal, used, outside, step, t_delta, lo_t, hi_t, p_
                 n_failed += 1
         t_rand = sample_weight_time(w_goal, used, outside, lo_t, hi_t, p_outside, failed_t, n_failed, p_obstacle,
                                     t_delta, w_rand)
-        i1 = _nearest(T1, A1, n1, t_rand, True)
-        i2 = _nearest(T2, A2, n2, t_rand, False)
+        i1 = _nearest(T1, W1, A1, n1, t_rand, w_rand, w_metric, True)
+        i2 = _nearest(T2, W2, A2, n2, t_rand, w_rand, w_metric, False)
         if i1 < 0 or i2 < 0:
             continue
         counters[2] += 1
         counters[1] += 1
-        if _edge_free(by_frame, W1[i1], T1[i1], W2[i2], T2[i2], step, t_contact, use_contact, cA, cB, poses, q, w, counters):
-            if _check_root_path(by_frame, W1, T1, P1, C1, A1, n1, i1, True, step, t_contact, use_contact, cA, cB,
+        if _edge_free(md, W1[i1], T1[i1], W2[i2], T2[i2], step, t_contact, use_contact, cA, cB, poses, q, w, counters):
+            if _check_root_path(md, W1, T1, P1, C1, A1, n1, i1, True, step, t_contact, use_contact, cA, cB,
                                 poses, q, w, counters) and \
-                    _check_root_path(by_frame, W2, T2, P2, C2, A2, n2, i2, False, step, t_contact, use_contact, cA,
+                    _check_root_path(md, W2, T2, P2, C2, A2, n2, i2, False, step, t_contact, use_contact, cA,
                                      cB, poses, q, w, counters):
                 sizes[0] = n1
                 sizes[1] = n2
@@ -241,9 +263,9 @@ def search_kernel(by_frame, w_goal, used, outside, step, t_delta, lo_t, hi_t, p_
         else:
             F1[i1] += 1
             F2[i2] += 1
-        n1 = _expand(by_frame, W1, T1, P1, C1, F1, A1, n1, i1, w_rand, t_rand, t_delta, t_contact, use_contact, cA,
+        n1 = _expand(md, W1, T1, P1, C1, F1, A1, n1, i1, w_rand, t_rand, t_delta, w_step, t_contact, use_contact, cA,
                      cB, poses, q, counters)
-        n2 = _expand(by_frame, W2, T2, P2, C2, F2, A2, n2, i2, w_rand, t_rand, t_delta, t_contact, use_contact, cA,
+        n2 = _expand(md, W2, T2, P2, C2, F2, A2, n2, i2, w_rand, t_rand, t_delta, w_step, t_contact, use_contact, cA,
                      cB, poses, q, counters)
     sizes[0] = n1
     sizes[1] = n2
