@@ -29,7 +29,8 @@ def walk_clip(motion: BvhMotion, smap: SkeletonMap, name: str = "") -> WalkClip:
     P = _to_z_up(motion.positions(), smap.up_axis) / leg
     rk = motion.joint_index(smap.legs["right"][1])
     cloud = (0, lh, lk, la, rh, rk, ra)  # root and legs: what a walk's similarity is about
-    return WalkClip(name or (motion.source.stem if motion.source else "clip"), P, lh, rh, la, ra, 0, cloud)
+    return WalkClip(name or (motion.source.stem if motion.source else "clip"), P, lh, rh, la, ra, 0, cloud,
+                    motion.frame_time_s)
 
 
 def load_walk_clips(folder: Path | None = None, skeleton_map: Path = DEFAULT_SKELETON_MAP) -> list[WalkClip]:

@@ -56,7 +56,12 @@ def _sdf_local(kind, k, x, y, z, param, gidx, g_origin, g_cell, g_dims, g_off, g
     uz = (z - g_origin[g, 2]) / h
     nx, ny, nz = g_dims[g, 0], g_dims[g, 1], g_dims[g, 2]
     if ux < 0.0 or uy < 0.0 or uz < 0.0 or ux > nx - 1 or uy > ny - 1 or uz > nz - 1:
-        return g_band[g]
+        # outside the grid: the object lies at least band_m inside the grid's box, so its distance is at least
+        # the distance to that box plus the band (a lower bound; the grid itself is conservative the same way)
+        dx = max(0.0, -ux, ux - (nx - 1)) * h
+        dy = max(0.0, -uy, uy - (ny - 1)) * h
+        dz = max(0.0, -uz, uz - (nz - 1)) * h
+        return math.sqrt(dx * dx + dy * dy + dz * dz) + g_band[g]
     ix = min(int(ux), nx - 2)
     iy = min(int(uy), ny - 2)
     iz = min(int(uz), nz - 2)
@@ -154,6 +159,15 @@ def _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mas
             bx = M[0, 0] * wb[c, 0] + M[0, 1] * wb[c, 1] + M[0, 2] * wb[c, 2] + M[0, 3]
             by = M[1, 0] * wb[c, 0] + M[1, 1] * wb[c, 1] + M[1, 2] * wb[c, 2] + M[1, 3]
             bz = M[2, 0] * wb[c, 0] + M[2, 1] * wb[c, 1] + M[2, 2] * wb[c, 2] + M[2, 3]
+            if stop_below > -1e300:
+                # a yes/no question: one distance at the capsule's middle bounds the whole capsule (1-Lipschitz)
+                mid = _sdf_local(o_kind[k], k, 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz), o_param, gidx,
+                                 g_origin, g_cell, g_dims, g_off, g_data, g_band)
+                bound = mid - math.sqrt(hx * hx + hy * hy + hz * hz) - cap_r[c] - o_margin[k]
+                if bound > stop_below:
+                    if bound < best:
+                        best = bound
+                    continue
             d = _segment_obstacle_clearance(ax, ay, az, bx, by, bz, cap_r[c], k, o_kind[k], o_param, o_margin[k],
                                             gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band, stop_below)
             if d < best:
@@ -193,6 +207,22 @@ def _clearance_batch(Q, base, parent, jtype, qidx, origin, axis, n_links, cap_li
                                      o_center,
                                      o_radius, o_margin, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band, pairs,
                                      stop_below)
+
+
+@njit(cache=True)
+def _clearance_at_bases(q, bases, parent, jtype, qidx, origin, axis, n_links, cap_link, cap_a, cap_b, cap_r, env_caps,
+                        pair_mask, o_kind, o_inv, o_param, o_center, o_radius, o_margin, gidx, g_origin, g_cell, g_dims,
+                        g_off, g_data, g_band, pairs, margin):  # pragma: no cover
+    """Index of the first base pose (N, 4, 4) at which configuration q comes closer than margin; -1 if none."""
+    poses = np.empty((n_links, 4, 4))
+    for i in range(bases.shape[0]):
+        _fk_into(q, bases[i], parent, jtype, qidx, origin, axis, poses)
+        c = _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mask, o_kind, o_inv, o_param,
+                                o_center, o_radius, o_margin, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band,
+                                pairs, margin)
+        if c < margin:
+            return i
+    return -1
 
 
 @njit(cache=True)
@@ -350,6 +380,18 @@ class CollisionChecker:
                                     self.env_capsules, self.pair_mask, o.kind, o.world_to_local, o.param, o.center,
                                     o.radius, o.margin, o.grid_index, o.grid_origin, o.grid_cell, o.grid_dims,
                                     o.grid_offset, o.grid_data, o.grid_band, self._pairs, margin_m))
+
+    def first_collision_at(self, q: np.ndarray, base_poses: np.ndarray, margin_m: float = 0.0) -> int:
+        """Index of the first base pose (N, 4, 4) at which configuration ``q`` collides, -1 when none does
+        (a body swept along a path, e.g. a walk's root poses)."""
+        tree, caps, o = self.robot.tree, self.robot.capsules, self.obstacle_set
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        B = np.ascontiguousarray(base_poses, dtype=np.float64).reshape(-1, 4, 4)
+        return int(_clearance_at_bases(q, B, tree.parent_link, tree.joint_type, tree.q_index, tree.origin, tree.axis,
+                                       tree.n_links, caps.link, caps.a_in_link, caps.b_in_link, caps.radius_m,
+                                       self.env_capsules, self.pair_mask, o.kind, o.world_to_local, o.param, o.center,
+                                       o.radius, o.margin, o.grid_index, o.grid_origin, o.grid_cell, o.grid_dims,
+                                       o.grid_offset, o.grid_data, o.grid_band, self._pairs, margin_m))
 
     def collides(self, q: np.ndarray, margin_m: float = 0.0) -> bool:
         """True when configuration ``q`` comes closer than ``margin_m`` to an obstacle or itself (fast checker)."""

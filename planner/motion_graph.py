@@ -45,6 +45,7 @@ class WalkClip:
     right_ankle: int
     root: int = 0
     cloud_joints: tuple[int, ...] = ()  # joints of the point clouds (all when empty)
+    frame_time_s: float = 1.0 / 30.0
 
 
 @dataclass(frozen=True)

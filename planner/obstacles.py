@@ -114,7 +114,7 @@ class SdfGrid:
     """Signed distances sampled on a regular grid (obstacle frame), read by trilinear interpolation.
 
     ``error_bound_m`` bounds the interpolation error of a 1-Lipschitz distance field
-    (half a cell diagonal); outside the grid the distance is at least ``band_m``
+    (half a cell diagonal); outside the grid the distance is at least ``band_m`` beyond the grid's box
     minus that bound.
     """
 
@@ -128,11 +128,13 @@ class SdfGrid:
         return 0.5 * math.sqrt(3.0) * self.cell_m
 
     def query(self, points_local: np.ndarray) -> np.ndarray:
-        """Interpolated distance of (N, 3) points in the obstacle frame (``band_m`` outside the grid)."""
+        """Interpolated distance of (N, 3) points in the obstacle frame (outside the grid: the distance to the grid's
+        box plus ``band_m``, a lower bound)."""
         u = (np.atleast_2d(points_local) - self.origin) / self.cell_m
         dims = np.array(self.values.shape)
         inside = np.all((u >= 0) & (u <= dims - 1), axis=1)
-        out = np.full(u.shape[0], self.band_m)
+        outside_by = np.maximum(np.maximum(-u, u - (dims - 1)), 0.0) * self.cell_m
+        out = np.linalg.norm(outside_by, axis=1) + self.band_m
         if np.any(inside):
             ui = u[inside]
             i0 = np.minimum(np.floor(ui).astype(np.int64), dims - 2)

@@ -1,0 +1,130 @@
+"""Footsteps: stance-foot placements along a walk's root path, within the robot's step limits.
+
+The root path comes from the motion-graph walk (human clips scaled to the robot's legs).
+Steps alternate sides along it; each advances the stance by at most the step length and
+turns by at most the turn limit (as many steps as the path needs), with the feet a
+constant width apart; the walk starts and ends with both feet side by side.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .robot import StepLimits
+
+__all__ = ["Footstep", "footsteps_along", "step_limit_violations", "relative_step"]
+
+
+@dataclass(frozen=True)
+class Footstep:
+    """Where and when a foot lands: its sole centre on the floor, its heading, the time it is down."""
+
+    side: str  # "left" or "right"
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    t_s: float
+
+    @property
+    def xy(self) -> np.ndarray:
+        return np.array([self.x_m, self.y_m])
+
+
+def relative_step(prev: Footstep, step: Footstep) -> tuple[float, float, float]:
+    """``step`` in the frame of the previous (other) foot: forward, sideways (away from prev), turn."""
+    c, s = math.cos(prev.yaw_rad), math.sin(prev.yaw_rad)
+    dx, dy = step.x_m - prev.x_m, step.y_m - prev.y_m
+    forward = c * dx + s * dy
+    lateral = -s * dx + c * dy
+    away = lateral if step.side == "left" else -lateral
+    turn = (step.yaw_rad - prev.yaw_rad + math.pi) % (2 * math.pi) - math.pi
+    return forward, away, turn
+
+
+def step_limit_violations(steps: list[Footstep], limits: StepLimits, tol: float = 1e-9) -> list[str]:
+    """One line per step that breaks a limit (empty when all are within)."""
+    out = []
+    for k in range(1, len(steps)):
+        prev, step = steps[k - 1], steps[k]
+        if prev.side == step.side:
+            out.append(f"step {k}: two {step.side} steps in a row")
+            continue
+        fwd, away, turn = relative_step(prev, step)
+        if abs(fwd) > limits.max_length_m + tol:
+            out.append(f"step {k}: length {fwd:.3f} m > {limits.max_length_m} m")
+        if not limits.min_width_m - tol <= away <= limits.max_width_m + tol:
+            out.append(f"step {k}: width {away:.3f} m outside [{limits.min_width_m}, {limits.max_width_m}] m")
+        if abs(turn) > limits.max_turn_rad + tol:
+            out.append(f"step {k}: turn {turn:.3f} rad > {limits.max_turn_rad} rad")
+    return out
+
+
+def _arc_length(xy: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+
+
+def footsteps_along(root_path: np.ndarray, limits: StepLimits, t0_s: float = 0.0,
+                    first_side: str = "right") -> list[Footstep]:
+    """Footsteps following ``root_path`` rows (t, x, y, yaw) from its first pose to its last.
+
+    Each step moves the swing foot to the path point reached after at most ``max_length_m``
+    of arc length (less where the heading turns faster than ``max_turn_rad`` per step, and
+    at most half the step length per step while turning so the feet stay inside the width
+    limits), offset sideways by half the stance width; a step takes ``period_s``.
+    """
+    xy = root_path[:, 1:3]
+    yaw = np.unwrap(root_path[:, 3])
+    s = _arc_length(xy)
+    width = 0.5 * (limits.min_width_m + limits.max_width_m)
+    half = 0.5 * width
+    # margin inside the limits: the relative step is measured from the previous foot, which sits half a width aside
+    max_len = 0.9 * limits.max_length_m
+    max_turn = 0.9 * limits.max_turn_rad
+
+    def foot_at(side: str, i_s: float) -> tuple[float, float, float]:
+        x = float(np.interp(i_s, s, xy[:, 0]))
+        y = float(np.interp(i_s, s, xy[:, 1]))
+        h = float(np.interp(i_s, s, yaw))
+        sign = 1.0 if side == "left" else -1.0
+        return x - sign * half * math.sin(h), y + sign * half * math.cos(h), h
+
+    other = {"left": "right", "right": "left"}
+    t = t0_s
+    steps = [Footstep(other[first_side], *foot_at(other[first_side], 0.0), t),
+             Footstep(first_side, *foot_at(first_side, 0.0), t)]
+    pos = 0.0
+    side = other[first_side]
+    total = float(s[-1])
+    while True:
+        # advance along the path: limited by length, and by the heading change per step
+        nxt = min(pos + max_len, total)
+        h0 = float(np.interp(pos, s, yaw))
+        while nxt > pos + 1e-4 and abs(float(np.interp(nxt, s, yaw)) - h0) > max_turn:
+            nxt = pos + 0.5 * (nxt - pos)
+        if abs(float(np.interp(nxt, s, yaw)) - h0) > 1e-3:  # turning: shorter steps keep the inner foot clear
+            nxt = min(nxt, pos + 0.5 * max_len)
+        t += limits.period_s
+        steps.append(_within_limits(steps[-1], Footstep(side, *foot_at(side, nxt), t), limits))
+        pos = nxt
+        side = other[side]
+        if pos >= total - 1e-6:
+            break
+    # the trailing foot comes alongside
+    t += limits.period_s
+    steps.append(_within_limits(steps[-1], Footstep(side, *foot_at(side, total), t), limits))
+    return steps
+
+
+def _within_limits(prev: Footstep, step: Footstep, limits: StepLimits) -> Footstep:
+    """``step`` moved, in the previous foot's frame, to the nearest placement the limits allow."""
+    fwd, away, turn = relative_step(prev, step)
+    fwd = min(max(fwd, -limits.max_length_m), limits.max_length_m)
+    away = min(max(away, limits.min_width_m), limits.max_width_m)
+    turn = min(max(turn, -limits.max_turn_rad), limits.max_turn_rad)
+    lateral = away if step.side == "left" else -away
+    c, s = math.cos(prev.yaw_rad), math.sin(prev.yaw_rad)
+    return Footstep(step.side, prev.x_m + c * fwd - s * lateral, prev.y_m + s * fwd + c * lateral,
+                    prev.yaw_rad + turn, step.t_s)

@@ -1,0 +1,238 @@
+"""Locomotion: the motion graph unrolled by A* into a walk on the floor (paper Section III).
+
+Every segment of the graph is turned into a root path in its own frame (the root at
+the origin, facing +x, at its first frame), scaled from the clips' leg-length units to
+the robot's legs. A transition's Kovar alignment gives the rigid 2D transform from the
+next segment's frame into the previous one's, so a walk is a product of 3x3 transforms.
+A* expands, from the start placement, the successors of the current segment whose
+swept body (the robot's capsules at the root poses along the segment) is collision-free,
+with the time walked as cost and the straight-line time to the target's reach as
+cost-to-go. Nodes whose end placement is within reach of the target are yielded to the
+caller (the coordination of paper Fig. 3 hands them to the action planner) and the
+search goes on when the caller asks for more.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from .motion_graph import MotionGraph, WalkClip, _heading
+
+__all__ = ["SegmentPath", "WalkNode", "ReachRegion", "segment_paths", "transition_transforms", "unroll",
+           "walk_root_path", "se2", "se2_xyyaw"]
+
+SWEEP_STRIDE = 2  # root poses checked along a segment: every SWEEP_STRIDE-th frame and the last
+_CELL_M = 0.03  # closed-set resolution of the search (position)
+_CELL_RAD = math.pi / 12  # (heading)
+DEFAULT_GREED = 2.0
+
+
+def se2(x: float, y: float, yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, x], [s, c, y], [0.0, 0.0, 1.0]])
+
+
+def se2_xyyaw(T: np.ndarray) -> tuple[float, float, float]:
+    return float(T[0, 2]), float(T[1, 2]), float(math.atan2(T[1, 0], T[0, 0]))
+
+
+@dataclass(frozen=True)
+class SegmentPath:
+    """A segment's root path in its own frame (metres, radians), one row per frame."""
+
+    segment: int
+    root_xy_m: np.ndarray  # (n, 2)
+    yaw_rad: np.ndarray  # (n,)
+    frame_time_s: float
+
+    @property
+    def duration_s(self) -> float:
+        return (len(self.yaw_rad) - 1) * self.frame_time_s
+
+    @property
+    def end(self) -> np.ndarray:
+        """The last frame's root as a 3x3 transform of the segment's frame."""
+        return se2(float(self.root_xy_m[-1, 0]), float(self.root_xy_m[-1, 1]), float(self.yaw_rad[-1]))
+
+
+def _clip_frame(clip: WalkClip, frame: int) -> np.ndarray:
+    """Clip coordinates -> the frame of the root at ``frame`` (facing +x), leg-length units."""
+    r = clip.positions[frame, clip.root]
+    h = _heading(clip, frame)
+    return np.linalg.inv(se2(float(r[0]), float(r[1]), float(math.atan2(h[1], h[0]))))
+
+
+def segment_paths(graph: MotionGraph, scale_m: float, frame_time_s: float) -> list[SegmentPath]:
+    """The root path of every segment in its own frame, lengths multiplied by ``scale_m`` (the robot's leg length
+    over the clips' unit)."""
+    out = []
+    for si, seg in enumerate(graph.segments):
+        clip = graph.clips[seg.clip]
+        F = _clip_frame(clip, seg.start)
+        frames = range(seg.start, seg.end + 1)
+        root = clip.positions[seg.start:seg.end + 1, clip.root, :2]
+        local = (F[:2, :2] @ root.T).T + F[:2, 2]
+        yaw0 = math.atan2(F[1, 0], F[0, 0])
+        yaws = np.unwrap([math.atan2(h[1], h[0]) + yaw0 for h in (_heading(clip, f) for f in frames)])
+        out.append(SegmentPath(si, local * scale_m, np.asarray(yaws), frame_time_s))
+    return out
+
+
+def transition_transforms(graph: MotionGraph, scale_m: float) -> dict[tuple[int, int], np.ndarray]:
+    """For each kept transition (s, t): the 3x3 transform from segment t's frame into segment s's frame.
+
+    Segment t starts where the alignment puts it: x_s = T(x_t) in clip coordinates (Kovar's
+    rotation about z and floor translation), so frame_t -> frame_s = F_s . T . F_t^-1.
+    """
+    keep = set(graph.kept.tolist())
+    out: dict[tuple[int, int], np.ndarray] = {}
+    for tr in graph.transitions:
+        if tr.source not in keep or tr.target not in keep:
+            continue
+        s, t = graph.segments[tr.source], graph.segments[tr.target]
+        Fs = _clip_frame(graph.clips[s.clip], s.start)
+        Ft = _clip_frame(graph.clips[t.clip], t.start)
+        align = se2(tr.translation[0], tr.translation[1], tr.rotation_rad)
+        M = Fs @ align @ np.linalg.inv(Ft)
+        M[:2, 2] *= scale_m
+        out[(tr.source, tr.target)] = M
+    return out
+
+
+@dataclass(frozen=True)
+class ReachRegion:
+    """Where the body may stand to act: the root within [min, max] of the target on the floor, facing it."""
+
+    target_xy_m: tuple[float, float]
+    min_distance_m: float
+    max_distance_m: float
+    max_heading_error_rad: float = math.radians(35.0)
+
+    def contains(self, x: float, y: float, yaw: float) -> bool:
+        dx, dy = self.target_xy_m[0] - x, self.target_xy_m[1] - y
+        d = math.hypot(dx, dy)
+        err = abs((math.atan2(dy, dx) - yaw + math.pi) % (2 * math.pi) - math.pi)
+        return self.min_distance_m <= d <= self.max_distance_m and err <= self.max_heading_error_rad
+
+    def distance_to(self, x: float, y: float) -> float:
+        d = math.hypot(self.target_xy_m[0] - x, self.target_xy_m[1] - y)
+        return max(0.0, d - self.max_distance_m, self.min_distance_m - d)
+
+
+@dataclass(frozen=True)
+class WalkNode:
+    segment: int
+    frame_to_world: np.ndarray  # 3x3: the segment's frame in the world
+    end_in_world: tuple[float, float, float]  # the root at the segment's last frame: x_m, y_m, yaw_rad
+    time_s: float  # walked until the end of this segment
+    parent: WalkNode | None
+
+    def chain(self) -> list[WalkNode]:
+        out: list[WalkNode] = []
+        node: WalkNode | None = self
+        while node is not None:
+            out.append(node)
+            node = node.parent
+        return out[::-1]
+
+
+@dataclass
+class UnrollStats:
+    expansions: int = 0
+    generated: int = 0
+    swept_rejected: int = 0
+    candidates: int = 0
+
+
+def unroll(graph: MotionGraph, paths: list[SegmentPath], transforms: dict[tuple[int, int], np.ndarray],
+           start_xyyaw: tuple[float, float, float], region: ReachRegion, sweep_collides: Callable[[np.ndarray], bool],
+           start_segments: list[int] | None = None, max_expansions: int = 20000, stats: UnrollStats | None = None,
+           deadline: Callable[[], bool] | None = None, guide: Callable[[float, float], float] | None = None,
+           greed: float = DEFAULT_GREED) -> Iterator[WalkNode]:
+    """A* over (segment, placement); yields nodes whose end placement lies in ``region``, best first.
+
+    ``sweep_collides(root_poses_world (n, 3))`` decides whether a segment placed in the world may be walked;
+    ``guide(x, y)``, when given, is the cost-to-go in metres along a floor-plan path (paper Fig. 2) and
+    replaces the straight-line distance. ``greed`` > 1 weights the cost-to-go (weighted A*: walks at most
+    ``greed`` times longer than the shortest, found with far fewer expansions). Placements are merged per
+    crossing phase and floor cell, so two segments ending in the same place on the same foot count once.
+    """
+    st = stats or UnrollStats()
+    speed = max((float(np.linalg.norm(p.end[:2, 2])) / p.duration_s for p in paths if p.duration_s > 0), default=1.0)
+    successors: dict[int, list[int]] = {}
+    for (s, t) in transforms:
+        successors.setdefault(s, []).append(t)
+    keep = graph.kept.tolist()
+    starts = keep if start_segments is None else [s for s in start_segments if s in set(keep)]
+    W0 = se2(*start_xyyaw)
+    counter = 0
+    heap: list[tuple[float, int, WalkNode]] = []
+    closed: set[tuple[int, int, int, int]] = set()
+
+    def cost_to_go(x: float, y: float) -> float:
+        d = region.distance_to(x, y) if guide is None else guide(x, y)
+        return d / speed
+
+    def push(node: WalkNode) -> None:
+        nonlocal counter
+        x, y, _ = node.end_in_world
+        heapq.heappush(heap, (node.time_s + greed * cost_to_go(x, y), counter, node))
+        counter += 1
+
+    def place(segment: int, W: np.ndarray, t0: float, parent: WalkNode | None) -> WalkNode | None:
+        p = paths[segment]
+        st.generated += 1
+        idx = list(range(0, len(p.yaw_rad), SWEEP_STRIDE))
+        if idx[-1] != len(p.yaw_rad) - 1:
+            idx.append(len(p.yaw_rad) - 1)
+        xy = (W[:2, :2] @ p.root_xy_m[idx].T).T + W[:2, 2]
+        yaw = p.yaw_rad[idx] + math.atan2(W[1, 0], W[0, 0])
+        if sweep_collides(np.column_stack([xy, yaw])):
+            st.swept_rejected += 1
+            return None
+        return WalkNode(segment, W, se2_xyyaw(W @ p.end), t0 + p.duration_s, parent)
+
+    for s in starts:
+        node = place(s, W0, 0.0, None)
+        if node is not None:
+            push(node)
+    while heap and st.expansions < max_expansions:
+        if deadline is not None and deadline():
+            return
+        _, _, node = heapq.heappop(heap)
+        x, y, yaw = node.end_in_world
+        key = (graph.segments[node.segment].phase, round(x / _CELL_M), round(y / _CELL_M), round(yaw / _CELL_RAD))
+        if key in closed:
+            continue
+        closed.add(key)
+        st.expansions += 1
+        if region.contains(x, y, yaw):
+            st.candidates += 1
+            yield node
+        for t in successors.get(node.segment, []):
+            child = place(t, node.frame_to_world @ transforms[(node.segment, t)], node.time_s, node)
+            if child is not None:
+                push(child)
+
+
+def walk_root_path(node: WalkNode, paths: list[SegmentPath]) -> np.ndarray:
+    """(n, 4) rows of (t_s, x_m, y_m, yaw_rad) along the chain of segments ending at ``node`` (world)."""
+    rows = []
+    t0 = 0.0
+    for k, n in enumerate(node.chain()):
+        p = paths[n.segment]
+        W = n.frame_to_world
+        xy = (W[:2, :2] @ p.root_xy_m.T).T + W[:2, 2]
+        yaw = p.yaw_rad + math.atan2(W[1, 0], W[0, 0])
+        t = t0 + np.arange(len(yaw)) * p.frame_time_s
+        first = 0 if k == 0 else 1  # a segment's first frame continues the previous one's last
+        rows.append(np.column_stack([t, xy, yaw])[first:])
+        t0 = float(t[-1])
+    out = np.concatenate(rows)
+    out[:, 3] = np.unwrap(out[:, 3])
+    return out

@@ -1,0 +1,195 @@
+"""Walking pattern: footsteps -> ZMP reference -> CoM (preview control) -> feet and pelvis -> leg joints.
+
+Timeline: the first two footsteps are the initial stance; step k >= 2 lands at its time
+t_k. In the period before it lands, a double-support phase (``double_support_ratio`` of
+the period) moves the ZMP reference from the previous stance foot to the new one, then
+the foot of step k swings from its previous footstep (step k-2) to its new one, lifting
+by ``foot_lift_m``. The pelvis follows the CoM (its offset from the root held constant)
+at a constant height a little below standing so the knees never straighten, heading
+midway between the feet. Legs come from the analytic IK; arms and head are held.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import PlannerError
+from .footsteps import Footstep
+from .leg_ik import leg_geometry, solve_leg_batch
+from .robot import Robot
+from .zmp import DEFAULT_PREVIEW_S, PreviewController
+
+__all__ = ["WalkingPattern", "generate_walk", "sole_rectangle", "zmp_support_margins", "DT_S"]
+
+DT_S = 0.01
+KNEE_BEND_M = 0.015  # the pelvis walks this much below its standing height
+HOLD_START_S = 0.6
+HOLD_END_S = 1.0
+
+
+@dataclass(frozen=True)
+class WalkingPattern:
+    t_s: np.ndarray  # (N,)
+    q: np.ndarray  # (N, n_q) the whole body
+    com_xy_m: np.ndarray  # (N, 2)
+    zmp_xy_m: np.ndarray  # (N, 2) of the cart-table model
+    zmp_ref_xy_m: np.ndarray  # (N, 2)
+    support: np.ndarray  # (N, 2) bool: left, right foot on the floor
+    feet_in_world: np.ndarray  # (N, 2, 4): x, y, z, yaw of the left and right soles
+    root_in_world: np.ndarray  # (N, 4, 4)
+    landings: tuple[tuple[int, int], ...]  # (footstep index, sample index at which it is down)
+    ik_unreachable: int  # samples where a leg had to stretch beyond reach
+
+
+def sole_rectangle(robot: Robot, leg_name: str) -> tuple[np.ndarray, np.ndarray]:
+    """The foot's support rectangle in the sole frame: centre (2,) and half sizes (2,), from the foot's collision box
+    (the link carrying the sole, or its parent)."""
+    leg = robot.legs[leg_name]
+    tree = robot.tree
+    poses = tree.fk(np.zeros(tree.n_q))
+    sole_pose = poses[leg.sole_link]
+    candidates = [leg.sole_link, tree.parent_of_link(leg.sole_link)]
+    links = {link.name: link for link in robot.model.links}
+    for li in candidates:
+        link = links.get(tree.link_names[li])
+        for shape in link.collisions if link else ():
+            if shape.kind == "box":
+                centre_world = poses[li] @ shape.origin_in_link[:, 3]
+                c = (np.linalg.inv(sole_pose) @ centre_world)[:2]
+                return c, 0.5 * np.array(shape.size_m[:2])
+    raise PlannerError(f"leg {leg_name!r}: no box collision on the sole link or its parent to take the foot's size from")
+
+
+def zmp_support_margins(zmp_xy: np.ndarray, feet: np.ndarray, support: np.ndarray,
+                        rects: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """Per sample, the signed distance (m) of the ZMP inside the support polygon (convex hull of the feet down);
+    negative outside."""
+    from scipy.spatial import ConvexHull
+
+    out = np.empty(len(zmp_xy))
+    cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+    for k in range(len(zmp_xy)):
+        corners = []
+        for side in range(2):
+            if not support[k, side]:
+                continue
+            c, h = rects[side]
+            x, y, _, yaw = feet[k, side]
+            cy, sy = math.cos(yaw), math.sin(yaw)
+            for dx, dy in ((h[0], h[1]), (h[0], -h[1]), (-h[0], -h[1]), (-h[0], h[1])):
+                px, py = c[0] + dx, c[1] + dy
+                corners.append((x + cy * px - sy * py, y + sy * px + cy * py))
+        pts = np.round(np.array(corners), 9)
+        key = pts.tobytes()
+        if key not in cache:
+            hull = ConvexHull(pts)
+            cache[key] = (hull.equations[:, :2], hull.equations[:, 2])
+        normals, offsets = cache[key]
+        out[k] = float(-(normals @ zmp_xy[k] + offsets).max())
+    return out
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def generate_walk(robot: Robot, steps: list[Footstep], q_upper: np.ndarray | None = None,
+                  preview_s: float = DEFAULT_PREVIEW_S, dt_s: float = DT_S) -> WalkingPattern:
+    """The whole-body joint trajectory of walking over ``steps`` (the first two: the initial stance)."""
+    if robot.steps is None or len(robot.legs) != 2:
+        raise PlannerError(f"robot {robot.name!r} has no legs and step limits to walk with")
+    if len(steps) < 3 or {steps[0].side, steps[1].side} != {"left", "right"}:
+        raise PlannerError("a walk needs the initial stance (a left and a right footstep) and at least one step")
+    lim = robot.steps
+    period, ds = lim.period_s, lim.double_support_ratio * lim.period_s
+    q0 = robot.home() if q_upper is None else np.asarray(q_upper, dtype=float)
+    legs = {name: leg_geometry(robot, name) for name in ("left", "right")}
+    side_index = {"left": 0, "right": 1}
+    t0 = steps[1].t_s
+    t_first = t0 + HOLD_START_S
+    # landing times: step k (k >= 2) lands at t_first + (k - 1) * period
+    land_t = [t0, t0] + [t_first + (k - 1) * period for k in range(2, len(steps))]
+    t_end = land_t[-1] + ds + HOLD_END_S
+    t = np.arange(0.0, t_end - t0 + 1e-9, dt_s) + t0
+    N = len(t)
+    feet = np.zeros((N, 2, 4))
+    support = np.ones((N, 2), dtype=bool)
+    ref = np.zeros((N, 2))
+    # feet and ZMP reference, phase by phase
+    for k in range(N):
+        tk = t[k]
+        # the step being taken: the first k >= 2 with tk < land_t[k]
+        j = next((i for i in range(2, len(steps)) if tk < land_t[i]), None)
+        if j is None:  # after the last landing: feet where they are, ZMP moves to their midpoint
+            a, b = steps[-1], steps[-2]
+            pos = {a.side: a, b.side: b}
+            u = min(max((tk - land_t[-1]) / ds, 0.0), 1.0) if ds > 0 else 1.0
+            mid = 0.5 * (a.xy + b.xy)
+            u = u * u * (3 - 2 * u)
+            ref[k] = (1 - u) * b.xy + u * mid  # from the last stance foot to between the feet
+            for s, fs in pos.items():
+                feet[k, side_index[s]] = (fs.x_m, fs.y_m, 0.0, fs.yaw_rad)
+            continue
+        swing, stance = steps[j], steps[j - 1]
+        prev_swing = steps[j - 2]
+        phase_t = tk - (land_t[j] - period)
+        stance_from = 0.5 * (steps[0].xy + steps[1].xy) if j == 2 else prev_swing.xy
+        if tk < land_t[j] - period:  # the initial hold
+            ref[k] = 0.5 * (steps[0].xy + steps[1].xy)
+            fs_ = {steps[0].side: steps[0], steps[1].side: steps[1]}
+            for s, fs in fs_.items():
+                feet[k, side_index[s]] = (fs.x_m, fs.y_m, 0.0, fs.yaw_rad)
+            continue
+        if phase_t < ds:
+            u = phase_t / ds
+            u = u * u * (3 - 2 * u)
+            ref[k] = (1 - u) * stance_from + u * stance.xy
+            feet[k, side_index[swing.side]] = (prev_swing.x_m, prev_swing.y_m, 0.0, prev_swing.yaw_rad)
+        else:
+            ref[k] = stance.xy
+            u = (phase_t - ds) / (period - ds)
+            s = u * u * (3 - 2 * u)
+            yaw = prev_swing.yaw_rad + _wrap(swing.yaw_rad - prev_swing.yaw_rad) * s
+            z = lim.foot_lift_m * 0.5 * (1 - math.cos(2 * math.pi * u))
+            feet[k, side_index[swing.side]] = (prev_swing.x_m + (swing.x_m - prev_swing.x_m) * s,
+                                               prev_swing.y_m + (swing.y_m - prev_swing.y_m) * s, z, yaw)
+            support[k, side_index[swing.side]] = False
+        feet[k, side_index[stance.side]] = (stance.x_m, stance.y_m, 0.0, stance.yaw_rad)
+    # the soles' support rectangle is offset from the sole point: the ZMP reference goes to the rectangle's centre
+    rects = [sole_rectangle(robot, "left"), sole_rectangle(robot, "right")]
+    base_root = robot.base_pose()
+    com_in_root = (np.linalg.inv(base_root) @ np.append(robot.center_of_mass(q0, base_root), 1.0))[:3]
+    z_c = float(robot.base_height_m - KNEE_BEND_M + com_in_root[2])
+    ctrl = PreviewController.design(dt_s, z_c, preview_s)
+    ref_c = ref.copy()
+    for k in range(N):  # shift toward the support rectangles' centres (by the feet's mean heading)
+        yaw = math.atan2(np.sin(feet[k, :, 3]).mean(), np.cos(feet[k, :, 3]).mean())
+        off = 0.5 * (rects[0][0] + rects[1][0])
+        ref_c[k] += (math.cos(yaw) * off[0] - math.sin(yaw) * off[1], math.sin(yaw) * off[0] + math.cos(yaw) * off[1])
+    com, zmp = ctrl.track(ref_c)
+    # pelvis and legs
+    q = np.tile(q0, (N, 1))
+    roots = np.zeros((N, 4, 4))
+    unreachable = 0
+    yaw = np.arctan2(np.sin(feet[:, :, 3]).mean(1), np.cos(feet[:, :, 3]).mean(1))
+    c, s = np.cos(yaw), np.sin(yaw)
+    roots[:, 0, 0], roots[:, 0, 1], roots[:, 1, 0], roots[:, 1, 1] = c, -s, s, c
+    roots[:, 2, 2] = roots[:, 3, 3] = 1.0
+    roots[:, 0, 3] = com[:, 0] - (c * com_in_root[0] - s * com_in_root[1])
+    roots[:, 1, 3] = com[:, 1] - (s * com_in_root[0] + c * com_in_root[1])
+    roots[:, 2, 3] = robot.base_height_m - KNEE_BEND_M
+    for name, g in legs.items():
+        f = feet[:, side_index[name]]
+        soles = np.zeros((N, 4, 4))
+        cf, sf = np.cos(f[:, 3]), np.sin(f[:, 3])
+        soles[:, 0, 0], soles[:, 0, 1], soles[:, 1, 0], soles[:, 1, 1] = cf, -sf, sf, cf
+        soles[:, 2, 2] = soles[:, 3, 3] = 1.0
+        soles[:, :3, 3] = f[:, :3]
+        qs, ok = solve_leg_batch(g, roots, soles)
+        unreachable += int((~ok).sum())
+        q[:, list(g.q_indices)] = qs
+    landings = tuple((i, int(np.searchsorted(t, land_t[i] - 1e-9))) for i in range(2, len(steps)))
+    return WalkingPattern(t - t0, q, com, zmp, ref_c, support, feet, roots, landings, unreachable)

@@ -1,0 +1,225 @@
+"""Whole-body planning: walk to where the action can be done, then act (the coordination of paper Fig. 3).
+
+A* unrolls the motion graph from the start placement (:mod:`planner.locomotion`). Each
+node whose end placement lies within the action's reach of the target becomes a
+candidate: footsteps are laid along its root path within the step limits, the robot
+stands where they end, and the action planner gets that placement (q_a: the standing
+posture) with a fixed expansion budget. A failed action lets the search go on; an
+overall time limit ends it with a reason. The winner's footsteps are turned into leg
+joint trajectories (ZMP preview control, analytic leg IK) and the action is appended,
+everything resampled to one fixed rate.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .action_db import ActionDatabase
+from .action_planner import ActionPlan, PlannerParams, plan_action
+from .collision import CollisionChecker
+from .footsteps import Footstep, footsteps_along, step_limit_violations
+from .locomotion import ReachRegion, SegmentPath, UnrollStats, WalkNode, unroll, walk_root_path
+from .motion_graph import MotionGraph
+from .robot import Robot
+from .transforms import invert_transform, transform_points
+from .walking_pattern import WalkingPattern, generate_walk
+
+__all__ = ["WholeBodyParams", "WholeBodyPlan", "plan_whole_body", "REACH_DISTANCES_M", "OUTPUT_DT_S",
+           "WHOLE_BODY_SCHEMA"]
+
+WHOLE_BODY_SCHEMA = 1
+OUTPUT_DT_S = 0.01
+STAND_UP_S = 0.5  # from the walk's bent-knee stance to the standing posture the action starts from
+# root-to-target distance on the floor from which each action is tried (pointing works from further away)
+REACH_DISTANCES_M = {"point": (0.30, 0.90), "reach": (0.08, 0.24), "press": (0.08, 0.24), "pour": (0.08, 0.26)}
+
+
+@dataclass(frozen=True)
+class WholeBodyParams:
+    time_limit_s: float = 3.0
+    action_n_max: int = 300  # the action planner's budget per placement
+    sweep_margin_m: float = 0.01  # the walking body's clearance (arm swing and leg motion are not modelled)
+    max_expansions: int = 20000
+    action: PlannerParams = field(default_factory=PlannerParams)
+
+
+@dataclass
+class WholeBodyPlan:
+    success: bool
+    reason: str
+    robot: str
+    upper_body_only: bool
+    t_s: np.ndarray  # (N,) at OUTPUT_DT_S
+    q: np.ndarray  # (N, n_q): legs, arms, head
+    root_in_world: np.ndarray  # (N, 4, 4)
+    handover_t_s: float  # when the walk ends and the action starts
+    footsteps: list[Footstep]
+    root_path: np.ndarray  # (n, 4) t, x, y, yaw of the motion-graph walk
+    placement: tuple[float, float, float]  # where the action is done: x, y, yaw
+    action: ActionPlan | None
+    walk: WalkingPattern | None
+    stats: dict[str, float]
+    placements_tried: int = 0
+    segments: list[int] = field(default_factory=list)
+
+
+def _resample(t_src: np.ndarray, values: np.ndarray, t_out: np.ndarray) -> np.ndarray:
+    flat = values.reshape(len(t_src), -1)
+    out = np.stack([np.interp(t_out, t_src, flat[:, j]) for j in range(flat.shape[1])], axis=1)
+    return out.reshape((len(t_out), *values.shape[1:]))
+
+
+def _body_radius(robot: Robot, q: np.ndarray) -> float:
+    """The largest horizontal distance of the body's capsules from the root's vertical axis."""
+    poses = robot.tree.fk(q)
+    caps = robot.capsules
+    a = np.einsum("nij,nj->ni", poses[caps.link, :3, :3], caps.a_in_link) + poses[caps.link, :3, 3]
+    b = np.einsum("nij,nj->ni", poses[caps.link, :3, :3], caps.b_in_link) + poses[caps.link, :3, 3]
+    r = np.maximum(np.linalg.norm(a[:, :2], axis=1), np.linalg.norm(b[:, :2], axis=1)) + caps.radius_m
+    return float(r.max())
+
+
+def _standing_placement(steps: list[Footstep]) -> tuple[float, float, float]:
+    a, b = steps[-1], steps[-2]
+    yaw = math.atan2(math.sin(a.yaw_rad) + math.sin(b.yaw_rad), math.cos(a.yaw_rad) + math.cos(b.yaw_rad))
+    return 0.5 * (a.x_m + b.x_m), 0.5 * (a.y_m + b.y_m), yaw
+
+
+def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChecker, upper_checker: CollisionChecker,
+                    target_in_world_m: np.ndarray, start: tuple[float, float, float], graph: MotionGraph | None,
+                    paths: list[SegmentPath] | None, transforms: dict[tuple[int, int], np.ndarray] | None,
+                    params: WholeBodyParams | None = None, seed: int = 0,
+                    progress: Callable[[str], None] | None = None) -> WholeBodyPlan:
+    """Plan walking and acting. ``body_checker``: the whole robot (for the walk's swept volume and the standing
+    placement); ``upper_checker``: the links that move in the action (with contact exemptions made inside)."""
+    p = params or WholeBodyParams()
+    t_begin = time.perf_counter()
+    target = np.asarray(target_in_world_m, dtype=float)
+    stats: dict[str, float] = {"expansions": 0, "placements_tried": 0, "ms_walk_search": 0.0, "ms_actions": 0.0,
+                               "ms_pattern": 0.0}
+    action_params = replace(p.action, n_max=p.action_n_max)
+    q_stand = robot.home()
+
+    def act_at(xyyaw: tuple[float, float, float]) -> tuple[ActionPlan, np.ndarray]:
+        base = robot.base_pose(*xyyaw)
+        target_in_root = transform_points(invert_transform(base), target[None])[0]
+        t0 = time.perf_counter()
+        plan = plan_action(robot, db, upper_checker.at(base), target_in_root, q_a=q_stand, params=action_params,
+                           seed=seed)
+        stats["ms_actions"] += (time.perf_counter() - t0) * 1e3
+        stats["placements_tried"] += 1
+        return plan, base
+
+    def finish(plan: ActionPlan, base: np.ndarray, steps: list[Footstep], root_path: np.ndarray,
+               walk: WalkingPattern | None, segments: list[int]) -> WholeBodyPlan:
+        if walk is None:
+            t = np.arange(0.0, plan.times_s[-1] + 1e-9, OUTPUT_DT_S)
+            q = _resample(plan.times_s, plan.q, t)
+            roots = np.repeat(base[None], len(t), axis=0)
+            handover = 0.0
+        else:
+            t_walk_end = float(walk.t_s[-1])
+            # stand up: blend the last walking posture and root into standing at the placement
+            n_up = int(round(STAND_UP_S / OUTPUT_DT_S))
+            t_w = np.arange(0.0, t_walk_end + 1e-9, OUTPUT_DT_S)
+            q_w = _resample(walk.t_s, walk.q, t_w)
+            r_w = _resample(walk.t_s, walk.root_in_world, t_w)
+            u = np.linspace(0.0, 1.0, n_up + 1)[1:, None]
+            s = u * u * (3 - 2 * u)
+            q_up = (1 - s) * q_w[-1] + s * plan.q[0]
+            r_up = (1 - s[:, :, None]) * r_w[-1] + s[:, :, None] * base
+            handover = t_walk_end + STAND_UP_S
+            t_a = np.arange(OUTPUT_DT_S, plan.times_s[-1] + 1e-9, OUTPUT_DT_S)
+            q_a = _resample(plan.times_s, plan.q, t_a)
+            q = np.concatenate([q_w, q_up, q_a])
+            roots = np.concatenate([r_w, r_up, np.repeat(base[None], len(t_a), axis=0)])
+            t = np.arange(len(q)) * OUTPUT_DT_S
+        stats["ms_total"] = (time.perf_counter() - t_begin) * 1e3
+        xyyaw = (float(base[0, 3]), float(base[1, 3]), float(math.atan2(base[1, 0], base[0, 0])))
+        return WholeBodyPlan(True, "", robot.name, walk is None and not robot.legged, t, q, roots, handover, steps,
+                             root_path, xyyaw, plan, walk, stats, int(stats["placements_tried"]), segments)
+
+    def failure(reason: str, last: ActionPlan | None = None) -> WholeBodyPlan:
+        stats["ms_total"] = (time.perf_counter() - t_begin) * 1e3
+        return WholeBodyPlan(False, reason, robot.name, not robot.legged, np.zeros(0), np.zeros((0, robot.tree.n_q)),
+                             np.zeros((0, 4, 4)), 0.0, [], np.zeros((0, 4)), start, last, None, stats,
+                             int(stats["placements_tried"]))
+
+    if not robot.legged or robot.steps is None:  # a robot on a stand acts from where it is
+        plan, base = act_at(start)
+        if not plan.success:
+            return failure(f"the action failed from the robot's placement: {plan.reason}", plan)
+        return finish(plan, base, [], np.zeros((0, 4)), None, [])
+    if graph is None or paths is None or transforms is None:
+        return failure("a legged robot needs a motion graph to walk with")
+    lo, hi = REACH_DISTANCES_M.get(db.action, REACH_DISTANCES_M["reach"])
+    region = ReachRegion((float(target[0]), float(target[1])), lo, hi)
+    deadline_at = t_begin + p.time_limit_s
+
+    # a cheap first test: the body's bounding cylinder against the obstacles' bounding spheres
+    body_radius = _body_radius(robot, q_stand) + p.sweep_margin_m
+    o = body_checker.obstacle_set
+    o_xy, o_r = np.asarray(o.center)[:, :2], np.asarray(o.radius)
+    base_z = robot.base_height_m
+
+    def sweep_collides(poses_xyyaw: np.ndarray) -> bool:
+        if len(o_r):
+            d = np.linalg.norm(poses_xyyaw[:, None, :2] - o_xy[None], axis=2) - o_r[None]
+            if d.min() > body_radius:
+                return False
+        c, s_ = np.cos(poses_xyyaw[:, 2]), np.sin(poses_xyyaw[:, 2])
+        bases = np.zeros((len(poses_xyyaw), 4, 4))
+        bases[:, 0, 0], bases[:, 0, 1], bases[:, 1, 0], bases[:, 1, 1] = c, -s_, s_, c
+        bases[:, 2, 2] = bases[:, 3, 3] = 1.0
+        bases[:, 0, 3], bases[:, 1, 3], bases[:, 2, 3] = poses_xyyaw[:, 0], poses_xyyaw[:, 1], base_z
+        return body_checker.first_collision_at(q_stand, bases, p.sweep_margin_m) >= 0
+
+    last: ActionPlan | None = None
+    # the start placement itself, when it is already within reach
+    if region.contains(*start):
+        plan, base = act_at(start)
+        if plan.success:
+            return finish(plan, base, [], np.zeros((0, 4)), None, [])
+        last = plan
+    ustats = UnrollStats()
+    t_search = time.perf_counter()
+    node: WalkNode
+    for node in unroll(graph, paths, transforms, start, region, sweep_collides, max_expansions=p.max_expansions,
+                       stats=ustats, deadline=lambda: time.perf_counter() > deadline_at):
+        stats["ms_walk_search"] += (time.perf_counter() - t_search) * 1e3
+        root_path = walk_root_path(node, paths)
+        steps = footsteps_along(root_path, robot.steps)
+        place = _standing_placement(steps)
+        base = robot.base_pose(*place)
+        if body_checker.at(base).collides(q_stand) or not region.contains(*place) \
+                or step_limit_violations(steps, robot.steps):
+            t_search = time.perf_counter()
+            continue
+        if progress is not None:
+            progress(f"placement {int(stats['placements_tried']) + 1}: ({place[0]:.2f}, {place[1]:.2f}) m, "
+                     f"{math.degrees(place[2]):.0f} deg after {len(steps) - 2} steps")
+        plan, base = act_at(place)
+        stats["expansions"] = ustats.expansions
+        if plan.success:
+            t0 = time.perf_counter()
+            walk = generate_walk(robot, steps, q_stand)
+            stats["ms_pattern"] = (time.perf_counter() - t0) * 1e3
+            return finish(plan, base, steps, root_path, walk, [n.segment for n in node.chain()])
+        last = plan
+        if time.perf_counter() > deadline_at:
+            break
+        t_search = time.perf_counter()
+    stats["expansions"] = ustats.expansions
+    if time.perf_counter() > deadline_at:
+        return failure(f"time limit of {p.time_limit_s:.1f} s reached after {ustats.expansions} walk expansions and "
+                       f"{int(stats['placements_tried'])} placements tried", last)
+    if stats["placements_tried"] == 0:
+        return failure(f"no collision-free walk reaches within {lo:.2f}-{hi:.2f} m of the target "
+                       f"({ustats.expansions} walk expansions, {ustats.swept_rejected} segments blocked)", last)
+    return failure(f"the action failed at all {int(stats['placements_tried'])} placements within reach"
+                   + (f" (last: {last.reason})" if last is not None else ""), last)
