@@ -1,28 +1,25 @@
-"""Planning a scene's action from a body placement near the target (until locomotion lands: a placement search).
+"""Planning a scene: walk to a placement near the target and act there (the whole-body planner, paper Fig. 3).
 
-The paper's coordination (Fig. 3) hands each candidate body placement to the action
-planner with a fixed budget and moves on when it fails. Without the locomotion planner
-the candidates are placements facing the target at a few distances and sideways offsets.
+For a legged robot the motion graph of the walking clips is unrolled from the scene's
+start placement and every placement within the action's reach is handed to the action
+planner (:func:`planner.plan_whole_body`); a robot on a stand acts from where it is.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 import planner
-from planner.action_planner import ActionPlan, PlannerParams, plan_action
+from planner.action_planner import ActionPlan
+from planner.whole_body import WholeBodyParams, WholeBodyPlan, plan_whole_body
 
 from .databases import load_action_database
+from .locomotion import walking_for
 
 __all__ = ["PlacedPlan", "plan_scene_action", "upper_body_links"]
-
-# Sideways offsets (toward the robot's left, m) and distances short of the target (m) tried, in order;
-# pointing works from further away (the paper: the proximity threshold is action-dependent).
-_LATERAL_OFFSETS_M = (0.06, 0.03, 0.09, 0.0, 0.12, -0.03)
-_STANDOFF_DISTANCES_M = {"point": (0.6, 0.5, 0.7, 0.4, 0.8, 0.3),
-                         "default": (0.16, 0.14, 0.18, 0.12, 0.10, 0.20, 0.08, 0.22, 0.26)}
 
 
 def upper_body_links(robot: planner.Robot) -> list[str]:
@@ -45,6 +42,8 @@ def upper_body_links(robot: planner.Robot) -> list[str]:
 
 @dataclass(frozen=True)
 class PlacedPlan:
+    """A scene's plan: the whole body (walk and action) and, for pictures, the action where it is done."""
+
     placement: planner.Placement
     base_pose: np.ndarray
     target_in_root_m: np.ndarray
@@ -52,36 +51,42 @@ class PlacedPlan:
     checker: planner.CollisionChecker
     tried: int
     database: planner.ActionDatabase
+    whole_body: WholeBodyPlan
 
 
-def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0,
-                      params: PlannerParams | None = None) -> PlacedPlan | None:
-    """Try placements in front of the target; the first one whose action plan succeeds wins."""
+def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0, params: WholeBodyParams | None = None,
+                      progress: Callable[[str], None] | None = None) -> PlacedPlan | None:
+    """Plan the scene's action, walking first when the robot has legs (``plan.success`` says whether it worked)."""
     arm = scene.target.arm or next(iter(robot.arms))
     db = load_action_database(robot, scene.target.action, arm)
     target = scene.target.position_in_world_m
-    heading = float(np.arctan2(target[1] - scene.start.y_m, target[0] - scene.start.x_m))
-    forward = np.array([np.cos(heading), np.sin(heading)])
-    left = np.array([-forward[1], forward[0]])
-    whole_body = planner.CollisionChecker(robot, scene.obstacles)
-    upper = planner.CollisionChecker(robot, whole_body.obstacle_set, links=upper_body_links(robot))
-    if not robot.legged:  # a robot on a stand stays where the scene puts it
-        candidates = [(scene.start.x_m, scene.start.y_m)]
-        heading = scene.start.yaw_rad
-    else:
-        distances = _STANDOFF_DISTANCES_M.get(scene.target.action, _STANDOFF_DISTANCES_M["default"])
-        # the start placement first (the robot may already be where it can act), then the ring in front
-        candidates = [(scene.start.x_m, scene.start.y_m)] + [
-            tuple(target[:2] - d * forward + lat * left) for lat in _LATERAL_OFFSETS_M for d in distances]
-    last: PlacedPlan | None = None
-    for tried, (x, y) in enumerate(candidates, start=1):
-        base = robot.base_pose(float(x), float(y), heading)
-        if whole_body.at(base).collides(robot.home()):
-            continue
-        target_in_root = planner.transform_points(planner.invert_transform(base), target[None])[0]
-        checker = upper.at(base)
-        plan = plan_action(robot, db, checker, target_in_root, q_a=robot.home(), params=params, seed=seed)
-        last = PlacedPlan(planner.Placement(float(x), float(y), heading), base, target_in_root, plan, checker, tried, db)
-        if plan.success:
-            return last
-    return last
+    body = planner.CollisionChecker(robot, scene.obstacles, self_collision=False)
+    upper = planner.CollisionChecker(robot, body.obstacle_set, links=upper_body_links(robot))
+    walking = walking_for(robot)
+    start = (scene.start.x_m, scene.start.y_m, scene.start.yaw_rad)
+    wb = plan_whole_body(robot, db, body, upper, target, start, walking.graph if walking else None,
+                         walking.paths if walking else None, walking.transforms if walking else None,
+                         params=params, seed=seed, progress=progress)
+    if wb.action is None:  # nothing got as far as the action planner
+        return PlacedPlan(planner.Placement(*start), robot.base_pose(*start), np.zeros(3),
+                          _failed_action(wb.reason, robot), upper, wb.placements_tried, db, wb)
+    base = robot.base_pose(*wb.placement)
+    target_in_root = planner.transform_points(planner.invert_transform(base), target[None])[0]
+    plan = wb.action if wb.success else replace_reason(wb.action, wb.reason)
+    return PlacedPlan(planner.Placement(*wb.placement), base, target_in_root, plan, upper.at(base),
+                      wb.placements_tried, db, wb)
+
+
+def replace_reason(plan: ActionPlan, reason: str) -> ActionPlan:
+    """The action plan marked failed with the whole-body planner's reason."""
+    from dataclasses import replace
+
+    return replace(plan, success=False, reason=reason)
+
+
+def _failed_action(reason: str, robot: planner.Robot) -> ActionPlan:
+    from planner.action_planner import PlanStats
+
+    empty = np.zeros((0, robot.tree.n_q))
+    return ActionPlan(False, reason, np.zeros(0), empty, -1, [], PlanStats(), np.zeros(0), float("nan"), empty,
+                      np.zeros(0, bool))

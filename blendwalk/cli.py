@@ -251,7 +251,7 @@ def cmd_action(args: argparse.Namespace) -> int:
     return 0 if plan.success else 1
 
 
-def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int):  # type: ignore[no-untyped-def]
+def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = False):  # type: ignore[no-untyped-def]
     import planner
 
     from .action import plan_scene_action
@@ -261,40 +261,61 @@ def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int):  # type: igno
     scene = planner.load_scene(scene_path)
     robot_path = robot_arg or scene.robot_path or "bw_humanoid"
     cfg = load_robot_config(robot_path)
-    placed = plan_scene_action(scene, cfg.robot, seed=seed)
-    if placed is None:
-        raise UserError(f"no free placement in front of the target of {scene.name!r} for {cfg.robot.name}")
+    progress = (lambda msg: print(f"  {msg}", file=sys.stderr)) if sys.stderr.isatty() and not quiet else None
+    placed = plan_scene_action(scene, cfg.robot, seed=seed, progress=progress)
     return scene_path, scene, cfg, placed
 
 
 def _plan_summary(scene: Any, robot_name: str, placed: Any) -> dict[str, Any]:
     plan = placed.plan
+    wb = placed.whole_body
     return {"scene": scene.name, "robot": robot_name, "action": scene.target.action, "success": plan.success,
             "reason": plan.reason, "placement": [placed.placement.x_m, placed.placement.y_m, placed.placement.yaw_rad],
             "placements_tried": placed.tried, "residual_mm": plan.residual_m * 1e3,
             "initial_colliding_samples": int(plan.initial_collisions.sum()), "expansions": plan.stats.expansions,
-            "ms": plan.stats.ms_total, "duration_s": float(plan.times_s[-1]) if plan.success else 0.0}
+            "ms": plan.stats.ms_total, "duration_s": float(wb.t_s[-1]) if wb.success else 0.0,
+            "walk": {"steps": max(len(wb.footsteps) - 2, 0), "handover_s": wb.handover_t_s,
+                     "graph_expansions": int(wb.stats.get("expansions", 0)),
+                     "zmp_margin_min_mm": _zmp_margin_mm(placed), "upper_body_only": wb.upper_body_only},
+            "whole_body_ms": wb.stats.get("ms_total", 0.0)}
+
+
+def _zmp_margin_mm(placed: Any) -> float | None:
+    wb = placed.whole_body
+    if wb.walk is None:
+        return None
+    import planner
+
+    robot = placed.checker.robot
+    rects = [planner.sole_rectangle(robot, "left"), planner.sole_rectangle(robot, "right")]
+    margins = planner.zmp_support_margins(wb.walk.zmp_xy_m, wb.walk.feet_in_world, wb.walk.support, rects)
+    return float(margins.min() * 1e3)
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
     import json
 
     from .config import CONFIG_DIR
-    from .planfile import PlanFile, save_plan
+    from .planfile import plan_file_of, save_plan
 
-    scene_path, scene, cfg, placed = _plan_scene(args.scene, args.robot, args.seed)
+    scene_path, scene, cfg, placed = _plan_scene(args.scene, args.robot, args.seed, args.quiet or args.json)
     plan = placed.plan
     summary = _plan_summary(scene, cfg.robot.name, placed)
     if plan.success:
         robot_path = cfg.robot.source or (CONFIG_DIR / "robots" / "bw_humanoid.toml")
-        out = save_plan(Path(args.out), PlanFile(str(Path(robot_path).resolve()), str(Path(scene_path).resolve()),
-                                                 cfg.robot.joint_names, plan.times_s, plan.q, summary))
+        out = save_plan(Path(args.out), plan_file_of(str(Path(robot_path).resolve()), str(Path(scene_path).resolve()),
+                                                     cfg.robot.joint_names, placed, summary))
         summary["plan_file"] = str(out.resolve())
     if args.json:
         print(json.dumps(summary, indent=2))
     elif plan.success:
-        print(f"{scene.name}: {scene.target.action} planned ({summary['duration_s']:.2f} s, residual "
-              f"{summary['residual_mm']:.2f} mm, {plan.stats.expansions} expansions, {summary['ms']:.1f} ms); "
+        walk = summary["walk"]
+        how = ("in place (no legs)" if walk["upper_body_only"] else
+               f"after {walk['steps']} steps ({walk['handover_s']:.1f} s, ZMP margin >= "
+               f"{walk['zmp_margin_min_mm']:.0f} mm)" if walk["steps"] else "from the start placement")
+        print(f"{scene.name}: {scene.target.action} planned {how}; {summary['duration_s']:.2f} s in all, residual "
+              f"{summary['residual_mm']:.2f} mm, {plan.stats.expansions} action expansions, "
+              f"{summary['placements_tried']} placements tried, {summary['whole_body_ms']:.0f} ms; "
               f"plan: {summary['plan_file']}")
     else:
         print(f"{scene.name}: planning failed: {plan.reason}", file=sys.stderr)
@@ -316,7 +337,8 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
         _, scene, cfg, placed = _plan_scene(args.source, args.robot, args.seed)
         if not placed.plan.success:
             raise UserError(f"planning {scene.name!r} failed: {placed.plan.reason}")
-        times, q, names, label = placed.plan.times_s, placed.plan.q, cfg.robot.joint_names, scene.name
+        wb = placed.whole_body
+        times, q, names, label = wb.t_s, wb.q, cfg.robot.joint_names, scene.name
     log_path = Path(args.log) if args.log else Path("out") / f"{label}_dryrun.mcap"
     with TrajectoryLog(log_path) as log:
         log.write("/plan", {"summary": {"source": str(source), "robot": cfg.robot.name},
@@ -391,26 +413,31 @@ def cmd_render(args: argparse.Namespace) -> int:
 
     from .config import load_robot_config
     from .planfile import load_plan
-    from .render import render_animation, render_scene
+    from .render import render_animation, render_scene, render_whole_body
 
     pf = load_plan(Path(args.plan))
     robot = load_robot_config(args.robot or pf.robot).robot
     scene = planner.load_scene(pf.scene)
     x, y, yaw = pf.summary.get("placement", [0.0, 0.0, 0.0])
-    base = robot.base_pose(float(x), float(y), float(yaw))
+    bases = pf.base_poses(robot.base_pose(float(x), float(y), float(yaw)))
     q = pf.q_rad
     if list(pf.joint_names) != list(robot.joint_names):
         raise UserError(f"{args.plan}: the plan's joints do not match robot {robot.name!r}")
     out = Path(args.out) if args.out else Path(args.plan).with_suffix("")
     arm = scene.target.arm or next(iter(robot.arms))
     eef = robot.arm(arm).end_effector_link
-    hand = robot.tree.fk_batch(q, base)[:, eef, :3, 3]
-    stroke = int(np.argmin(np.linalg.norm(hand - scene.target.position_in_world_m, axis=1)))
-    views = render_scene(out.with_name(out.name + "_views.png"), robot, q[stroke], base, scene,
-                         hand_path=hand[: stroke + 1], title=f"{scene.name}: the plan at its stroke")
+    act = pf.times_s >= pf.handover_t_s - 1e-9
+    hand = np.stack([robot.tree.fk(qk, bk)[eef, :3, 3] for qk, bk in zip(q[act], bases[act], strict=True)])
+    stroke_a = int(np.argmin(np.linalg.norm(hand - scene.target.position_in_world_m, axis=1)))
+    stroke = int(np.nonzero(act)[0][stroke_a])
+    views = render_scene(out.with_name(out.name + "_views.png"), robot, q[stroke], bases[stroke], scene,
+                         hand_path=hand[: stroke_a + 1], title=f"{scene.name}: the plan at its stroke")
     print(f"views: {views.resolve()}")
+    if len(pf.footsteps):
+        walk_png = render_whole_body(out.with_name(out.name + "_walk.png"), robot, scene, pf)
+        print(f"walk: {walk_png.resolve()}")
     if not args.no_gif:
-        gif = render_animation(out.with_name(out.name + ".gif"), robot, q, base, scene)
+        gif = render_animation(out.with_name(out.name + ".gif"), robot, q, bases, scene)
         print(f"animation: {gif.resolve()}")
     return 0
 
@@ -493,8 +520,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_examples)
 
     p = sub.add_parser("plan", help="plan a scene and write a plan file",
-                       description="Plan the scene's action from a placement in front of the target and save the "
-                                   "joint trajectory (all joints, radians) to a plan file.",
+                       description="Plan the scene as a whole: a legged robot walks (motion graph unrolled by A*, "
+                                   "footsteps within its step limits, legs from ZMP preview control) to a placement "
+                                   "from which the action planner reaches the target; a robot on a stand acts from "
+                                   "where it is. The whole-body joint trajectory (all joints, radians, 100 Hz), the "
+                                   "root poses and the footsteps go to a plan file. Placements tried are shown on "
+                                   "a terminal.",
                        epilog="example:\n  blendwalk plan light_switch --out out/light_switch.npz --json",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scene", help="scene TOML or shipped name")
@@ -502,6 +533,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/plan.npz", help="plan file to write (default out/plan.npz)")
     p.add_argument("--seed", type=int, default=0, help="planner seed (default 0)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=cmd_plan)
 
     p = sub.add_parser("dry-run", help="stream a plan (or a scene, planned first) to the simulated bus, with a log",

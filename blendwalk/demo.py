@@ -15,7 +15,8 @@ from .config import load_robot_config, shipped_scene
 from .dryrun import dry_run
 from .errors import UserError
 from .log import TrajectoryLog
-from .render import render_plan_problem, render_scene
+from .planfile import plan_file_of
+from .render import render_plan_problem, render_scene, render_whole_body
 
 __all__ = ["run_demo"]
 
@@ -34,9 +35,12 @@ def run_demo(out_dir: Path, say: Callable[[str], None]) -> dict[str, object]:
         reason = "no free placement" if placed is None else placed.plan.reason
         raise UserError(f"the demo could not plan the press: {reason}")
     plan = placed.plan
-    say(f"placement x={placed.placement.x_m:.3f} m, y={placed.placement.y_m:.3f} m, heading "
-        f"{np.degrees(placed.placement.yaw_rad):.1f} deg ({placed.tried} tried; walking there comes with the "
-        f"locomotion planner); inverse blending of the {placed.database.n_examples}-example press database: "
+    wb = placed.whole_body
+    say(f"walk: {max(len(wb.footsteps) - 2, 0)} steps within the step limits ({wb.handover_t_s:.1f} s, "
+        f"{int(wb.stats.get('expansions', 0))} motion-graph expansions) to x={placed.placement.x_m:.3f} m, "
+        f"y={placed.placement.y_m:.3f} m, heading {np.degrees(placed.placement.yaw_rad):.1f} deg "
+        f"({placed.tried} placements handed to the action planner, {wb.stats.get('ms_total', 0.0):.0f} ms); "
+        f"inverse blending of the {placed.database.n_examples}-example press database: "
         f"residual {plan.residual_m * 1000:.2f} mm; the blended motion collided in "
         f"{int(plan.initial_collisions.sum())} of {len(plan.initial_collisions)} samples; the planner repaired it "
         f"in {plan.stats.expansions} expansions, {plan.stats.ms_total:.1f} ms")
@@ -46,22 +50,24 @@ def run_demo(out_dir: Path, say: Callable[[str], None]) -> dict[str, object]:
                          scene, hand_path=hand, title="light_switch: the planned press at the stroke")
     search = render_plan_problem(out_dir / "light_switch_search.png", robot, placed.base_pose, scene, plan,
                                  placed.database)
+    walk_png = render_whole_body(out_dir / "light_switch_walk.png", robot, scene,
+                                 plan_file_of("", "", robot.joint_names, placed, {}))
     log_path = out_dir / "light_switch_dryrun.mcap"
     with TrajectoryLog(log_path) as log:
         log.write("/plan", {"summary": {"scene": scene.name, "robot": robot.name, "action": scene.target.action,
                                         "placement": [placed.placement.x_m, placed.placement.y_m,
                                                       placed.placement.yaw_rad],
                                         "residual_mm": plan.residual_m * 1e3, "expansions": plan.stats.expansions},
-                            "joint_names": list(robot.joint_names), "times_s": plan.times_s.tolist(),
-                            "q_rad": plan.q.round(6).tolist()})
-        result = dry_run(plan.times_s, plan.q, robot.joint_names, cfg.servo_map, log, name="demo")
+                            "joint_names": list(robot.joint_names), "times_s": wb.t_s.tolist(),
+                            "q_rad": wb.q.round(6).tolist()})
+        result = dry_run(wb.t_s, wb.q, robot.joint_names, cfg.servo_map, log, name="demo")
     rep = result.report
     say(f"dry run on the simulated bus ({len(cfg.servo_map.servos)} servos, protocol {cfg.servo_map.bus.protocol}): "
         f"{rep.cycles} cycles at 100 Hz, {'completed' if rep.completed else 'stopped: ' + rep.stopped_reason}, "
         f"re-timed x{result.scaling.stretch:.2f} for the servo limits, {result.limit_violations} limit violations, "
         f"torque {rep.torque_on_exit} at the end")
-    say(f"pictures: {views}\n          {search}")
+    say(f"pictures: {walk_png}\n          {views}\n          {search}")
     say(f"log: {log_path}")
-    say("coming next: locomotion to the placement (issue 5); review of the log and the rest of the CLI (issue 7).")
-    return {"views": str(views), "search": str(search), "log": str(log_path), "residual_m": plan.residual_m,
-            "seconds": time.perf_counter() - t0, "violations": result.limit_violations}
+    say(f"review it: blendwalk review {log_path}")
+    return {"views": str(views), "search": str(search), "walk": str(walk_png), "log": str(log_path),
+            "residual_m": plan.residual_m, "seconds": time.perf_counter() - t0, "violations": result.limit_violations}

@@ -1,19 +1,33 @@
-"""Walking clips for the locomotion planner: BVH -> normalised joint positions -> a motion graph."""
+"""Walking clips for the locomotion planner: BVH -> normalised joint positions -> a motion graph.
+
+The graph of the shipped walking clips is cached under ``.blendwalk-cache/`` keyed by the
+hashes of the clips, the skeleton map, the threshold and the graph schema (a pickle of
+plain arrays and dataclasses, read back only from that cache).
+"""
 
 from __future__ import annotations
 
+import hashlib
+import pickle
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+import planner
+from planner.leg_ik import leg_geometry
+from planner.locomotion import SegmentPath, segment_paths, transition_transforms
 from planner.motion_graph import MotionGraph, WalkClip, build_motion_graph
 from retarget.bvh import BvhMotion, read_bvh
 from retarget.human_to_robot import SkeletonMap, _to_z_up, load_skeleton_map
 
-from .databases import ACTIONS_DIR, DEFAULT_SKELETON_MAP
+from .databases import ACTIONS_DIR, CACHE_DIR, DEFAULT_SKELETON_MAP
 from .errors import UserError
 
-__all__ = ["walk_clip", "load_walk_clips", "walking_graph", "DEFAULT_THRESHOLD"]
+__all__ = ["walk_clip", "load_walk_clips", "walking_graph", "DEFAULT_THRESHOLD", "Walking", "walking_for",
+           "GRAPH_SCHEMA"]
+
+GRAPH_SCHEMA = 1
 
 # Mean squared distance per point, in (leg length)^2, under which a transition is accepted.
 DEFAULT_THRESHOLD = 0.008
@@ -44,3 +58,57 @@ def load_walk_clips(folder: Path | None = None, skeleton_map: Path = DEFAULT_SKE
 
 def walking_graph(clips: list[WalkClip], threshold: float = DEFAULT_THRESHOLD) -> MotionGraph:
     return build_motion_graph(clips, threshold)
+
+
+@dataclass(frozen=True)
+class Walking:
+    """What the whole-body planner walks with: the graph, its segments' root paths and transition transforms,
+    scaled to one robot's legs."""
+
+    graph: MotionGraph
+    paths: list[SegmentPath]
+    transforms: dict[tuple[int, int], np.ndarray]
+    scale_m: float
+
+
+def _graph_key(paths: list[Path], skeleton_map: Path, threshold: float) -> str:
+    h = hashlib.sha256(f"graph{GRAPH_SCHEMA}:{threshold!r}".encode())
+    for p in [*paths, skeleton_map]:
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def cached_graph(folder: Path | None = None, skeleton_map: Path = DEFAULT_SKELETON_MAP,
+                 threshold: float = DEFAULT_THRESHOLD, cache_dir: Path | None = CACHE_DIR) -> MotionGraph:
+    """The motion graph of the walking clips in ``folder`` (default: the shipped ones), from the cache when unchanged."""
+    root = folder or (ACTIONS_DIR / "walk")
+    paths = sorted(root.glob("*.bvh"))
+    if not paths:
+        raise UserError(f"no walking clips in {root}; run 'blendwalk examples walk'")
+    key = _graph_key(paths, skeleton_map, threshold)
+    cached = None if cache_dir is None else cache_dir / f"walk-graph-{key[:16]}.pickle"
+    if cached is not None and cached.is_file():
+        with cached.open("rb") as f:
+            graph = pickle.load(f)
+        if isinstance(graph, MotionGraph):
+            return graph
+    graph = walking_graph(load_walk_clips(root, skeleton_map), threshold)
+    if cached is not None:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        tmp = cached.with_suffix(".tmp")
+        with tmp.open("wb") as f:
+            pickle.dump(graph, f)
+        tmp.replace(cached)
+    return graph
+
+
+def walking_for(robot: planner.Robot, graph: MotionGraph | None = None) -> Walking | None:
+    """The walk data scaled to ``robot``'s legs (hip to ankle against the clips' unit leg); None without legs."""
+    if not robot.legged or "left" not in robot.legs:
+        return None
+    g = graph or cached_graph()
+    legs = leg_geometry(robot, "left")
+    scale = legs.thigh_m + legs.shank_m
+    frame_time = g.clips[0].frame_time_s if g.clips else 1.0 / 30.0
+    return Walking(g, segment_paths(g, scale, frame_time), transition_transforms(g, scale), scale)

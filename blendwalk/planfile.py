@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -12,9 +12,11 @@ import numpy as np
 
 from .errors import UserError
 
-__all__ = ["PlanFile", "save_plan", "load_plan", "PLAN_SCHEMA"]
+__all__ = ["PlanFile", "save_plan", "load_plan", "plan_file_of", "PLAN_SCHEMA"]
 
-PLAN_SCHEMA = 1
+PLAN_SCHEMA = 2  # 2: the whole body (root poses per sample, footsteps, the walk's root path, the hand-over time)
+_READABLE = (1, 2)
+_EMPTY = {"root_in_world": np.zeros((0, 4, 4)), "footsteps": np.zeros((0, 5)), "root_path": np.zeros((0, 4))}
 
 
 @dataclass(frozen=True)
@@ -25,13 +27,25 @@ class PlanFile:
     times_s: np.ndarray
     q_rad: np.ndarray
     summary: dict[str, Any]
+    root_in_world: np.ndarray = field(default_factory=lambda: _EMPTY["root_in_world"])  # (N, 4, 4) or empty
+    footsteps: np.ndarray = field(default_factory=lambda: _EMPTY["footsteps"])  # (K, 5): side (0 left), x, y, yaw, t
+    root_path: np.ndarray = field(default_factory=lambda: _EMPTY["root_path"])  # (n, 4): t, x, y, yaw of the walk
+    handover_t_s: float = 0.0  # when the walk ends and the action starts
+
+    def base_poses(self, fallback: np.ndarray) -> np.ndarray:
+        """(N, 4, 4) root poses: the plan's own, or ``fallback`` (4x4) repeated for a plan made in place."""
+        if len(self.root_in_world) == len(self.times_s):
+            return self.root_in_world
+        return np.repeat(np.asarray(fallback)[None], len(self.times_s), axis=0)
 
 
 def save_plan(path: Path, plan: PlanFile) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.npz")
     np.savez(tmp, schema=PLAN_SCHEMA, robot=plan.robot, scene=plan.scene, joint_names=np.array(plan.joint_names),
-             times_s=plan.times_s, q_rad=plan.q_rad, summary=json.dumps(plan.summary))
+             times_s=plan.times_s, q_rad=plan.q_rad, summary=json.dumps(plan.summary),
+             root_in_world=plan.root_in_world, footsteps=plan.footsteps, root_path=plan.root_path,
+             handover_t_s=plan.handover_t_s)
     tmp.replace(path)
     return path
 
@@ -42,13 +56,26 @@ def load_plan(path: Path) -> PlanFile:
     try:
         with np.load(path, allow_pickle=False) as z:
             schema = int(z["schema"])
-            if schema != PLAN_SCHEMA:
-                raise UserError(f"{path}: plan schema {schema}; this version reads {PLAN_SCHEMA} (re-run 'blendwalk plan')")
+            if schema not in _READABLE:
+                raise UserError(f"{path}: plan schema {schema}; this version reads "
+                                f"{', '.join(map(str, _READABLE))} (re-run 'blendwalk plan')")
+            extra = {k: z[k] for k in _EMPTY if k in z.files}
             plan = PlanFile(str(z["robot"]), str(z["scene"]), tuple(str(n) for n in z["joint_names"]), z["times_s"],
-                            z["q_rad"], json.loads(str(z["summary"])))
+                            z["q_rad"], json.loads(str(z["summary"])), **extra,
+                            handover_t_s=float(z["handover_t_s"]) if "handover_t_s" in z.files else 0.0)
     except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
         raise UserError(f"{path}: not a blendwalk plan file ({exc})") from None
     if plan.q_rad.shape != (len(plan.times_s), len(plan.joint_names)) or not np.all(np.isfinite(plan.q_rad)):
         raise UserError(f"{path}: inconsistent plan (q is {plan.q_rad.shape} for {len(plan.times_s)} samples and "
                         f"{len(plan.joint_names)} joints, or holds NaN)")
     return plan
+
+
+def plan_file_of(robot_path: str, scene_path: str, joint_names: tuple[str, ...], placed: Any,
+                 summary: dict[str, Any]) -> PlanFile:
+    """The plan file of a :class:`blendwalk.action.PlacedPlan` (its whole-body motion)."""
+    wb = placed.whole_body
+    steps = np.array([[0.0 if f.side == "left" else 1.0, f.x_m, f.y_m, f.yaw_rad, f.t_s] for f in wb.footsteps]
+                     ).reshape(-1, 5)
+    return PlanFile(robot_path, scene_path, joint_names, wb.t_s, wb.q, summary, wb.root_in_world, steps,
+                    wb.root_path, wb.handover_t_s)

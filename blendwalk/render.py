@@ -15,7 +15,7 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 import planner
 
-__all__ = ["render_scene"]
+__all__ = ["render_scene", "render_database", "render_plan_problem", "render_animation", "render_whole_body"]
 
 # View name -> (horizontal axis, vertical axis, label) of the world frame.
 _VIEWS = (("front (looking -X)", 1, 2, "y [m]", "z [m]"), ("side (looking +Y)", 0, 2, "x [m]", "z [m]"),
@@ -232,7 +232,11 @@ def render_plan_problem(path: Path, robot: planner.Robot, base: np.ndarray, scen
 
 def render_animation(path: Path, robot: planner.Robot, q: np.ndarray, base: np.ndarray, scene: planner.Scene,
                      frames: int = 40, fps: int = 10) -> Path:
-    """An animated GIF of the robot moving through ``q`` (samples, n_q) in the scene."""
+    """An animated GIF of the robot moving through ``q`` (samples, n_q) in the scene; ``base`` is one root pose
+    (4, 4) or one per sample (samples, 4, 4) for a walk."""
+    bases = np.asarray(base)
+    if bases.ndim == 2:
+        bases = np.repeat(bases[None], len(q), axis=0)
     from matplotlib.animation import FuncAnimation, PillowWriter
 
     idx = np.unique(np.linspace(0, len(q) - 1, min(frames, len(q))).round().astype(int))
@@ -242,10 +246,10 @@ def render_animation(path: Path, robot: planner.Robot, q: np.ndarray, base: np.n
     _draw_obstacles_3d(ax, meshes, 800, 0.3)
     target = scene.target.position_in_world_m
     ax.scatter(*target, color=_TARGET_COLOR, s=60, marker="*")
-    a0, b0, r = _robot_segments(robot, q[0], base)
+    a0, b0, r = _robot_segments(robot, q[0], bases[0])
     lines = [ax.plot(*np.stack([a0[i], b0[i]]).T, color=_ROBOT_COLOR, lw=max(1.0, r[i] * _POINTS_PER_METRE * 0.4),
                      solid_capstyle="round")[0] for i in range(a0.shape[0])]
-    pts = np.concatenate([a0, b0, target[None]])
+    pts = np.concatenate([a0, b0, target[None], bases[:, :3, 3]])
     c, h = pts.mean(axis=0), 0.5 * float(np.ptp(pts, axis=0).max()) + 0.1
     ax.set_xlim(c[0] - h, c[0] + h)
     ax.set_ylim(c[1] - h, c[1] + h)
@@ -254,7 +258,7 @@ def render_animation(path: Path, robot: planner.Robot, q: np.ndarray, base: np.n
     title = ax.set_title("")
 
     def update(k: int):  # type: ignore[no-untyped-def]
-        a, b, _ = _robot_segments(robot, q[idx[k]], base)
+        a, b, _ = _robot_segments(robot, q[idx[k]], bases[idx[k]])
         for i, line in enumerate(lines):
             line.set_data_3d(*np.stack([a[i], b[i]]).T)
         title.set_text(f"{scene.name}: sample {idx[k]} of {len(q) - 1}")
@@ -263,5 +267,89 @@ def render_animation(path: Path, robot: planner.Robot, q: np.ndarray, base: np.n
     anim = FuncAnimation(fig, update, frames=len(idx), blit=False)
     path.parent.mkdir(parents=True, exist_ok=True)
     anim.save(str(path), writer=PillowWriter(fps=fps))
+    plt.close(fig)
+    return path
+
+
+def render_whole_body(path: Path, robot: planner.Robot, scene: planner.Scene, plan: object) -> Path:
+    """A whole-body plan (a :class:`blendwalk.planfile.PlanFile`): the top view with obstacles, footsteps, the
+    motion-graph route and the pelvis path; the side view of the action at its stroke with the hand path."""
+    from .planfile import PlanFile
+
+    assert isinstance(plan, PlanFile)
+    fig, (ax_top, ax_side) = plt.subplots(1, 2, figsize=(15, 7), gridspec_kw={"width_ratios": [1.4, 1.0]})
+    meshes = [o.render_mesh() for o in scene.obstacles]
+    target = scene.target.position_in_world_m
+    bases = plan.base_poses(np.eye(4))
+    for verts, faces in meshes:
+        if faces.shape[0]:
+            step = max(1, faces.shape[0] // 3000)
+            ax_top.add_collection(PolyCollection(verts[faces[::step]][:, :, :2], facecolor=_OBSTACLE_COLOR,
+                                                 alpha=0.25, edgecolor="none"))
+        else:
+            ax_top.scatter(verts[:, 0], verts[:, 1], s=1, c=_OBSTACLE_COLOR)
+    colors = {0: "#9467bd", 1: "#17becf"}
+    if robot.legged and robot.legs:
+        rects = [planner.sole_rectangle(robot, "left"), planner.sole_rectangle(robot, "right")]
+        for k, (side, x, y, yaw, _) in enumerate(plan.footsteps):
+            c_, h_ = rects[int(side)]
+            corners = np.array([[h_[0], h_[1]], [h_[0], -h_[1]], [-h_[0], -h_[1]], [-h_[0], h_[1]]]) + c_
+            R = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+            poly = corners @ R.T + [x, y]
+            ax_top.add_patch(plt.Polygon(poly, closed=True, fill=False, edgecolor=colors[int(side)], lw=1.2,
+                                         label=("left foot" if side == 0 else "right foot") if k < 2 else None))
+    if len(plan.root_path):
+        ax_top.plot(plan.root_path[:, 1], plan.root_path[:, 2], color="0.5", lw=1, ls="--",
+                    label="motion-graph route")
+    ax_top.plot(bases[:, 0, 3], bases[:, 1, 3], color=_ROBOT_COLOR, lw=1.5, label="pelvis")
+    ax_top.scatter([target[0]], [target[1]], color=_TARGET_COLOR, s=120, marker="*", zorder=5, label="target")
+    for k, label in ((0, "start"), (-1, "action placement")):
+        x, y = bases[k, 0, 3], bases[k, 1, 3]
+        yaw = np.arctan2(bases[k, 1, 0], bases[k, 0, 0])
+        ax_top.annotate("", (x + 0.08 * np.cos(yaw), y + 0.08 * np.sin(yaw)), (x, y),
+                        arrowprops={"arrowstyle": "->", "color": "k"})
+        ax_top.text(x, y - 0.05, label, fontsize=8, ha="center")
+    pts = np.concatenate([bases[:, :2, 3], target[None, :2]] + [v[:, :2] for v, _ in meshes])
+    lo, hi = pts.min(axis=0) - 0.1, pts.max(axis=0) + 0.1
+    ax_top.set_xlim(lo[0], hi[0])
+    ax_top.set_ylim(lo[1], hi[1])
+    ax_top.set_aspect("equal")
+    ax_top.grid(alpha=0.3)
+    ax_top.set_xlabel("x [m]")
+    ax_top.set_ylabel("y [m]")
+    ax_top.legend(loc="best", fontsize=8)
+    steps = max(len(plan.footsteps) - 2, 0)
+    ax_top.set_title(f"top view: {steps} steps, the action starts at {plan.handover_t_s:.1f} s")
+    # the action, seen from the side, at the stroke
+    act = np.nonzero(plan.times_s >= plan.handover_t_s - 1e-9)[0]
+    arm = scene.target.arm or next(iter(robot.arms))
+    eef = robot.arm(arm).end_effector_link
+    hand = np.stack([robot.tree.fk(plan.q_rad[k], bases[k])[eef, :3, 3] for k in act])
+    ks = int(np.argmin(np.linalg.norm(hand - target, axis=1)))
+    a, b, r = _robot_segments(robot, plan.q_rad[act[ks]], bases[act[ks]])
+    for verts, faces in meshes:
+        if faces.shape[0]:
+            step = max(1, faces.shape[0] // 3000)
+            ax_side.add_collection(PolyCollection(verts[faces[::step]][:, :, [0, 2]], facecolor=_OBSTACLE_COLOR,
+                                                  alpha=0.25, edgecolor="none"))
+    for i in range(a.shape[0]):
+        ax_side.plot([a[i, 0], b[i, 0]], [a[i, 2], b[i, 2]], color=_ROBOT_COLOR, lw=max(1.0, r[i] * _POINTS_PER_METRE),
+                     solid_capstyle="round", alpha=0.85)
+    ax_side.plot(hand[: ks + 1, 0], hand[: ks + 1, 2], color=_PATH_COLOR, lw=2, label="hand path")
+    ax_side.scatter([target[0]], [target[2]], color=_TARGET_COLOR, s=120, marker="*", zorder=5, label="target")
+    centre = 0.5 * (np.concatenate([a, b, target[None]]).min(0) + np.concatenate([a, b, target[None]]).max(0))
+    half = 0.5 * float(np.ptp(np.concatenate([a, b, target[None]]), axis=0).max()) + 0.1
+    ax_side.set_xlim(centre[0] - half, centre[0] + half)
+    ax_side.set_ylim(max(centre[2] - half, -0.02), centre[2] + half)
+    ax_side.set_aspect("equal")
+    ax_side.grid(alpha=0.3)
+    ax_side.set_xlabel("x [m]")
+    ax_side.set_ylabel("z [m]")
+    ax_side.legend(loc="best", fontsize=8)
+    ax_side.set_title(f"side view: {scene.target.action} at the stroke")
+    fig.suptitle(f"{scene.name}: whole-body plan for {robot.name}")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
     plt.close(fig)
     return path

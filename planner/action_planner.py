@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .action_db import ActionDatabase
-from .blend_search import STATUS_EXHAUSTED, STATUS_FOUND, search_kernel
+from .blend_search import STATUS_EXHAUSTED, STATUS_FOUND, edge_sample_count, search_kernel
 from .collision import CollisionChecker
 from .inverse_blending import DEFAULT_K, inverse_blend
 from .robot import Robot
@@ -55,6 +55,7 @@ def ease(u: np.ndarray | float) -> np.ndarray:
     return v * v * (3.0 - 2.0 * v)
 
 
+RETIME_TIME_SHARE = 0.3  # see _retime
 START_FADE_SHARE = 0.4  # the offset from q_a to the blended motion fades out over this share of [t_a, t_g]
 
 
@@ -64,7 +65,7 @@ class PlannerParams:
     n_max: int = 500
     t_delta_share: float = 0.12  # t_delta as a share of [t_a, t_g]
     w_step: float = 0.0  # > 0: weights may move this far (L1) per expansion; 0: in proportion to the time step
-    w_metric_frames: float = 5.0  # nearest node: |dt| (frames) + this x |dw|_1; 0: nearest in time only (the paper)
+    w_metric_frames: float = 10.0  # nearest node: |dt| (frames) + this x |dw|_1; 0: nearest in time only (the paper)
     dt_a_share: float = 0.08  # sampling margins at both ends (share of [t_a, t_g])
     dt_b_share: float = 0.08
     seeds_per_piece: int = 3
@@ -183,7 +184,7 @@ class _Search:
     def edge_samples(self, wa: np.ndarray, ta: float, wb: np.ndarray, tb: float, with_ends: bool = False,
                      ) -> tuple[np.ndarray, np.ndarray]:
         """Samples of the eased edge between two nodes (ta < tb) at the check resolution."""
-        n = max(int(np.ceil((tb - ta) / self.step)), 1)
+        n = max(edge_sample_count(wa, ta, wb, tb, self.step), 1)  # as the compiled edge check samples it
         u = np.linspace(0.0, 1.0, n + 1)
         if not with_ends:
             u = u[1:-1]
@@ -282,10 +283,13 @@ def _chain_samples(search: _Search, chain: list[tuple[np.ndarray, float]]) -> tu
     return np.concatenate(Ws), np.concatenate(Ts)
 
 
-def _retime(robot: Robot, db: ActionDatabase, q: np.ndarray, weights: np.ndarray, eef: int,
-            apply_to: np.ndarray | None = None) -> np.ndarray:
-    """Resample ``q`` (or ``apply_to``, sampled like it) so that the end effector's arc-length progress along ``q``
-    follows the example closest in duration."""
+def _retime(robot: Robot, db: ActionDatabase, q: np.ndarray, weights: np.ndarray, eef: int) -> np.ndarray:
+    """Resample ``q`` so that the end effector's progress follows that of the example closest in duration.
+
+    Progress is the hand's arc length mixed with normalised time (RETIME_TIME_SHARE of it): where the
+    hand stands still (the examples' rest at the start, the joints moving under a still hand) pure arc
+    length would skip those samples in no time; the mix bounds the speed-up to 1 / RETIME_TIME_SHARE.
+    """
     duration = float(weights @ db.durations_s)
     ref = int(np.argmin(np.abs(db.durations_s - duration)))
     ref_path = robot.tree.fk_batch(db.motions[ref, : db.stroke_frame + 1])[:, eef, :3, 3]
@@ -294,13 +298,15 @@ def _retime(robot: Robot, db: ActionDatabase, q: np.ndarray, weights: np.ndarray
     sol_s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(sol_path, axis=0), axis=1))])
     if ref_s[-1] <= 0 or sol_s[-1] <= 0:
         return q
+    a = RETIME_TIME_SHARE
+    ref_p = (1 - a) * ref_s / ref_s[-1] + a * np.linspace(0.0, 1.0, len(ref_s))
+    sol_p = (1 - a) * sol_s / sol_s[-1] + a * np.linspace(0.0, 1.0, len(sol_s))
     tau = np.linspace(0.0, 1.0, len(q))
-    progress = np.interp(tau, np.linspace(0.0, 1.0, len(ref_s)), ref_s / ref_s[-1])
-    sigma = np.interp(progress * sol_s[-1], sol_s, np.arange(len(q)))
+    progress = np.interp(tau, np.linspace(0.0, 1.0, len(ref_p)), ref_p)
+    sigma = np.interp(progress, sol_p, np.arange(len(q)))
     i0 = np.clip(np.floor(sigma).astype(int), 0, len(q) - 2)
     f = (sigma - i0)[:, None]
-    src = q if apply_to is None else apply_to
-    return src[i0] * (1 - f) + src[i0 + 1] * f
+    return q[i0] * (1 - f) + q[i0 + 1] * f
 
 
 def _gaze(robot: Robot, q: np.ndarray, target_in_root: np.ndarray) -> np.ndarray:
@@ -410,9 +416,7 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     # the post-processing passes are kept only when the result stays collision-free
     options = []
     if p.retime:
-        # the speed profile is measured on the blend itself (without the fade from q_a), the warp applied to the plan
-        unfaded = planned - (1.0 - ease(Tc / search.fade_frames))[:, None] * search.start_offset[None]
-        options.append((_retime(robot, db, unfaded, ib.weights, eef, apply_to=planned), True, p.gaze))
+        options.append((_retime(robot, db, planned, ib.weights, eef), True, p.gaze))
     options += [(planned, False, p.gaze), (planned, False, False)]
     reach = None
     retimed = False

@@ -22,6 +22,7 @@ __all__ = ["search_kernel", "sample_weight_time", "seed_rng", "STATUS_FOUND", "S
 
 STATUS_EXHAUSTED = 0
 STATUS_FOUND = 1
+WEIGHT_CHECK_STEP = 0.1  # edges are also checked every this much L1 weight change
 
 
 @njit(cache=True)
@@ -75,9 +76,19 @@ def _ease(u):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def edge_sample_count(wa, ta, wb, tb, step):  # pragma: no cover - compiled
+    """Samples of an edge: every ``step`` frames and every WEIGHT_CHECK_STEP of L1 weight change."""
+    dw = 0.0
+    for e in range(wa.shape[0]):
+        dw += abs(wb[e] - wa[e])
+    return max(int(math.ceil((tb - ta) / step)), int(math.ceil(dw / WEIGHT_CHECK_STEP)))
+
+
+@njit(cache=True)
 def _edge_free(md, wa, ta, wb, tb, step, t_contact, use_contact, cA, cB, poses, q, w, counters):  # pragma: no cover
-    """The eased edge between two nodes (ta < tb) is collision-free at the check resolution (midpoints first)."""
-    n = int(math.ceil((tb - ta) / step))
+    """The eased edge between two nodes (ta < tb) is collision-free at the check resolution (midpoints first):
+    sampled in time and in weight change, so a fast change of weights is checked along its way too."""
+    n = edge_sample_count(wa, ta, wb, tb, step)
     if n <= 1:
         return True
     seen = np.zeros(n, dtype=np.bool_)

@@ -226,6 +226,19 @@ def _clearance_at_bases(q, bases, parent, jtype, qidx, origin, axis, n_links, ca
 
 
 @njit(cache=True)
+def _collides_each_base(q, bases, parent, jtype, qidx, origin, axis, n_links, cap_link, cap_a, cap_b, cap_r, env_caps,
+                        pair_mask, o_kind, o_inv, o_param, o_center, o_radius, o_margin, gidx, g_origin, g_cell, g_dims,
+                        g_off, g_data, g_band, pairs, margin, out):  # pragma: no cover
+    poses = np.empty((n_links, 4, 4))
+    for i in range(bases.shape[0]):
+        _fk_into(q, bases[i], parent, jtype, qidx, origin, axis, poses)
+        c = _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mask, o_kind, o_inv, o_param,
+                                o_center, o_radius, o_margin, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band,
+                                pairs, margin)
+        out[i] = c < margin
+
+
+@njit(cache=True)
 def _first_collision(Q, base, parent, jtype, qidx, origin, axis, n_links, cap_link, cap_a, cap_b, cap_r, env_caps,
                      pair_mask, o_kind, o_inv, o_param, o_center, o_radius, o_margin, gidx, g_origin, g_cell, g_dims,
                      g_off, g_data, g_band, pairs, margin):  # pragma: no cover
@@ -392,6 +405,19 @@ class CollisionChecker:
                                        self.env_capsules, self.pair_mask, o.kind, o.world_to_local, o.param, o.center,
                                        o.radius, o.margin, o.grid_index, o.grid_origin, o.grid_cell, o.grid_dims,
                                        o.grid_offset, o.grid_data, o.grid_band, self._pairs, margin_m))
+
+    def collides_at_each(self, q: np.ndarray, base_poses: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
+        """Boolean (N,): configuration ``q`` collides with the robot at each base pose (N, 4, 4)."""
+        tree, caps, o = self.robot.tree, self.robot.capsules, self.obstacle_set
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        B = np.ascontiguousarray(base_poses, dtype=np.float64).reshape(-1, 4, 4)
+        out = np.zeros(len(B), dtype=np.bool_)
+        _collides_each_base(q, B, tree.parent_link, tree.joint_type, tree.q_index, tree.origin, tree.axis, tree.n_links,
+                            caps.link, caps.a_in_link, caps.b_in_link, caps.radius_m, self.env_capsules, self.pair_mask,
+                            o.kind, o.world_to_local, o.param, o.center, o.radius, o.margin, o.grid_index,
+                            o.grid_origin, o.grid_cell, o.grid_dims, o.grid_offset, o.grid_data, o.grid_band, self._pairs,
+                            margin_m, out)
+        return out
 
     def collides(self, q: np.ndarray, margin_m: float = 0.0) -> bool:
         """True when configuration ``q`` comes closer than ``margin_m`` to an obstacle or itself (fast checker)."""

@@ -25,7 +25,7 @@ from .zmp import DEFAULT_PREVIEW_S, PreviewController
 __all__ = ["WalkingPattern", "generate_walk", "sole_rectangle", "zmp_support_margins", "DT_S"]
 
 DT_S = 0.01
-KNEE_BEND_M = 0.015  # the pelvis walks this much below its standing height
+KNEE_BEND_M = 0.02  # the pelvis walks this much below its standing height
 HOLD_START_S = 0.6
 HOLD_END_S = 1.0
 
@@ -42,6 +42,7 @@ class WalkingPattern:
     root_in_world: np.ndarray  # (N, 4, 4)
     landings: tuple[tuple[int, int], ...]  # (footstep index, sample index at which it is down)
     ik_unreachable: int  # samples where a leg had to stretch beyond reach
+    limit_violations: int  # samples with a joint outside the robot's joint limits
 
 
 def sole_rectangle(robot: Robot, leg_name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -151,9 +152,10 @@ def generate_walk(robot: Robot, steps: list[Footstep], q_upper: np.ndarray | Non
         else:
             ref[k] = stance.xy
             u = (phase_t - ds) / (period - ds)
-            s = u * u * (3 - 2 * u)
+            # minimum-jerk along the floor and a lift with zero velocity and acceleration at lift-off and touch-down
+            s = u * u * u * (10 - 15 * u + 6 * u * u)
             yaw = prev_swing.yaw_rad + _wrap(swing.yaw_rad - prev_swing.yaw_rad) * s
-            z = lim.foot_lift_m * 0.5 * (1 - math.cos(2 * math.pi * u))
+            z = lim.foot_lift_m * 64.0 * (u * (1 - u)) ** 3
             feet[k, side_index[swing.side]] = (prev_swing.x_m + (swing.x_m - prev_swing.x_m) * s,
                                                prev_swing.y_m + (swing.y_m - prev_swing.y_m) * s, z, yaw)
             support[k, side_index[swing.side]] = False
@@ -192,4 +194,5 @@ def generate_walk(robot: Robot, steps: list[Footstep], q_upper: np.ndarray | Non
         unreachable += int((~ok).sum())
         q[:, list(g.q_indices)] = qs
     landings = tuple((i, int(np.searchsorted(t, land_t[i] - 1e-9))) for i in range(2, len(steps)))
-    return WalkingPattern(t - t0, q, com, zmp, ref_c, support, feet, roots, landings, unreachable)
+    outside = int(((q < robot.tree.lower - 1e-9) | (q > robot.tree.upper + 1e-9)).any(axis=1).sum())
+    return WalkingPattern(t - t0, q, com, zmp, ref_c, support, feet, roots, landings, unreachable, outside)

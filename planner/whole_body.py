@@ -22,6 +22,7 @@ import numpy as np
 from .action_db import ActionDatabase
 from .action_planner import ActionPlan, PlannerParams, plan_action
 from .collision import CollisionChecker
+from .floor_plan import build_floor_guide
 from .footsteps import Footstep, footsteps_along, step_limit_violations
 from .locomotion import ReachRegion, SegmentPath, UnrollStats, WalkNode, unroll, walk_root_path
 from .motion_graph import MotionGraph
@@ -43,8 +44,10 @@ REACH_DISTANCES_M = {"point": (0.30, 0.90), "reach": (0.08, 0.24), "press": (0.0
 class WholeBodyParams:
     time_limit_s: float = 3.0
     action_n_max: int = 300  # the action planner's budget per placement
-    sweep_margin_m: float = 0.01  # the walking body's clearance (arm swing and leg motion are not modelled)
+    sweep_margin_m: float = 0.05  # the route's clearance: room for the pelvis sway and the feet beside the route
+    approach_margin_m: float = 0.01  # the same within APPROACH_M of the reach region
     max_expansions: int = 20000
+    floor_guide: bool = True  # cost-to-go from a 2D floor plan around the obstacles (paper Fig. 2)
     action: PlannerParams = field(default_factory=PlannerParams)
 
 
@@ -82,6 +85,18 @@ def _body_radius(robot: Robot, q: np.ndarray) -> float:
     b = np.einsum("nij,nj->ni", poses[caps.link, :3, :3], caps.b_in_link) + poses[caps.link, :3, 3]
     r = np.maximum(np.linalg.norm(a[:, :2], axis=1), np.linalg.norm(b[:, :2], axis=1)) + caps.radius_m
     return float(r.max())
+
+
+APPROACH_M = 0.15
+WALK_CHECK_STRIDE = 3  # walking samples checked (every third at 100 Hz)
+
+
+def _walk_collision(checker: CollisionChecker, walk: WalkingPattern) -> float | None:
+    """The first time (s) at which the walking body collides, None when it never does (at the check stride)."""
+    for k in range(0, len(walk.t_s), WALK_CHECK_STRIDE):
+        if checker.at(walk.root_in_world[k]).collides(walk.q[k]):
+            return float(walk.t_s[k])
+    return None
 
 
 def _standing_placement(steps: list[Footstep]) -> tuple[float, float, float]:
@@ -177,7 +192,12 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
         bases[:, 0, 0], bases[:, 0, 1], bases[:, 1, 0], bases[:, 1, 1] = c, -s_, s_, c
         bases[:, 2, 2] = bases[:, 3, 3] = 1.0
         bases[:, 0, 3], bases[:, 1, 3], bases[:, 2, 3] = poses_xyyaw[:, 0], poses_xyyaw[:, 1], base_z
-        return body_checker.first_collision_at(q_stand, bases, p.sweep_margin_m) >= 0
+        # the final approach may pass closer (slow steps next to the action's obstacles); the walk is checked anyway
+        near = np.array([region.distance_to(float(x), float(y)) < APPROACH_M for x, y in poses_xyyaw[:, :2]])
+        for mask, margin in ((~near, p.sweep_margin_m), (near, p.approach_margin_m)):
+            if mask.any() and body_checker.first_collision_at(q_stand, bases[mask], margin) >= 0:
+                return True
+        return False
 
     last: ActionPlan | None = None
     # the start placement itself, when it is already within reach
@@ -188,9 +208,12 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
         last = plan
     ustats = UnrollStats()
     t_search = time.perf_counter()
+    guide = build_floor_guide(body_checker, q_stand, robot.base_height_m, region, (start[0], start[1])) \
+        if p.floor_guide else None
+    stats["ms_floor_guide"] = (time.perf_counter() - t_search) * 1e3
     node: WalkNode
     for node in unroll(graph, paths, transforms, start, region, sweep_collides, max_expansions=p.max_expansions,
-                       stats=ustats, deadline=lambda: time.perf_counter() > deadline_at):
+                       stats=ustats, deadline=lambda: time.perf_counter() > deadline_at, guide=guide):
         stats["ms_walk_search"] += (time.perf_counter() - t_search) * 1e3
         root_path = walk_root_path(node, paths)
         steps = footsteps_along(root_path, robot.steps)
@@ -208,8 +231,18 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
         if plan.success:
             t0 = time.perf_counter()
             walk = generate_walk(robot, steps, q_stand)
-            stats["ms_pattern"] = (time.perf_counter() - t0) * 1e3
-            return finish(plan, base, steps, root_path, walk, [n.segment for n in node.chain()])
+            stats["ms_pattern"] += (time.perf_counter() - t0) * 1e3
+            # the legs, the sway of the pelvis and the feet beside the route: the walk itself is checked
+            hit = _walk_collision(body_checker, walk)
+            if walk.ik_unreachable or walk.limit_violations:
+                stats["walks_rejected"] = stats.get("walks_rejected", 0) + 1
+                plan = replace(plan, success=False, reason=f"the legs cannot walk there ({walk.ik_unreachable} samples "
+                               f"out of reach, {walk.limit_violations} outside the joint limits)")
+            elif hit is None:
+                return finish(plan, base, steps, root_path, walk, [n.segment for n in node.chain()])
+            else:
+                stats["walks_rejected"] = stats.get("walks_rejected", 0) + 1
+                plan = replace(plan, success=False, reason=f"the walk there collides at t={hit:.2f} s")
         last = plan
         if time.perf_counter() > deadline_at:
             break

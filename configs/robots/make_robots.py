@@ -230,7 +230,7 @@ def robot_toml(name: str, urdf: str, description: str, arms: dict[str, list[str]
                     f'sole = "{s}_sole"', ""]
     if step_limits:
         out += ["[robot.steps]", "max_length_m = 0.08", "max_width_m = 0.12", "min_width_m = 0.07",
-                "max_turn_rad = 0.35", "period_s = 0.7", "double_support_ratio = 0.2", "foot_lift_m = 0.05", ""]
+                "max_turn_rad = 0.35", "period_s = 0.7", "double_support_ratio = 0.2", "foot_lift_m = 0.03", ""]
     out += ["[bus]", 'port = "/dev/ttyUSB0"', f"baud_rate = {baud}", "protocol = 2.0",
             'on_exit = "release"   # what the streamer does with torque at the end: "release" or "hold"', ""]
     for joint, sid in ids.items():

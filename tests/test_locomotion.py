@@ -1,0 +1,188 @@
+"""Locomotion and whole-body planning: A* unrolling, footsteps, ZMP preview control, leg IK, coordination."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+import planner
+from blendwalk.action import plan_scene_action, upper_body_links
+from blendwalk.databases import load_action_database
+from blendwalk.locomotion import walking_for
+from blendwalk.planfile import load_plan, plan_file_of, save_plan
+from planner.footsteps import footsteps_along, step_limit_violations
+from planner.leg_ik import leg_geometry, solve_leg, solve_leg_batch
+from planner.locomotion import ReachRegion, UnrollStats, unroll, walk_root_path
+from planner.walking_pattern import generate_walk, sole_rectangle, zmp_support_margins
+from planner.whole_body import WholeBodyParams, plan_whole_body
+from planner.zmp import PreviewController
+from tests.conftest import ROBOTS
+
+
+@pytest.fixture(scope="module")
+def walking(humanoid: planner.Robot):  # type: ignore[no-untyped-def]
+    w = walking_for(humanoid)
+    assert w is not None
+    return w
+
+
+def _scene(obstacles: list[planner.Obstacle], target_xyz: tuple[float, float, float], action: str = "press",
+           start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> planner.Scene:
+    return planner.Scene("test", tuple(obstacles), planner.Target(action, np.array(target_xyz), None, "right"),
+                         planner.Placement(*start), ROBOTS / "bw_humanoid.toml")
+
+
+def _box(name: str, size: tuple[float, float, float], xyz: tuple[float, float, float]) -> planner.BoxObstacle:
+    return planner.BoxObstacle(name, planner.make_transform(np.array(xyz)), np.array(size))
+
+
+# -- legs, ZMP, footsteps ------------------------------------------------------------------------------
+
+def test_leg_ik_round_trips_through_forward_kinematics(humanoid: planner.Robot, rng: np.random.Generator) -> None:
+    for leg in ("left", "right"):
+        g = leg_geometry(humanoid, leg)
+        sole_link = humanoid.legs[leg].sole_link
+        roots, soles, qs = [], [], []
+        for _ in range(100):
+            q = humanoid.home()
+            q[list(g.q_indices)] = rng.uniform([-0.3, -0.2, -0.6, 0.2, -0.5, -0.2], [0.3, 0.2, 0.3, 1.2, 0.3, 0.2]) \
+                * g.signs
+            root = humanoid.base_pose(*rng.uniform(-1, 1, 3))
+            roots.append(root)
+            soles.append(humanoid.tree.fk(q, root)[sole_link])
+            qs.append(q)
+        q_batch, ok = solve_leg_batch(g, np.array(roots), np.array(soles))
+        assert ok.all()
+        for k in range(len(roots)):
+            q_one, _ = solve_leg(g, roots[k], soles[k])
+            np.testing.assert_allclose(q_one, q_batch[k], atol=1e-12)
+            q = qs[k].copy()
+            q[list(g.q_indices)] = q_batch[k]
+            np.testing.assert_allclose(humanoid.tree.fk(q, roots[k])[sole_link], soles[k], atol=1e-9)
+
+
+def test_preview_control_tracks_a_step_in_the_zmp_reference() -> None:
+    ctrl = PreviewController.design(0.01, 0.25)
+    assert ctrl.preview_steps == 160
+    ref = np.zeros((400, 1))
+    ref[200:] = 0.05
+    com, zmp = ctrl.track(ref)
+    assert abs(zmp[-1, 0] - 0.05) < 1e-3 and abs(com[-1, 0] - 0.05) < 2e-3
+    assert np.abs(zmp - ref).max() < 0.5 * 0.05  # the ZMP cannot jump with the reference, but it never runs off
+    assert com[150, 0] > 0.0  # the preview moves the CoM before the reference changes
+
+
+def test_footsteps_along_a_curve_respect_the_step_limits(humanoid: planner.Robot) -> None:
+    s = np.linspace(0.0, 1.0, 300)
+    yaw = 1.2 * s
+    xy = np.cumsum(np.stack([np.cos(yaw), np.sin(yaw)], axis=1), axis=0) * (1.5 / 300)
+    steps = footsteps_along(np.column_stack([s * 10, xy, yaw]), humanoid.steps)
+    assert step_limit_violations(steps, humanoid.steps) == []
+    assert [f.side for f in steps[2:]] == [("left", "right")[k % 2] for k in range(len(steps) - 2)]
+    end = 0.5 * (steps[-1].xy + steps[-2].xy)
+    assert np.linalg.norm(end - xy[-1]) < 0.02  # the walk ends where the path does
+
+
+def test_feet_land_on_the_footsteps_and_the_zmp_stays_in_the_support_polygon(humanoid: planner.Robot) -> None:
+    s = np.linspace(0.0, 1.0, 200)
+    path = np.column_stack([s * 5, 0.8 * s, 0.25 * np.sin(2.5 * s), 0.5 * np.cos(2.5 * s) * 0.5])
+    path[:, 3] = np.arctan2(np.gradient(path[:, 2]), np.gradient(path[:, 1]))
+    steps = footsteps_along(path, humanoid.steps)
+    walk = generate_walk(humanoid, steps)
+    assert walk.ik_unreachable == 0 and walk.limit_violations == 0
+    for i, k in walk.landings:
+        poses = humanoid.tree.fk(walk.q[k], walk.root_in_world[k])
+        sole = poses[humanoid.legs[steps[i].side].sole_link, :3, 3]
+        assert np.linalg.norm(sole[:2] - steps[i].xy) < 0.005 and abs(sole[2]) < 0.005
+    rects = [sole_rectangle(humanoid, "left"), sole_rectangle(humanoid, "right")]
+    margins = zmp_support_margins(walk.zmp_xy_m, walk.feet_in_world, walk.support, rects)
+    assert margins.min() > 0.0, margins.min()
+    assert np.all(walk.q >= humanoid.tree.lower - 1e-9) and np.all(walk.q <= humanoid.tree.upper + 1e-9)
+
+
+# -- A* unrolling and coordination -------------------------------------------------------------------
+
+def test_every_expanded_segment_is_collision_free(humanoid: planner.Robot, walking) -> None:  # type: ignore[no-untyped-def]
+    wall = _box("wall", (0.04, 0.8, 0.6), (0.5, 0.0, 0.3))
+    body = planner.CollisionChecker(humanoid, [wall], self_collision=False)
+    q = humanoid.home()
+    blocked = 0
+
+    def sweep(poses: np.ndarray) -> bool:
+        nonlocal blocked
+        bases = np.stack([humanoid.base_pose(*p) for p in poses])
+        hit = body.first_collision_at(q, bases, 0.01) >= 0
+        blocked += hit
+        return hit
+
+    stats = UnrollStats()
+    region = ReachRegion((1.0, 0.0), 0.1, 0.25)
+    node = next(unroll(walking.graph, walking.paths, walking.transforms, (0.0, 0.0, 0.0), region, sweep,
+                       stats=stats), None)
+    assert node is not None and blocked > 0  # the wall was met and walked around
+    path = walk_root_path(node, walking.paths)
+    bases = np.stack([humanoid.base_pose(x, y, a) for _, x, y, a in path])
+    assert body.first_collision_at(q, bases) == -1
+    exact = np.array([body.at(b).exact_clearance(q[None])[0] for b in bases[::3]])
+    assert exact.min() > 0.0
+    assert np.abs(path[:, 2]).max() > 0.4  # around the end of the wall, not through it
+
+
+def test_a_target_behind_a_wall_is_reached_by_walking_around_it() -> None:
+    # a light switch on a far wall; a screen stands across the straight way there
+    scene = _scene([_box("screen", (0.04, 0.8, 0.6), (0.45, 0.0, 0.3)), _box("wall", (0.04, 2.0, 0.9), (1.35, 0.0, 0.45))],
+                   (1.325, -0.05, 0.43), action="press")
+    robot = planner.load_robot(scene.robot_path)
+    placed = plan_scene_action(scene, robot, seed=0)
+    wb = placed.whole_body
+    assert placed.plan.success, placed.plan.reason
+    assert len(wb.footsteps) > 4 and step_limit_violations(wb.footsteps, robot.steps) == []
+    assert np.abs(wb.root_in_world[:, 1, 3]).max() > 0.4  # it went around the wall
+    body = planner.CollisionChecker(robot, scene.obstacles, self_collision=False)
+    # the whole motion, walk and action, at the output rate: the fast checker finds no collision
+    walking_part = wb.t_s < wb.handover_t_s
+    assert not any(body.at(b).collides(qk) for qk, b in zip(wb.q[walking_part][::10], wb.root_in_world[walking_part][::10],
+                                                            strict=True))
+    eef = robot.arm("right").end_effector_link
+    hand = np.stack([robot.tree.fk(qk, b)[eef, :3, 3] for qk, b in zip(wb.q[~walking_part], wb.root_in_world[~walking_part],
+                                                                       strict=True)])
+    assert np.linalg.norm(hand - scene.target.position_in_world_m, axis=1).min() < 0.01  # the press reaches the switch
+
+
+def test_an_unreachable_target_fails_with_a_reason_within_the_time_limit() -> None:
+    # the target stands inside a closed pen: no placement within reach can be walked to
+    pen = [_box("n", (1.0, 0.04, 0.6), (1.2, 0.5, 0.3)), _box("s", (1.0, 0.04, 0.6), (1.2, -0.5, 0.3)),
+           _box("e", (0.04, 1.0, 0.6), (1.7, 0.0, 0.3)), _box("w", (0.04, 1.0, 0.6), (0.7, 0.0, 0.3))]
+    scene = _scene(pen, (1.2, 0.0, 0.3), action="press")
+    robot = planner.load_robot(scene.robot_path)
+    t0 = time.perf_counter()
+    placed = plan_scene_action(scene, robot, params=WholeBodyParams(time_limit_s=1.0))
+    elapsed = time.perf_counter() - t0
+    assert not placed.plan.success
+    assert "walk" in placed.plan.reason or "time limit" in placed.plan.reason, placed.plan.reason
+    assert elapsed < 3.0  # the limit plus loading the database and the graph
+
+
+def test_upper_body_robot_plans_the_action_alone(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    scene = planner.load_scene(ROBOTS.parent / "scenes" / "point_over.toml")
+    robot = planner.load_robot(ROBOTS / "bw_upper.toml")
+    db = load_action_database(robot, "point", "right")
+    body = planner.CollisionChecker(robot, scene.obstacles, self_collision=False)
+    upper = planner.CollisionChecker(robot, body.obstacle_set, links=upper_body_links(robot))
+    wb = plan_whole_body(robot, db, body, upper, scene.target.position_in_world_m, (0.0, 0.0, 0.0), None, None, None)
+    assert wb.success and wb.upper_body_only and wb.footsteps == [] and wb.handover_t_s == 0.0
+
+
+def test_whole_body_plan_file_round_trip(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    scene = planner.load_scene(ROBOTS.parent / "scenes" / "pour_table.toml")
+    robot = planner.load_robot(scene.robot_path)
+    placed = plan_scene_action(scene, robot)
+    assert placed.plan.success
+    path = save_plan(tmp_path / "p.npz", plan_file_of("r", "s", robot.joint_names, placed, {"k": 1}))
+    pf = load_plan(path)
+    np.testing.assert_array_equal(pf.q_rad, placed.whole_body.q)
+    np.testing.assert_array_equal(pf.root_in_world, placed.whole_body.root_in_world)
+    assert len(pf.footsteps) == len(placed.whole_body.footsteps) > 2
+    assert pf.handover_t_s == placed.whole_body.handover_t_s > 0
