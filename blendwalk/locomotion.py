@@ -16,7 +16,7 @@ import numpy as np
 
 import planner
 from planner.leg_ik import leg_geometry
-from planner.locomotion import SegmentPath, segment_paths, transition_transforms
+from planner.locomotion import SegmentPath, distinct_successors, segment_paths, transition_transforms
 from planner.motion_graph import MotionGraph, WalkClip, build_motion_graph
 from retarget.bvh import BvhMotion, read_bvh
 from retarget.human_to_robot import SkeletonMap, _to_z_up, load_skeleton_map
@@ -69,6 +69,7 @@ class Walking:
     paths: list[SegmentPath]
     transforms: dict[tuple[int, int], np.ndarray]
     scale_m: float
+    successors: dict[int, list[int]]  # the distinct successors of each segment (see planner.distinct_successors)
 
 
 def _graph_key(paths: list[Path], skeleton_map: Path, threshold: float) -> str:
@@ -111,4 +112,6 @@ def walking_for(robot: planner.Robot, graph: MotionGraph | None = None) -> Walki
     legs = leg_geometry(robot, "left")
     scale = legs.thigh_m + legs.shank_m
     frame_time = g.clips[0].frame_time_s if g.clips else 1.0 / 30.0
-    return Walking(g, segment_paths(g, scale, frame_time), transition_transforms(g, scale), scale)
+    paths = segment_paths(g, scale, frame_time)
+    transforms = transition_transforms(g, scale)
+    return Walking(g, paths, transforms, scale, distinct_successors(g, paths, transforms))

@@ -24,6 +24,7 @@ import numpy as np
 from .motion_graph import MotionGraph, WalkClip, _heading
 
 __all__ = ["SegmentPath", "WalkNode", "ReachRegion", "segment_paths", "transition_transforms", "unroll",
+           "distinct_successors",
            "walk_root_path", "se2", "se2_xyyaw"]
 
 SWEEP_STRIDE = 2  # root poses checked along a segment: every SWEEP_STRIDE-th frame and the last
@@ -149,11 +150,28 @@ class UnrollStats:
     candidates: int = 0
 
 
+def distinct_successors(graph: MotionGraph, paths: list[SegmentPath], transforms: dict[tuple[int, int], np.ndarray],
+                        ) -> dict[int, list[int]]:
+    """For each segment, its successors with one per distinct outcome: successors whose segment ends in the same
+    floor cell and heading cell on the same crossing phase (in the source's frame) would be merged by the search
+    anyway, so only the shortest of them is kept (the swept-volume checks of the others are saved)."""
+    best: dict[tuple[int, int, int, int, int], tuple[float, int]] = {}
+    for (s, t), M in transforms.items():
+        x, y, yaw = se2_xyyaw(M @ paths[t].end)
+        key = (s, graph.segments[t].phase, round(x / _CELL_M), round(y / _CELL_M), round(yaw / _CELL_RAD))
+        if key not in best or paths[t].duration_s < best[key][0]:
+            best[key] = (paths[t].duration_s, t)
+    out: dict[int, list[int]] = {}
+    for key, (_, t) in sorted(best.items()):
+        out.setdefault(key[0], []).append(t)
+    return out
+
+
 def unroll(graph: MotionGraph, paths: list[SegmentPath], transforms: dict[tuple[int, int], np.ndarray],
            start_xyyaw: tuple[float, float, float], region: ReachRegion, sweep_collides: Callable[[np.ndarray], bool],
            start_segments: list[int] | None = None, max_expansions: int = 20000, stats: UnrollStats | None = None,
            deadline: Callable[[], bool] | None = None, guide: Callable[[float, float], float] | None = None,
-           greed: float = DEFAULT_GREED) -> Iterator[WalkNode]:
+           greed: float = DEFAULT_GREED, successors: dict[int, list[int]] | None = None) -> Iterator[WalkNode]:
     """A* over (segment, placement); yields nodes whose end placement lies in ``region``, best first.
 
     ``sweep_collides(root_poses_world (n, 3))`` decides whether a segment placed in the world may be walked;
@@ -164,9 +182,8 @@ def unroll(graph: MotionGraph, paths: list[SegmentPath], transforms: dict[tuple[
     """
     st = stats or UnrollStats()
     speed = max((float(np.linalg.norm(p.end[:2, 2])) / p.duration_s for p in paths if p.duration_s > 0), default=1.0)
-    successors: dict[int, list[int]] = {}
-    for (s, t) in transforms:
-        successors.setdefault(s, []).append(t)
+    if successors is None:
+        successors = distinct_successors(graph, paths, transforms)
     keep = graph.kept.tolist()
     starts = keep if start_segments is None else [s for s in start_segments if s in set(keep)]
     W0 = se2(*start_xyyaw)

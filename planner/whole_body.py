@@ -109,7 +109,8 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
                     target_in_world_m: np.ndarray, start: tuple[float, float, float], graph: MotionGraph | None,
                     paths: list[SegmentPath] | None, transforms: dict[tuple[int, int], np.ndarray] | None,
                     params: WholeBodyParams | None = None, seed: int = 0,
-                    progress: Callable[[str], None] | None = None) -> WholeBodyPlan:
+                    progress: Callable[[str], None] | None = None,
+                    successors: dict[int, list[int]] | None = None) -> WholeBodyPlan:
     """Plan walking and acting. ``body_checker``: the whole robot (for the walk's swept volume and the standing
     placement); ``upper_checker``: the links that move in the action (with contact exemptions made inside)."""
     p = params or WholeBodyParams()
@@ -193,7 +194,8 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
         bases[:, 2, 2] = bases[:, 3, 3] = 1.0
         bases[:, 0, 3], bases[:, 1, 3], bases[:, 2, 3] = poses_xyyaw[:, 0], poses_xyyaw[:, 1], base_z
         # the final approach may pass closer (slow steps next to the action's obstacles); the walk is checked anyway
-        near = np.array([region.distance_to(float(x), float(y)) < APPROACH_M for x, y in poses_xyyaw[:, :2]])
+        d_t = np.hypot(poses_xyyaw[:, 0] - region.target_xy_m[0], poses_xyyaw[:, 1] - region.target_xy_m[1])
+        near = np.maximum(d_t - region.max_distance_m, region.min_distance_m - d_t) < APPROACH_M
         for mask, margin in ((~near, p.sweep_margin_m), (near, p.approach_margin_m)):
             if mask.any() and body_checker.first_collision_at(q_stand, bases[mask], margin) >= 0:
                 return True
@@ -213,7 +215,8 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
     stats["ms_floor_guide"] = (time.perf_counter() - t_search) * 1e3
     node: WalkNode
     for node in unroll(graph, paths, transforms, start, region, sweep_collides, max_expansions=p.max_expansions,
-                       stats=ustats, deadline=lambda: time.perf_counter() > deadline_at, guide=guide):
+                       stats=ustats, deadline=lambda: time.perf_counter() > deadline_at, guide=guide,
+                       successors=successors):
         stats["ms_walk_search"] += (time.perf_counter() - t_search) * 1e3
         root_path = walk_root_path(node, paths)
         steps = footsteps_along(root_path, robot.steps)
