@@ -433,7 +433,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     views = render_scene(out.with_name(out.name + "_views.png"), robot, q[stroke], bases[stroke], scene,
                          hand_path=hand[: stroke_a + 1], title=f"{scene.name}: the plan at its stroke")
     print(f"views: {views.resolve()}")
-    if len(pf.footsteps):
+    if len(pf.footsteps) or robot.legged:
         walk_png = render_whole_body(out.with_name(out.name + "_walk.png"), robot, scene, pf)
         print(f"walk: {walk_png.resolve()}")
     if not args.no_gif:
@@ -442,7 +442,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
-BENCHMARKS = ("collision", "inverse_blending", "action_planner", "bus", "motion_graph")
+BENCHMARKS = ("collision", "inverse_blending", "action_planner", "bus", "motion_graph", "whole_body")
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
