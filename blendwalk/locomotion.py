@@ -27,7 +27,7 @@ from .errors import UserError
 __all__ = ["walk_clip", "load_walk_clips", "walking_graph", "DEFAULT_THRESHOLD", "Walking", "walking_for",
            "GRAPH_SCHEMA"]
 
-GRAPH_SCHEMA = 1
+GRAPH_SCHEMA = 2  # 2: transitions as arrays
 
 # Mean squared distance per point, in (leg length)^2, under which a transition is accepted.
 DEFAULT_THRESHOLD = 0.008

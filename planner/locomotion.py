@@ -90,16 +90,12 @@ def transition_transforms(graph: MotionGraph, scale_m: float) -> dict[tuple[int,
     Segment t starts where the alignment puts it: x_s = T(x_t) in clip coordinates (Kovar's
     rotation about z and floor translation), so frame_t -> frame_s = F_s . T . F_t^-1.
     """
-    keep = set(graph.kept.tolist())
     out: dict[tuple[int, int], np.ndarray] = {}
-    for tr in graph.transitions:
-        if tr.source not in keep or tr.target not in keep:
-            continue
-        s, t = graph.segments[tr.source], graph.segments[tr.target]
-        Fs = _clip_frame(graph.clips[s.clip], s.start)
-        Ft = _clip_frame(graph.clips[t.clip], t.start)
+    frames = {i: _clip_frame(graph.clips[graph.segments[i].clip], graph.segments[i].start)
+              for i in graph.kept.tolist()}
+    for tr in graph.kept_transitions():
         align = se2(tr.translation[0], tr.translation[1], tr.rotation_rad)
-        M = Fs @ align @ np.linalg.inv(Ft)
+        M = frames[tr.source] @ align @ np.linalg.inv(frames[tr.target])
         M[:2, 2] *= scale_m
         out[(tr.source, tr.target)] = M
     return out

@@ -31,6 +31,10 @@ MIN_SEGMENT_FRAMES = 4
 DEFAULT_NEIGHBOURS = 32  # candidate starts examined per segment end (Kovar keeps only the best matches too)
 _SEARCH_DIMS = 10  # the descriptors are projected on their first principal axes for the k-d tree
 _BLOCK = 4096  # candidate pairs aligned per vectorised batch
+# approximate neighbours (within 1 + eps of the true k-th distance) for the candidates: they are aligned exactly and
+# tested against the threshold afterwards, so this only changes which near pairs are examined
+_KD_EPS = 0.5
+_PCA_SAMPLE = 4096
 
 
 @dataclass(frozen=True)
@@ -67,10 +71,27 @@ class Transition:
 
 @dataclass
 class MotionGraph:
+    """Segments and transitions (as arrays: a 2,245-clip graph has hundreds of thousands of them)."""
+
     clips: list[WalkClip]
     segments: list[Segment]
-    transitions: list[Transition]
+    source: np.ndarray  # (n_transitions,) segment whose end leads...
+    target: np.ndarray  # ...into this segment's start
+    distance: np.ndarray
+    rotation_rad: np.ndarray  # alignment of the target clip onto the source (about z)
+    translation: np.ndarray  # (n_transitions, 2)
     kept: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # segments in the largest SCC
+
+    @property
+    def transitions(self) -> list[Transition]:
+        return [Transition(int(a), int(b), float(d), float(r), (float(t[0]), float(t[1])))
+                for a, b, d, r, t in zip(self.source, self.target, self.distance, self.rotation_rad, self.translation,
+                                         strict=True)]
+
+    def _in_kept(self) -> np.ndarray:
+        keep = np.zeros(len(self.segments), dtype=bool)
+        keep[self.kept] = True
+        return keep[self.source] & keep[self.target]
 
     @property
     def n_nodes(self) -> int:
@@ -78,12 +99,16 @@ class MotionGraph:
 
     @property
     def n_edges(self) -> int:
-        keep = set(self.kept.tolist())
-        return sum(1 for t in self.transitions if t.source in keep and t.target in keep)
+        return int(self._in_kept().sum())
+
+    def kept_transitions(self) -> list[Transition]:
+        mask = self._in_kept()
+        return [Transition(int(a), int(b), float(d), float(r), (float(t[0]), float(t[1])))
+                for a, b, d, r, t in zip(self.source[mask], self.target[mask], self.distance[mask],
+                                         self.rotation_rad[mask], self.translation[mask], strict=True)]
 
     def successors(self, segment: int) -> list[Transition]:
-        keep = set(self.kept.tolist())
-        return [t for t in self.transitions if t.source == segment and t.target in keep]
+        return [t for t in self.kept_transitions() if t.source == segment]
 
 
 def foot_crossing(clip: WalkClip) -> np.ndarray:
@@ -157,17 +182,6 @@ def kovar_distance(a: np.ndarray, b: np.ndarray) -> tuple[float, float, tuple[fl
     return d / a.shape[0], theta, (x0, y0)
 
 
-def _descriptor(cloud: np.ndarray, heading_from: np.ndarray) -> np.ndarray:
-    """The cloud in a frame on the floor at its centroid, turned to its heading: invariant to 2D rigid motions."""
-    c = cloud.mean(axis=0)
-    h = np.arctan2(heading_from[1], heading_from[0])
-    ch, sh = np.cos(-h), np.sin(-h)
-    local = cloud - np.array([c[0], c[1], 0.0])
-    x = ch * local[:, 0] - sh * local[:, 1]
-    y = sh * local[:, 0] + ch * local[:, 1]
-    return np.stack([x, y, local[:, 2]], axis=1).ravel()
-
-
 def _heading(clip: WalkClip, frame: int) -> np.ndarray:
     P = clip.positions[frame]
     left = P[clip.left_hip] - P[clip.right_hip]
@@ -186,12 +200,10 @@ def build_motion_graph(clips: Sequence[WalkClip], threshold: float, window: int 
     for ci, clip in enumerate(clips):
         segments += segment_clip(clip, ci)
     n = len(segments)
+    empty_i, empty_f = np.zeros(0, dtype=np.int64), np.zeros(0)
     if n == 0:
-        return MotionGraph(list(clips), [], [], np.zeros(0, dtype=np.int64))
-    ends = np.stack([_window(clips[s.clip], s.end, True, window) for s in segments])
-    starts = np.stack([_window(clips[s.clip], s.start, False, window) for s in segments])
-    d_end = np.stack([_descriptor(ends[i], _heading(clips[s.clip], s.end)) for i, s in enumerate(segments)])
-    d_start = np.stack([_descriptor(starts[i], _heading(clips[s.clip], s.start)) for i, s in enumerate(segments)])
+        return MotionGraph(list(clips), [], empty_i, empty_i, empty_f, empty_f, np.zeros((0, 2)), empty_i)
+    ends, starts, d_end, d_start = _windows_and_descriptors(clips, segments, window)
     phase = np.array([s.phase for s in segments])
     clip_of = np.array([s.clip for s in segments])
     start_of = np.array([s.start for s in segments])
@@ -199,36 +211,74 @@ def build_motion_graph(clips: Sequence[WalkClip], threshold: float, window: int 
     # a k-d tree works in few dimensions: search on the principal axes, then align exactly
     both = np.concatenate([d_end, d_start])
     mean = both.mean(axis=0)
-    _, _, vt = np.linalg.svd(both - mean, full_matrices=False)
+    sample = both[np.random.default_rng(0).permutation(len(both))[:_PCA_SAMPLE]] if len(both) > _PCA_SAMPLE else both
+    _, _, vt = np.linalg.svd(sample - mean, full_matrices=False)  # the axes from a sample of the descriptors
     axes = vt[: min(_SEARCH_DIMS, vt.shape[0])].T
     p_end, p_start = (d_end - mean) @ axes, (d_start - mean) @ axes
-    transitions: list[Transition] = []
+    found: list[tuple[np.ndarray, ...]] = []
     for ph in (1, -1):  # a transition joins an end to a start of the opposite crossing sign
         src = np.nonzero(phase == ph)[0]
         dst = np.nonzero(phase == -ph)[0]
         if src.size == 0 or dst.size == 0:
             continue
-        k = min(neighbours, dst.size)
-        _, nn = cKDTree(p_start[dst]).query(p_end[src], k=k)
-        pairs_i = np.repeat(src, k)
-        pairs_j = dst[np.asarray(nn).reshape(len(src), k).ravel()]
+        # candidates both ways (the starts nearest each end, and the ends nearest each start): nearest-neighbour
+        # queries one way only pile onto a few "hub" starts and leave most starts without an incoming transition
+        k = max(min(neighbours // 2, dst.size), 1)
+        _, nn = cKDTree(p_start[dst]).query(p_end[src], k=k, eps=_KD_EPS, workers=-1)
+        k2 = max(min(neighbours // 2, src.size), 1)
+        _, nn2 = cKDTree(p_end[src]).query(p_start[dst], k=k2, eps=_KD_EPS, workers=-1)
+        code = np.unique(np.concatenate([np.repeat(src, k) * n + dst[np.asarray(nn).reshape(len(src), k).ravel()],
+                                         src[np.asarray(nn2).reshape(len(dst), k2).ravel()] * n + np.repeat(dst, k2)]))
+        pairs_i, pairs_j = code // n, code % n
         own = (clip_of[pairs_i] == clip_of[pairs_j]) & (start_of[pairs_j] == end_of[pairs_i] + 1)
         pairs_i, pairs_j = pairs_i[~own], pairs_j[~own]
         for b0 in range(0, len(pairs_i), _BLOCK):
             bi, bj = pairs_i[b0:b0 + _BLOCK], pairs_j[b0:b0 + _BLOCK]
             theta, x0, y0, d = _align_batch(ends[bi], starts[bj])
-            for m in np.nonzero(d <= threshold)[0]:
-                transitions.append(Transition(int(bi[m]), int(bj[m]), float(d[m]), float(theta[m]),
-                                              (float(x0[m]), float(y0[m]))))
-    for i in range(n - 1):  # consecutive segments of one clip are connected as recorded
-        if segments[i].clip == segments[i + 1].clip:
-            transitions.append(Transition(i, i + 1, 0.0, 0.0, (0.0, 0.0)))
-    rows = np.array([t.source for t in transitions], dtype=np.int64)
-    cols = np.array([t.target for t in transitions], dtype=np.int64)
-    adj = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n)).tocsr()
+            ok = d <= threshold
+            found.append((bi[ok], bj[ok], d[ok], theta[ok], x0[ok], y0[ok]))
+    # consecutive segments of one clip are connected as recorded
+    seq = np.nonzero(clip_of[:-1] == clip_of[1:])[0]
+    zeros = np.zeros(len(seq))
+    found.append((seq, seq + 1, zeros, zeros, zeros, zeros))
+    src_all, dst_all, dist, rot, tx, ty = (np.concatenate(parts) for parts in zip(*found, strict=True))
+    adj = coo_matrix((np.ones(len(src_all)), (src_all, dst_all)), shape=(n, n)).tocsr()
     _, labels = connected_components(adj, directed=True, connection="strong")
     biggest = np.bincount(labels).argmax()
-    return MotionGraph(list(clips), segments, transitions, np.nonzero(labels == biggest)[0])
+    return MotionGraph(list(clips), segments, src_all.astype(np.int64), dst_all.astype(np.int64), dist, rot,
+                       np.column_stack([tx, ty]), np.nonzero(labels == biggest)[0])
+
+
+def _windows_and_descriptors(clips: Sequence[WalkClip], segments: list[Segment], k: int,
+                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The k-frame clouds before every segment end and after every start, and their heading-normalised
+    descriptors (vectorised over all segments; clips are concatenated, frames clamped inside their clip)."""
+    joints = list(clips[0].cloud_joints) if clips[0].cloud_joints else list(range(clips[0].positions.shape[1]))
+    lengths = np.array([c.positions.shape[0] for c in clips])
+    offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    P = np.concatenate([c.positions[:, joints] for c in clips])  # (all frames, J, 3)
+    H = np.concatenate([c.positions[:, [c.left_hip, c.right_hip]] for c in clips])  # (all frames, 2, 3)
+    clip_of = np.array([s.clip for s in segments])
+    off, n_f = offsets[clip_of], lengths[clip_of]
+    end_f = np.array([s.end for s in segments])
+    start_f = np.array([s.start for s in segments])
+    steps = np.arange(k)
+    end_idx = off[:, None] + np.clip(end_f[:, None] - k + 1 + steps, 0, n_f[:, None] - 1)
+    start_idx = off[:, None] + np.clip(start_f[:, None] + steps, 0, n_f[:, None] - 1)
+    ends = P[end_idx].reshape(len(segments), -1, 3)
+    starts = P[start_idx].reshape(len(segments), -1, 3)
+
+    def descriptor(clouds: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        left = H[frames, 0] - H[frames, 1]
+        heading = np.arctan2(-left[:, 0], left[:, 1])  # forward = left x up
+        c = clouds.mean(axis=1)
+        local = clouds - np.stack([c[:, 0], c[:, 1], np.zeros(len(c))], axis=1)[:, None]
+        ch, sh = np.cos(-heading)[:, None], np.sin(-heading)[:, None]
+        x = ch * local[..., 0] - sh * local[..., 1]
+        y = sh * local[..., 0] + ch * local[..., 1]
+        return np.stack([x, y, local[..., 2]], axis=2).reshape(len(clouds), -1)
+
+    return ends, starts, descriptor(ends, off + end_f), descriptor(starts, off + start_f)
 
 
 def naive_transition_count(clips: Sequence[WalkClip], threshold: float, window: int = DEFAULT_WINDOW) -> int:
