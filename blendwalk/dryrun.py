@@ -75,9 +75,10 @@ def stream_to_bus(bus: DynamixelBus, trajectory: ServoTrajectory, servo_map: Ser
                                            for s, lim in zip(servo_map.servos, servo_limits(servo_map), strict=True)]}})
     streamer = Streamer(bus, servo_limits(servo_map), rate_hz, clock=clock, on_exit=servo_map.bus.on_exit,
                         hooks=_hooks(log, clock.now() if clock is not None else 0.0),
-                        state_items=(Item.PRESENT_POSITION, Item.PRESENT_VELOCITY, Item.PRESENT_CURRENT)
+                        state_items=(Item.PRESENT_POSITION, Item.PRESENT_VELOCITY, Item.PRESENT_CURRENT,
+                                     Item.PRESENT_TEMPERATURE)
                         if all(bus.table(s.id).has(Item.PRESENT_CURRENT) for s in servo_map.servos)
-                        else (Item.PRESENT_POSITION,))
+                        else (Item.PRESENT_POSITION, Item.PRESENT_TEMPERATURE))
     return streamer.play(trajectory)
 
 

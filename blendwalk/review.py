@@ -26,6 +26,7 @@ class ReviewSummary:
     states: int
     duration_s: float
     max_tracking_error_deg: dict[str, float] = field(default_factory=dict)
+    max_temperature_c: dict[str, float] = field(default_factory=dict)  # NaN where the log has no temperatures
     limit_violations: int = 0
     missed_cycles: int = 0
     stop_reason: str = ""
@@ -76,7 +77,9 @@ def review_log(path: Path, out_dir: Path | None = None) -> ReviewSummary:
         err = np.abs(np.interp(t_state, t_cmd, goal) - meas) if len(t_state) and len(t_cmd) else np.zeros(0)
         summary.max_tracking_error_deg[s["joint"]] = float(np.degrees(np.nanmax(err) * s["rad_per_tick"])) \
             if err.size else float("nan")
-        per_servo[s["joint"]] = (goal, meas, err, steps * rate, s)
+        temp = np.array([st["servos"].get(key, {}).get("present_temperature", np.nan) for st in states], dtype=float)
+        summary.max_temperature_c[s["joint"]] = float(np.nanmax(temp)) if np.isfinite(temp).any() else float("nan")
+        per_servo[s["joint"]] = (goal, meas, err, steps * rate, s, temp)
     if out_dir is not None and cmds:
         summary.pictures = _plots(out_dir, path.stem, t_cmd, t_state, per_servo, events)
     return summary
@@ -89,7 +92,7 @@ def _plots(out_dir: Path, stem: str, t_cmd: np.ndarray, t_state: np.ndarray, per
     cols = 4
     rows = int(np.ceil(n / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(16, 2.4 * rows), squeeze=False)
-    for ax, (joint, (goal, meas, _err, _vel, s)) in zip(axes.ravel(), per_servo.items(), strict=False):
+    for ax, (joint, (goal, meas, _err, _vel, s, _temp)) in zip(axes.ravel(), per_servo.items(), strict=False):
         k = np.degrees(s["rad_per_tick"])
         centre = 0.5 * (s["min_tick"] + s["max_tick"])
         ax.plot(t_cmd, (goal - centre) * k, lw=1.2, label="commanded")
@@ -107,12 +110,15 @@ def _plots(out_dir: Path, stem: str, t_cmd: np.ndarray, t_state: np.ndarray, per
     p1 = out_dir / f"{stem}_positions.png"
     fig.savefig(p1, dpi=80)
     plt.close(fig)
-    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(12, 9), sharex=True)
-    for joint, (_goal, _meas, err, vel, s) in per_servo.items():
+    fig, (a1, a2, a4, a3) = plt.subplots(4, 1, figsize=(12, 12), sharex=True)
+    for joint, (_goal, _meas, err, vel, s, temp) in per_servo.items():
         if err.size:
             a1.plot(t_state, np.degrees(err * s["rad_per_tick"]), lw=0.8, label=joint)
         if vel.size:
             a2.plot(t_cmd[1:], vel / s["max_ticks_per_s"], lw=0.8)
+        if np.isfinite(temp).any():
+            a4.plot(t_state, temp, lw=0.8)
+    a4.set_ylabel("temperature [deg C]")
     a1.set_ylabel("tracking error [deg]")
     a2.axhline(1.0, color="r", lw=1.0, label="velocity limit")
     a2.set_ylabel("commanded speed / limit")
@@ -135,8 +141,9 @@ def format_summary(s: ReviewSummary) -> str:
     lines = [f"log {s.log} ({'complete' if s.complete else 'INCOMPLETE: the run was cut short'}): {s.commands} "
              f"commands, {s.states} state reads over {s.duration_s:.2f} s",
              f"stop: {s.stop_reason}; missed cycles: {s.missed_cycles}; limit violations: {s.limit_violations}",
-             f"{'joint':<16}{'max tracking error [deg]':>26}"]
-    lines += [f"{j:<16}{e:>26.2f}" for j, e in s.max_tracking_error_deg.items()]
+             f"{'joint':<16}{'max tracking error [deg]':>26}{'max temperature [C]':>22}"]
+    lines += [f"{j:<16}{e:>26.2f}{s.max_temperature_c.get(j, float('nan')):>22.1f}"
+              for j, e in s.max_tracking_error_deg.items()]
     lines += [f"error: {e}" for e in s.errors]
     lines += [f"picture: {p}" for p in s.pictures]
     return "\n".join(lines)

@@ -56,6 +56,7 @@ def ease(u: np.ndarray | float) -> np.ndarray:
 
 
 RETIME_TIME_SHARE = 0.3  # see _retime
+SMOOTHING_SAMPLES = 2.5  # sigma of the output smoothing, in output samples (see _smooth)
 START_FADE_SHARE = 0.4  # the offset from q_a to the blended motion fades out over this share of [t_a, t_g]
 
 
@@ -283,6 +284,18 @@ def _chain_samples(search: _Search, chain: list[tuple[np.ndarray, float]]) -> tu
     return np.concatenate(Ws), np.concatenate(Ts)
 
 
+def _smooth(q: np.ndarray, sigma_samples: float) -> np.ndarray:
+    """Gaussian smoothing along time with both ends kept exactly (the start posture, the stroke): the corners left
+    where the solution chain turns become bends (the result is collision-checked like the others)."""
+    from scipy.ndimage import gaussian_filter1d
+
+    if len(q) < 3 or sigma_samples <= 0:
+        return q
+    out = gaussian_filter1d(q, sigma_samples, axis=0, mode="nearest")
+    u = np.linspace(0.0, 1.0, len(q))[:, None]
+    return out + (1 - u) * (q[0] - out[0]) + u * (q[-1] - out[-1])
+
+
 def _retime(robot: Robot, db: ActionDatabase, q: np.ndarray, weights: np.ndarray, eef: int) -> np.ndarray:
     """Resample ``q`` so that the end effector's progress follows that of the example closest in duration.
 
@@ -416,7 +429,8 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     # the post-processing passes are kept only when the result stays collision-free
     options = []
     if p.retime:
-        options.append((_retime(robot, db, planned, ib.weights, eef), True, p.gaze))
+        retimed_q = _retime(robot, db, planned, ib.weights, eef)
+        options += [(_smooth(retimed_q, SMOOTHING_SAMPLES), True, p.gaze), (retimed_q, True, p.gaze)]
     options += [(planned, False, p.gaze), (planned, False, False)]
     reach = None
     retimed = False
