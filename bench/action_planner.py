@@ -30,6 +30,7 @@ sys.path.insert(0, str(ROOT))
 
 import planner  # noqa: E402
 from blendwalk.databases import load_action_database  # noqa: E402
+from blendwalk.progress import progress_bar  # noqa: E402
 from planner.action_planner import PlannerParams, plan_action  # noqa: E402
 from planner.metrics import motion_quality  # noqa: E402
 
@@ -132,6 +133,7 @@ def main() -> int:
     ap.add_argument("--json", type=Path, required=True)
     ap.add_argument("--budget-ms", type=float, default=50.0, help="time budget per planning call (both planners)")
     ap.add_argument("--no-rrt", action="store_true", help="skip the OMPL baseline")
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
     ap.add_argument("--n-max", type=int, default=500, help="N_max, the expansion limit (default 500, the paper's)")
     args = ap.parse_args()
 
@@ -155,11 +157,11 @@ def main() -> int:
     warm = planner.SphereObstacle("warm", planner.make_transform(warm_path[db.stroke_frame // 2]), 0.03)
     plan_action(robot, db, planner.CollisionChecker(robot, [warm], links=UPPER_BODY), warm_target, seed=0,
                 params=PlannerParams(n_max=20))
+    bar = progress_bar("trials", args.quiet)
     ours_rows, rrt_rows = [], []
     reasons: dict[str, int] = {}
     ib_alone = 0
     placed = 0
-    t_start = time.perf_counter()
     for trial in range(args.trials):
         near = db.nearest(db.reached_m[rng.integers(db.n_examples)], 4)
         w = np.zeros(db.n_examples)
@@ -228,8 +230,7 @@ def main() -> int:
                 rrow.update(precision_mm=mq.precision_mm, example_distance=mq.example_distance_mean, ldlj=mq.ldlj,
                             corr=mq.velocity_profile_corr)
             rrt_rows.append(rrow)
-        if (trial + 1) % max(1, args.trials // 10) == 0:
-            print(f"  {trial + 1}/{args.trials} trials ({time.perf_counter() - t_start:.0f} s)", file=sys.stderr)
+        bar(trial + 1, args.trials)
     out = {"trials": placed, "trials_drawn": args.trials, "seed": args.seed, "budget_ms": args.budget_ms,
            "triangles": triangles, "inverse_blending_alone_rate": ib_alone / max(args.trials, 1),
            "ours": summarise(ours_rows, placed), "ours_failure_reasons": reasons,

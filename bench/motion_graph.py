@@ -24,6 +24,7 @@ sys.path.insert(0, str(ROOT))
 
 from blendwalk.databases import DEFAULT_SKELETON_MAP  # noqa: E402
 from blendwalk.locomotion import DEFAULT_THRESHOLD, walk_clip  # noqa: E402
+from blendwalk.progress import progress_bar  # noqa: E402
 from blendwalk.walking import WalkSpec, generate_walk  # noqa: E402
 from planner.motion_graph import build_motion_graph, naive_transition_count  # noqa: E402
 from retarget import load_skeleton_map, read_bvh  # noqa: E402
@@ -46,18 +47,24 @@ def main() -> int:
     ap.add_argument("--clips", type=int, default=2245)
     ap.add_argument("--json", type=Path, required=True)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--quiet", action="store_true", help="no progress bars")
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     smap = load_skeleton_map(DEFAULT_SKELETON_MAP)
     t0 = time.perf_counter()
-    clips = [walk_clip(generate_walk(spec)[0], smap, spec.name) for spec in random_specs(args.clips, rng)]
+    specs = random_specs(args.clips, rng)
+    gen_bar = progress_bar("generating clips", args.quiet)
+    clips = []
+    for k, spec in enumerate(specs):
+        clips.append(walk_clip(generate_walk(spec)[0], smap, spec.name))
+        gen_bar(k + 1, len(specs))
     gen_s = time.perf_counter() - t0
     counts = sorted({c for c in (max(1, args.clips // 8), args.clips // 4, args.clips // 2, args.clips) if c > 0})
     rows = []
     print(f"{'clips':>7}{'build_s':>10}{'segments':>10}{'nodes':>8}{'edges':>9}")
     for n in counts:
         t = time.perf_counter()
-        g = build_motion_graph(clips[:n], DEFAULT_THRESHOLD)
+        g = build_motion_graph(clips[:n], DEFAULT_THRESHOLD, progress=progress_bar(f"graph of {n} clips", args.quiet))
         build_s = time.perf_counter() - t
         rows.append({"clips": n, "build_s": build_s, "segments": len(g.segments), "nodes": g.n_nodes,
                      "edges": g.n_edges})

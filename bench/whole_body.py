@@ -33,6 +33,7 @@ from blendwalk.action import upper_body_links  # noqa: E402
 from blendwalk.config import shipped_scene  # noqa: E402
 from blendwalk.databases import load_action_database  # noqa: E402
 from blendwalk.locomotion import walking_for  # noqa: E402
+from blendwalk.progress import progress_bar  # noqa: E402
 from planner.whole_body import WholeBodyParams, plan_whole_body  # noqa: E402
 
 SHIPPED = ("light_switch", "point_over", "pour_table")
@@ -92,6 +93,7 @@ def main() -> int:
     ap.add_argument("--json", type=Path, required=True)
     ap.add_argument("--random", type=int, default=100, help="random scenes (default 100)")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
     ap.add_argument("--no-baseline", action="store_true", help="skip the run without the floor-plan guide")
     args = ap.parse_args()
     robot = planner.load_robot(ROOT / "configs" / "robots" / "bw_humanoid.toml")
@@ -113,14 +115,14 @@ def main() -> int:
         rng = np.random.default_rng(args.seed)
         rows = []
         reasons: dict[str, int] = {}
+        bar = progress_bar(f"{label:<16}", args.quiet)
         for k in range(args.random):
             ok, t, tried, why = runner.plan(random_scene(rng, k), prm)
             rows.append((ok, t, tried))
             if not ok:
                 key = why.split(" after ")[0].split(" (")[0]
                 reasons[key] = reasons.get(key, 0) + 1
-            if (k + 1) % max(1, args.random // 10) == 0:
-                print(f"  {label}: {k + 1}/{args.random}", file=sys.stderr)
+            bar(k + 1, args.random)
         times = np.array([r[1] for r in rows])
         solved = np.array([r[0] for r in rows])
         out[label] = {"solved_rate": float(solved.mean()), "median_s": float(np.median(times)),

@@ -59,16 +59,9 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def _progress(quiet: bool, label: str) -> Callable[[int, int], None]:
-    def show(done: int, total: int) -> None:
-        if quiet or not sys.stderr.isatty():
-            return
-        width = 30
-        filled = int(width * done / max(total, 1))
-        sys.stderr.write(f"\r{label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total}")
-        if done == total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
-    return show
+    from .progress import progress_bar
+
+    return progress_bar(label, quiet)
 
 
 def cmd_examples(args: argparse.Namespace) -> int:
@@ -262,6 +255,11 @@ def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = 
     robot_path = robot_arg or scene.robot_path or "bw_humanoid"
     cfg = load_robot_config(robot_path)
     progress = (lambda msg: print(f"  {msg}", file=sys.stderr)) if sys.stderr.isatty() and not quiet else None
+    if cfg.robot.legged:  # builds the motion graph with a progress bar when the cache is cold
+        from .locomotion import cached_graph
+        from .progress import progress_bar
+
+        cached_graph(progress=progress_bar("motion graph", quiet))
     placed = plan_scene_action(scene, cfg.robot, seed=seed, progress=progress)
     return scene_path, scene, cfg, placed
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import pickle
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -81,7 +82,8 @@ def _graph_key(paths: list[Path], skeleton_map: Path, threshold: float) -> str:
 
 
 def cached_graph(folder: Path | None = None, skeleton_map: Path = DEFAULT_SKELETON_MAP,
-                 threshold: float = DEFAULT_THRESHOLD, cache_dir: Path | None = CACHE_DIR) -> MotionGraph:
+                 threshold: float = DEFAULT_THRESHOLD, cache_dir: Path | None = CACHE_DIR,
+                 progress: Callable[[int, int], None] | None = None) -> MotionGraph:
     """The motion graph of the walking clips in ``folder`` (default: the shipped ones), from the cache when unchanged."""
     root = folder or (ACTIONS_DIR / "walk")
     paths = sorted(root.glob("*.bvh"))
@@ -94,7 +96,7 @@ def cached_graph(folder: Path | None = None, skeleton_map: Path = DEFAULT_SKELET
             graph = pickle.load(f)
         if isinstance(graph, MotionGraph):
             return graph
-    graph = walking_graph(load_walk_clips(root, skeleton_map), threshold)
+    graph = build_motion_graph(load_walk_clips(root, skeleton_map), threshold, progress=progress)
     if cached is not None:
         cached.parent.mkdir(parents=True, exist_ok=True)
         tmp = cached.with_suffix(".tmp")

@@ -15,7 +15,7 @@ component.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -189,7 +189,8 @@ def _heading(clip: WalkClip, frame: int) -> np.ndarray:
 
 
 def build_motion_graph(clips: Sequence[WalkClip], threshold: float, window: int = DEFAULT_WINDOW,
-                       neighbours: int = DEFAULT_NEIGHBOURS) -> MotionGraph:
+                       neighbours: int = DEFAULT_NEIGHBOURS,
+                       progress: Callable[[int, int], None] | None = None) -> MotionGraph:
     """Segments, transitions under ``threshold`` (mean squared distance per point), the largest SCC.
 
     For every segment end, the ``neighbours`` segment starts nearest in a heading-normalised
@@ -215,7 +216,7 @@ def build_motion_graph(clips: Sequence[WalkClip], threshold: float, window: int 
     _, _, vt = np.linalg.svd(sample - mean, full_matrices=False)  # the axes from a sample of the descriptors
     axes = vt[: min(_SEARCH_DIMS, vt.shape[0])].T
     p_end, p_start = (d_end - mean) @ axes, (d_start - mean) @ axes
-    found: list[tuple[np.ndarray, ...]] = []
+    candidates: list[tuple[np.ndarray, np.ndarray]] = []
     for ph in (1, -1):  # a transition joins an end to a start of the opposite crossing sign
         src = np.nonzero(phase == ph)[0]
         dst = np.nonzero(phase == -ph)[0]
@@ -231,12 +232,18 @@ def build_motion_graph(clips: Sequence[WalkClip], threshold: float, window: int 
                                          src[np.asarray(nn2).reshape(len(dst), k2).ravel()] * n + np.repeat(dst, k2)]))
         pairs_i, pairs_j = code // n, code % n
         own = (clip_of[pairs_i] == clip_of[pairs_j]) & (start_of[pairs_j] == end_of[pairs_i] + 1)
-        pairs_i, pairs_j = pairs_i[~own], pairs_j[~own]
-        for b0 in range(0, len(pairs_i), _BLOCK):
-            bi, bj = pairs_i[b0:b0 + _BLOCK], pairs_j[b0:b0 + _BLOCK]
-            theta, x0, y0, d = _align_batch(ends[bi], starts[bj])
-            ok = d <= threshold
-            found.append((bi[ok], bj[ok], d[ok], theta[ok], x0[ok], y0[ok]))
+        candidates.append((pairs_i[~own], pairs_j[~own]))
+    pairs_i = np.concatenate([c[0] for c in candidates]) if candidates else np.zeros(0, dtype=np.int64)
+    pairs_j = np.concatenate([c[1] for c in candidates]) if candidates else np.zeros(0, dtype=np.int64)
+    found: list[tuple[np.ndarray, ...]] = []
+    blocks = range(0, len(pairs_i), _BLOCK)
+    for b, b0 in enumerate(blocks):
+        bi, bj = pairs_i[b0:b0 + _BLOCK], pairs_j[b0:b0 + _BLOCK]
+        theta, x0, y0, d = _align_batch(ends[bi], starts[bj])
+        ok = d <= threshold
+        found.append((bi[ok], bj[ok], d[ok], theta[ok], x0[ok], y0[ok]))
+        if progress is not None:
+            progress(b + 1, len(blocks))
     # consecutive segments of one clip are connected as recorded
     seq = np.nonzero(clip_of[:-1] == clip_of[1:])[0]
     zeros = np.zeros(len(seq))
