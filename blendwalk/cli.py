@@ -404,6 +404,62 @@ def cmd_execute(args: argparse.Namespace) -> int:
     return 0 if report.completed else 1
 
 
+def cmd_record(args: argparse.Namespace) -> int:
+    import time as _time
+
+    import planner
+    from drivers import DynamixelBus, MonotonicClock, ServoMismatch, latency_warning
+
+    from .config import load_robot_config
+    from .databases import ACTIONS_DIR, load_action_database
+    from .progress import progress_bar
+    from .record import MIN_HAND_TRAVEL_M, ROBOT_CLIP_SUFFIX, hand_travel_m, record_clip, save_recorded_clip
+
+    if args.action not in planner.ACTIONS:
+        raise UserError(f"unknown action {args.action!r}; choose one of {', '.join(planner.ACTIONS)}")
+    cfg = load_robot_config(args.robot)
+    robot, smap = cfg.robot, cfg.servo_map
+    if args.arm not in robot.arms:
+        raise UserError(f"robot {robot.name!r} has no arm {args.arm!r}; it has: {', '.join(robot.arms)}")
+    joints = [j.strip() for j in args.joints.split(",") if j.strip()] if args.joints \
+        else list(robot.arm(args.arm).joint_names)
+    port = args.port or smap.bus.port
+    warning = latency_warning(port)
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
+    name = args.name or f"taught_{_time.strftime('%Y%m%d_%H%M%S')}"
+    folder = Path(args.out) if args.out else ACTIONS_DIR
+    target = folder / args.action / f"{name}{ROBOT_CLIP_SUFFIX}"
+    if target.exists() and not args.force:
+        raise UserError(f"{target} exists; choose another --name or pass --force")
+    models = {s.id: s.model.name for s in smap.servos}
+    with DynamixelBus(port, smap.bus.protocol, smap.bus.baud_rate, models=models) as bus:
+        problems = check_bus_matches(bus.scan([s.id for s in smap.servos]), smap)
+        if problems:
+            raise ServoMismatch(f"the servos on {port} do not match the servo map of {robot.name}: "
+                                + "; ".join(problems))
+        if not args.yes:
+            if not sys.stdin.isatty():
+                raise UserError("refusing to release torque without confirmation: run in a terminal or pass --yes")
+            answer = input(f"release {', '.join(joints)} (hold the arm!) and record {args.seconds:g} s? [y/N] ")
+            if answer.strip().lower() not in ("y", "yes"):
+                print("not recording")
+                return 1
+        bar = progress_bar("recording", args.quiet)
+        n = int(round(args.seconds * args.rate)) + 1
+        clip = record_clip(bus, smap, robot, joints, args.seconds, args.rate, MonotonicClock(),
+                           on_sample=lambda k, _t: bar(k + 1, n))
+    travel = hand_travel_m(robot, clip, args.arm)
+    if travel < MIN_HAND_TRAVEL_M:
+        raise UserError(f"the {args.arm} hand moved {travel * 1000:.0f} mm in {args.seconds:g} s (less than "
+                        f"{MIN_HAND_TRAVEL_M * 1000:.0f} mm): nothing was taught, nothing saved")
+    save_recorded_clip(target, clip)
+    db = load_action_database(robot, args.action, args.arm, folder=folder if args.out else None)
+    print(f"recorded {len(clip.times_s)} samples at {args.rate:g} Hz (hand moved {travel * 1000:.0f} mm) to "
+          f"{target.resolve()}; the {args.action} database now has {db.n_examples} examples")
+    return 0
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -558,6 +614,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", help="where the results go (default out/bench/NAME.json)")
     p.add_argument("options", nargs=argparse.REMAINDER, help="options passed to the benchmark")
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("record", help="kinesthetic teaching: release joints, record a taught example, rebuild the "
+                                      "database",
+                       description="Switch the chosen joints' servos to torque off, record every servo's present "
+                                   "position at a fixed rate while a person moves the arm through the action, hold "
+                                   "the arm where it was left, save the clip as NAME.robot.npz beside the action's "
+                                   "examples and rebuild the action database with it. Refuses when the servos on "
+                                   "the port do not match the servo map, asks before releasing unless --yes, and "
+                                   "saves nothing when the hand did not move.",
+                       epilog="example:\n  blendwalk record press --port /dev/ttyUSB0 --arm right --seconds 4 "
+                              "--name press_switch_01",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("action", help="the action taught: " + ", ".join(("point", "reach", "press", "pour")))
+    p.add_argument("--port", help="serial device (default: the servo map's)")
+    p.add_argument("--robot", default="bw_humanoid", help="robot TOML or shipped name (default bw_humanoid)")
+    p.add_argument("--arm", default="right", help="the acting arm (default right)")
+    p.add_argument("--joints", help="comma-separated joints to release (default: the arm's joints)")
+    p.add_argument("--seconds", type=float, default=4.0, help="recording length (default 4)")
+    p.add_argument("--rate", type=float, default=50.0, help="samples per second (default 50)")
+    p.add_argument("--name", help="clip name (default taught_DATE_TIME)")
+    p.add_argument("--out", help="actions folder to add to (default configs/actions)")
+    p.add_argument("--force", action="store_true", help="overwrite a clip of the same name")
+    p.add_argument("--yes", action="store_true", help="do not ask before releasing torque")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_record)
 
     p = sub.add_parser("render", help="pictures of a plan file: front, side, top and perspective views, and a GIF",
                        description="Draw the robot at the plan's stroke with the obstacles, the target and the hand "

@@ -1,8 +1,9 @@
 """Action databases from example clips: generate, retarget, align, cache.
 
 Clips live under ``configs/actions/<action>/*.bvh`` (the generated default data) or any
-folder of BVH files; they are retarget onto the robot with a skeleton map
-(``configs/retarget/cmu.toml`` by default) and built into a
+folder of BVH files, retargeted onto the robot with a skeleton map
+(``configs/retarget/cmu.toml`` by default), plus ``*.robot.npz`` clips taught on the
+robot itself (``blendwalk record``, already in its joint space). They are built into a
 :class:`planner.ActionDatabase`, cached under ``.blendwalk-cache/`` keyed by the hashes
 of the clips, the skeleton map, the robot files and the schema.
 """
@@ -21,7 +22,7 @@ from retarget.human_to_robot import load_skeleton_map, retarget_arms
 from .config import CONFIG_DIR
 from .errors import UserError
 
-__all__ = ["ACTIONS_DIR", "CACHE_DIR", "DEFAULT_SKELETON_MAP", "load_action_database", "clip_paths"]
+__all__ = ["ACTIONS_DIR", "CACHE_DIR", "DEFAULT_SKELETON_MAP", "load_action_database", "clip_paths", "recorded_paths"]
 
 ACTIONS_DIR = CONFIG_DIR / "actions"
 CACHE_DIR = CONFIG_DIR.parent / ".blendwalk-cache"
@@ -36,6 +37,14 @@ def clip_paths(action: str, folder: Path | None = None) -> list[Path]:
     if not paths:
         raise UserError(f"no example clips in {root}; run 'blendwalk examples' to generate them")
     return paths
+
+
+def recorded_paths(action: str, robot: planner.Robot, folder: Path | None = None) -> list[Path]:
+    """Clips recorded on the robot by kinesthetic teaching (``blendwalk record``) for ``action``."""
+    from .record import ROBOT_CLIP_SUFFIX, load_recorded_clip
+
+    root = (folder or ACTIONS_DIR) / action
+    return [p for p in sorted(root.glob(f"*{ROBOT_CLIP_SUFFIX}")) if load_recorded_clip(p).robot == robot.name]
 
 
 def _hash(paths: list[Path], robot: planner.Robot, skeleton_map: Path, arm: str) -> str:
@@ -57,7 +66,8 @@ def load_action_database(robot: planner.Robot, action: str, arm: str = "right", 
     if arm not in robot.arms:
         raise UserError(f"robot {robot.name!r} has no arm {arm!r}; it has: {', '.join(robot.arms)}")
     paths = clip_paths(action, folder)
-    key = _hash(paths, robot, skeleton_map, arm)
+    recorded = recorded_paths(action, robot, folder)
+    key = _hash(paths + recorded, robot, skeleton_map, arm)
     cached = None if cache_dir is None else cache_dir / f"{robot.name}-{action}-{arm}-{key[:16]}.npz"
     if cached is not None and cached.is_file():
         return ActionDatabase.load(cached)
@@ -69,6 +79,13 @@ def load_action_database(robot: planner.Robot, action: str, arm: str = "right", 
         clips.append(ExampleClip(p.stem, q, motion.frame_time_s))
         if progress is not None:
             progress(i + 1, len(paths))
+    from .record import ROBOT_CLIP_SUFFIX, load_recorded_clip
+
+    for p in recorded:  # taught on the robot itself: already in its joint space
+        rc = load_recorded_clip(p)
+        if list(rc.joint_names) != list(robot.joint_names):
+            raise UserError(f"{p}: recorded with joints that differ from robot {robot.name!r}'s; record it again")
+        clips.append(ExampleClip(p.name[: -len(ROBOT_CLIP_SUFFIX)], rc.q_rad, rc.frame_time_s))
     db = build_action_database(action, arm, robot, clips, source_hash=key)
     if cached is not None:
         db.save(cached)

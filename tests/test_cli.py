@@ -12,7 +12,7 @@ import pytest
 from tests.conftest import ROOT
 
 COMMANDS = ["demo", "check", "examples", "retarget", "database", "plan", "dry-run", "execute", "render", "action",
-            "review", "sim", "scan", "bench"]
+            "review", "sim", "scan", "bench", "record"]
 
 
 def run(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
