@@ -84,7 +84,7 @@ class Planner:
         start = (scene.start.x_m, scene.start.y_m, scene.start.yaw_rad)
         wb = plan_whole_body(self.robot, self.dbs[key], body, upper, scene.target.position_in_world_m, start,
                              w.graph if w else None, w.paths if w else None, w.transforms if w else None, params,
-                             successors=w.successors if w else None)
+                             successors=w.successors if w else None, arm_cycle=w.arm_cycle if w else None)
         return wb.success, time.perf_counter() - t0, wb.placements_tried, wb.reason
 
 

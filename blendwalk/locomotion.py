@@ -71,6 +71,7 @@ class Walking:
     transforms: dict[tuple[int, int], np.ndarray]
     scale_m: float
     successors: dict[int, list[int]]  # the distinct successors of each segment (see planner.distinct_successors)
+    arm_cycle: np.ndarray | None = None  # (P, n_q) the arms over one gait cycle, retargeted from a walking clip
 
 
 def _graph_key(paths: list[Path], skeleton_map: Path, threshold: float) -> str:
@@ -116,4 +117,34 @@ def walking_for(robot: planner.Robot, graph: MotionGraph | None = None) -> Walki
     frame_time = g.clips[0].frame_time_s if g.clips else 1.0 / 30.0
     paths = segment_paths(g, scale, frame_time)
     transforms = transition_transforms(g, scale)
-    return Walking(g, paths, transforms, scale, distinct_successors(g, paths, transforms))
+    return Walking(g, paths, transforms, scale, distinct_successors(g, paths, transforms), arm_swing_cycle(robot))
+
+
+ARM_SWING_CLIP = "walk_straight_0.8"
+ARM_CYCLE_SAMPLES = 64
+
+
+def arm_swing_cycle(robot: planner.Robot, folder: Path | None = None,
+                    skeleton_map: Path = DEFAULT_SKELETON_MAP) -> np.ndarray | None:
+    """One gait cycle of the arms of a straight walking clip, retargeted onto ``robot``: (ARM_CYCLE_SAMPLES, n_q),
+    phase 0 a quarter cycle before the right ankle's fastest (mid-swing) frame, so that the first half is a step
+    of the right foot. None when the clip is missing or has fewer than two right swings."""
+    from retarget.human_to_robot import retarget_arms
+
+    path = (folder or (ACTIONS_DIR / "walk")) / f"{ARM_SWING_CLIP}.bvh"
+    if not path.is_file():
+        return None
+    motion = read_bvh(path)
+    smap = load_skeleton_map(skeleton_map)
+    q, _ = retarget_arms(motion, smap, robot)
+    clip = walk_clip(motion, smap)
+    ankle = clip.positions[:, clip.right_ankle, :2]
+    speed = np.linalg.norm(np.gradient(ankle, axis=0), axis=1)
+    peaks = [k for k in range(1, len(speed) - 1) if speed[k] >= speed[k - 1] and speed[k] > speed[k + 1]
+             and speed[k] > 0.5 * speed.max()]
+    if len(peaks) < 3:
+        return None
+    a, b = peaks[len(peaks) // 2 - 1], peaks[len(peaks) // 2]  # two mid-swings of the right foot, mid-clip
+    frames = np.linspace(a, b, ARM_CYCLE_SAMPLES, endpoint=False)
+    cycle = np.stack([np.interp(frames, np.arange(len(q)), q[:, j]) for j in range(q.shape[1])], axis=1)
+    return np.roll(cycle, ARM_CYCLE_SAMPLES // 4, axis=0)  # the mid-swing at phase 0.25

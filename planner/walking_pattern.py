@@ -98,8 +98,14 @@ def _wrap(a: float) -> float:
 
 
 def generate_walk(robot: Robot, steps: list[Footstep], q_upper: np.ndarray | None = None,
-                  preview_s: float = DEFAULT_PREVIEW_S, dt_s: float = DT_S) -> WalkingPattern:
-    """The whole-body joint trajectory of walking over ``steps`` (the first two: the initial stance)."""
+                  preview_s: float = DEFAULT_PREVIEW_S, dt_s: float = DT_S,
+                  arm_cycle: np.ndarray | None = None) -> WalkingPattern:
+    """The whole-body joint trajectory of walking over ``steps`` (the first two: the initial stance).
+
+    ``arm_cycle`` (P, n_q): one gait cycle of arm postures from a walking clip (phase 0 at the start of a step of
+    the first stepping foot, two steps per cycle); its deviation from its mean swings the arms in phase with the
+    steps, faded in over the first step and out over the last one, so the walk starts and ends in ``q_upper``.
+    """
     if robot.steps is None or len(robot.legs) != 2:
         raise PlannerError(f"robot {robot.name!r} has no legs and step limits to walk with")
     if len(steps) < 3 or {steps[0].side, steps[1].side} != {"left", "right"}:
@@ -174,6 +180,23 @@ def generate_walk(robot: Robot, steps: list[Footstep], q_upper: np.ndarray | Non
     com, zmp = ctrl.track(ref_c)
     # pelvis and legs
     q = np.tile(q0, (N, 1))
+    if arm_cycle is not None and len(arm_cycle) > 1:
+        arm_cols = sorted({j for arm in robot.arms.values() for j in arm.q_indices})
+        cycle = np.asarray(arm_cycle, dtype=float)[:, arm_cols]
+        cycle = cycle - cycle.mean(axis=0)
+        t_step0 = t_first - period  # the first step's period starts here
+        t_last = land_t[-1]
+        phase = np.clip((t - t_step0) / (2 * period), 0.0, None) % 1.0
+        pos = phase * len(cycle)
+        i0 = np.floor(pos).astype(int) % len(cycle)
+        f = (pos - np.floor(pos))[:, None]
+        offset = cycle[i0] * (1 - f) + cycle[(i0 + 1) % len(cycle)] * f
+        ramp_in = np.clip((t - t_step0) / period, 0.0, 1.0)
+        ramp_out = np.clip((t_last - t) / period, 0.0, 1.0)
+        w = ramp_in * ramp_out
+        w = w * w * (3 - 2 * w)
+        q[:, arm_cols] = np.clip(q[:, arm_cols] + w[:, None] * offset, robot.tree.lower[arm_cols],
+                                 robot.tree.upper[arm_cols])  # the swing's shape stays inside the arms' limits
     roots = np.zeros((N, 4, 4))
     unreachable = 0
     yaw = np.arctan2(np.sin(feet[:, :, 3]).mean(1), np.cos(feet[:, :, 3]).mean(1))

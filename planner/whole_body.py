@@ -110,9 +110,11 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
                     paths: list[SegmentPath] | None, transforms: dict[tuple[int, int], np.ndarray] | None,
                     params: WholeBodyParams | None = None, seed: int = 0,
                     progress: Callable[[str], None] | None = None,
-                    successors: dict[int, list[int]] | None = None) -> WholeBodyPlan:
+                    successors: dict[int, list[int]] | None = None,
+                    arm_cycle: np.ndarray | None = None) -> WholeBodyPlan:
     """Plan walking and acting. ``body_checker``: the whole robot (for the walk's swept volume and the standing
-    placement); ``upper_checker``: the links that move in the action (with contact exemptions made inside)."""
+    placement); ``upper_checker``: the links that move in the action (with contact exemptions made inside);
+    ``arm_cycle``: the arms' swing over one gait cycle, from a walking clip (see :func:`generate_walk`)."""
     p = params or WholeBodyParams()
     t_begin = time.perf_counter()
     target = np.asarray(target_in_world_m, dtype=float)
@@ -233,7 +235,7 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
         stats["expansions"] = ustats.expansions
         if plan.success:
             t0 = time.perf_counter()
-            walk = generate_walk(robot, steps, q_stand)
+            walk = generate_walk(robot, steps, q_stand, arm_cycle=arm_cycle)
             stats["ms_pattern"] += (time.perf_counter() - t0) * 1e3
             # the legs, the sway of the pelvis and the feet beside the route: the walk itself is checked
             hit = _walk_collision(body_checker, walk)

@@ -145,6 +145,11 @@ def test_a_target_behind_a_wall_is_reached_by_walking_around_it() -> None:
     walking_part = wb.t_s < wb.handover_t_s
     assert not any(body.at(b).collides(qk) for qk, b in zip(wb.q[walking_part][::10], wb.root_in_world[walking_part][::10],
                                                             strict=True))
+    # the arms swing as in the walking clip, right against left, and the motion has no jump anywhere
+    r_sho, l_sho = (robot.joint_names.index(n) for n in ("r_sho_pitch", "l_sho_pitch"))
+    assert np.ptp(wb.q[walking_part, r_sho]) > 0.2
+    assert np.corrcoef(wb.q[walking_part, r_sho], wb.q[walking_part, l_sho])[0, 1] < -0.9
+    assert np.abs(np.diff(wb.q, axis=0)).max() < 0.1  # rad per 10 ms sample
     eef = robot.arm("right").end_effector_link
     hand = np.stack([robot.tree.fk(qk, b)[eef, :3, 3] for qk, b in zip(wb.q[~walking_part], wb.root_in_world[~walking_part],
                                                                        strict=True)])
