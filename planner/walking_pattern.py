@@ -187,9 +187,9 @@ def generate_walk(robot: Robot, steps: list[Footstep], q_upper: np.ndarray | Non
         t_step0 = t_first - period  # the first step's period starts here
         t_last = land_t[-1]
         phase = np.clip((t - t_step0) / (2 * period), 0.0, None) % 1.0
-        pos = phase * len(cycle)
-        i0 = np.floor(pos).astype(int) % len(cycle)
-        f = (pos - np.floor(pos))[:, None]
+        at = phase * len(cycle)
+        i0 = np.floor(at).astype(int) % len(cycle)
+        f = (at - np.floor(at))[:, None]
         offset = cycle[i0] * (1 - f) + cycle[(i0 + 1) % len(cycle)] * f
         ramp_in = np.clip((t - t_step0) / period, 0.0, 1.0)
         ramp_out = np.clip((t_last - t) / period, 0.0, 1.0)
