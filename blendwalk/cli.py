@@ -323,25 +323,28 @@ def cmd_plan(args: argparse.Namespace) -> int:
 def cmd_dry_run(args: argparse.Namespace) -> int:
     from .config import load_robot_config
     from .dryrun import dry_run
-    from .log import TrajectoryLog
-    from .planfile import load_plan
+    from .log import TrajectoryLog, write_footsteps
+    from .planfile import load_plan, plan_file_of
 
     source = Path(args.source)
     if source.suffix == ".npz":
         pf = load_plan(source)
         cfg = load_robot_config(args.robot or pf.robot)
         times, q, names, label = pf.times_s, pf.q_rad, pf.joint_names, pf.summary.get("scene", source.stem)
+        steps = pf.footsteps
     else:
         _, scene, cfg, placed = _plan_scene(args.source, args.robot, args.seed)
         if not placed.plan.success:
             raise UserError(f"planning {scene.name!r} failed: {placed.plan.reason}")
         wb = placed.whole_body
         times, q, names, label = wb.t_s, wb.q, cfg.robot.joint_names, scene.name
+        steps = plan_file_of("", "", names, placed, {}).footsteps
     log_path = Path(args.log) if args.log else Path("out") / f"{label}_dryrun.mcap"
     with TrajectoryLog(log_path) as log:
         log.write("/plan", {"summary": {"source": str(source), "robot": cfg.robot.name},
                             "joint_names": list(names), "times_s": list(map(float, times)),
                             "q_rad": [list(map(float, row)) for row in q]})
+        write_footsteps(log, steps)
         result = dry_run(times, q, names, cfg.servo_map, log, rate_hz=args.rate)
     rep = result.report
     print(f"dry run of {label} on the simulated bus: {rep.cycles} cycles at {args.rate:g} Hz, "
@@ -368,7 +371,7 @@ def cmd_execute(args: argparse.Namespace) -> int:
 
     from .config import load_robot_config
     from .dryrun import stream_to_bus
-    from .log import TrajectoryLog
+    from .log import TrajectoryLog, write_footsteps
     from .planfile import load_plan
 
     pf = load_plan(Path(args.plan))
@@ -396,6 +399,10 @@ def cmd_execute(args: argparse.Namespace) -> int:
                 return 1
         log_path = Path(args.log) if args.log else Path("out") / f"{Path(args.plan).stem}_execute.mcap"
         with TrajectoryLog(log_path) as log:
+            log.write("/plan", {"summary": pf.summary, "joint_names": list(pf.joint_names),
+                                "times_s": list(map(float, pf.times_s)),
+                                "q_rad": [list(map(float, row)) for row in pf.q_rad]})
+            write_footsteps(log, pf.footsteps)
             report = stream_to_bus(bus, trajectory, smap, log, MonotonicClock(), args.rate)
     print(f"executed on {port}: {report.cycles} cycles at {args.rate:g} Hz, "
           f"{'completed' if report.completed else 'stopped: ' + report.stopped_reason}, re-timed "

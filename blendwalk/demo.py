@@ -14,7 +14,7 @@ from .action import plan_scene_action
 from .config import load_robot_config, shipped_scene
 from .dryrun import dry_run
 from .errors import UserError
-from .log import TrajectoryLog
+from .log import TrajectoryLog, write_footsteps
 from .planfile import plan_file_of
 from .render import render_plan_problem, render_scene, render_whole_body
 
@@ -60,6 +60,7 @@ def run_demo(out_dir: Path, say: Callable[[str], None]) -> dict[str, object]:
                                         "residual_mm": plan.residual_m * 1e3, "expansions": plan.stats.expansions},
                             "joint_names": list(robot.joint_names), "times_s": wb.t_s.tolist(),
                             "q_rad": wb.q.round(6).tolist()})
+        write_footsteps(log, plan_file_of("", "", robot.joint_names, placed, {}).footsteps)
         result = dry_run(wb.t_s, wb.q, robot.joint_names, cfg.servo_map, log, name="demo")
     rep = result.report
     say(f"dry run on the simulated bus ({len(cfg.servo_map.servos)} servos, protocol {cfg.servo_map.bus.protocol}): "

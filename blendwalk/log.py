@@ -18,7 +18,7 @@ from mcap.records import Channel, Message
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-__all__ = ["TrajectoryLog", "read_log", "is_complete", "TOPICS"]
+__all__ = ["TrajectoryLog", "read_log", "is_complete", "TOPICS", "write_footsteps"]
 
 _CHUNK_BYTES = 16 * 1024
 TOPICS = {
@@ -26,6 +26,9 @@ TOPICS = {
                                                "times_s": {"type": "array"}, "q_rad": {"type": "array"}}},
     "/joint_commands": {"type": "object", "properties": {"t_s": {"type": "number"}, "goals": {"type": "object"}}},
     "/joint_states": {"type": "object", "properties": {"t_s": {"type": "number"}, "servos": {"type": "object"}}},
+    "/footsteps": {"type": "object", "properties": {"t_s": {"type": "number"}, "side": {"type": "string"},
+                                                    "x_m": {"type": "number"}, "y_m": {"type": "number"},
+                                                    "yaw_rad": {"type": "number"}}},
     "/events": {"type": "object", "properties": {"t_s": {"type": "number"}, "kind": {"type": "string"},
                                                  "data": {"type": "object"}}},
 }
@@ -87,3 +90,13 @@ def is_complete(path: str | Path) -> bool:
     """True when the log was closed properly (it ends with the MCAP footer and magic)."""
     data = Path(path).read_bytes()
     return data.endswith(b"\x89MCAP0\r\n")
+
+
+def write_footsteps(log: TrajectoryLog, footsteps: Any) -> int:
+    """One /footsteps message per row (side: 0 left / 1 right, x, y, yaw, t) of a plan's footsteps; returns the count."""
+    n = 0
+    for side, x, y, yaw, t in footsteps:
+        log.write("/footsteps", {"t_s": float(t), "side": "left" if int(side) == 0 else "right", "x_m": float(x),
+                                 "y_m": float(y), "yaw_rad": float(yaw)})
+        n += 1
+    return n

@@ -81,6 +81,10 @@ def test_review_of_the_demo_log(tmp_path: Path) -> None:
     summary = json.loads(proc.stdout)
     assert summary["complete"] and summary["limit_violations"] == 0 and summary["missed_cycles"] == 0
     assert summary["stop_reason"] == "completed" and len(summary["max_tracking_error_deg"]) == 22
+    from blendwalk.log import read_log
+
+    steps = read_log(out / "light_switch_dryrun.mcap").get("/footsteps", [])
+    assert len(steps) > 4 and {s["side"] for s in steps} == {"left", "right"}  # the walk's footsteps are logged
     temps = summary["max_temperature_c"]
     assert len(temps) == 22 and all(25.0 <= t <= 80.0 for t in temps.values())  # read back, warmed by the work
     assert all(Path(p).is_file() for p in summary["pictures"])
