@@ -164,6 +164,27 @@ def sim_bus_for(servo_map, wire_timing: bool = False):  # type: ignore[no-untype
                       servo_map.bus.baud_rate, wire_timing=wire_timing)
 
 
+def _backdrive_from(path: Path, cfg: Any) -> Callable[[float], dict[int, float]]:
+    """A recorded clip played by a simulated person on the released servos (ticks by servo ID over time)."""
+    import numpy as np
+
+    from .record import load_recorded_clip
+
+    clip = load_recorded_clip(path)
+    if clip.robot != cfg.robot.name:
+        raise UserError(f"{path}: recorded on {clip.robot!r}, the simulated robot is {cfg.robot.name!r}")
+    cols = {s.id: (clip.joint_names.index(s.joint), s) for s in cfg.servo_map.servos if s.joint in clip.joint_names}
+
+    def at(t: float) -> dict[int, float]:
+        out = {}
+        for dxl_id, (c, spec) in cols.items():
+            angle = float(np.interp(t, clip.times_s, clip.q_rad[:, c]))
+            out[dxl_id] = float(spec.rad_to_tick(angle))
+        return out
+
+    return at
+
+
 def cmd_sim_serve(args: argparse.Namespace) -> int:
     import signal
 
@@ -172,7 +193,10 @@ def cmd_sim_serve(args: argparse.Namespace) -> int:
     from .config import load_robot_config
 
     cfg = load_robot_config(args.robot)
-    server = sim.PtyServer(sim_bus_for(cfg.servo_map, args.wire_timing)).start()
+    simbus = sim_bus_for(cfg.servo_map, args.wire_timing)
+    if args.backdrive:
+        simbus.backdrive = _backdrive_from(Path(args.backdrive), cfg)
+    server = sim.PtyServer(simbus).start()
     ids = ", ".join(str(s.id) for s in cfg.servo_map.servos)
     print(f"simulated {cfg.robot.name} bus ({len(cfg.servo_map.servos)} servos, IDs {ids}, protocol "
           f"{cfg.servo_map.bus.protocol}, {cfg.servo_map.bus.baud_rate} baud) on:", flush=True)
@@ -700,12 +724,16 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sim", help="the simulated Dynamixel bus",
                        description="Serve a simulated bus for a robot's servo map on a pseudo-terminal, so that any "
                                    "program (dynamixel-sdk, Dynamixel Wizard...) can open it.",
-                       epilog="example:\n  blendwalk sim serve --robot op3     # prints /dev/pts/N; Ctrl-C stops",
+                       epilog="examples:\n  blendwalk sim serve --robot op3     # prints /dev/pts/N; Ctrl-C stops\n"
+                              "  blendwalk sim serve --backdrive out/taught.robot.npz   # for 'blendwalk record'",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     sim_sub = p.add_subparsers(dest="sim_command", metavar="SIM_COMMAND", required=True)
     q = sim_sub.add_parser("serve", help="serve the simulated bus on a pty until stopped")
     q.add_argument("--robot", default="bw_humanoid", help="robot TOML or shipped name (default bw_humanoid)")
     q.add_argument("--wire-timing", action="store_true", help="delay replies by their time on the wire")
+    q.add_argument("--backdrive", metavar="CLIP.robot.npz",
+                   help="a simulated person moves released (torque-off) servos along this recorded clip, from the "
+                        "moment each is released: try 'blendwalk record' without a robot")
     q.set_defaults(func=cmd_sim_serve)
 
     p = sub.add_parser("scan", help="list the servos on a port",

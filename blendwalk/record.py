@@ -1,6 +1,7 @@
 """Kinesthetic teaching: release some joints, let a person move them, record the motion as an example clip.
 
-The chosen joints' servos are switched to torque off; every servo's present position is
+Every servo is first held where it stands (goal = present, torque on), then the chosen
+joints' servos are switched to torque off; every servo's present position is
 read at a fixed rate on the bus's clock and turned into radians through the servo map
 (joints without a servo keep their home value). When the recording ends, the released
 servos hold where they were left (goal = present, torque on). The clip is saved next to
@@ -46,7 +47,8 @@ class RecordedClip:
 
 def record_clip(bus: DynamixelBus, servo_map: ServoMap, robot: planner.Robot, joints: Sequence[str], duration_s: float,
                 rate_hz: float, clock: Clock, on_sample: Callable[[int, float], None] | None = None) -> RecordedClip:
-    """Release ``joints``, record every servo for ``duration_s`` at ``rate_hz``, then hold the released ones."""
+    """Hold every servo where it is, release ``joints``, record every servo for ``duration_s`` at ``rate_hz``, then
+    hold the released ones where they were left."""
     mapped = {s.joint: s for s in servo_map.servos}
     unknown = [j for j in joints if j not in mapped]
     if unknown:
@@ -60,6 +62,10 @@ def record_clip(bus: DynamixelBus, servo_map: ServoMap, robot: planner.Robot, jo
     n = int(round(duration_s * rate_hz)) + 1
     q = np.tile(robot.home(), (n, 1))
     cols = [robot.joint_names.index(s.joint) for s in servo_map.servos]
+    # hold the whole body where it is (goal = present first: no jump to a stale goal), then release the chosen joints
+    start = bus.read_items(ids, (Item.PRESENT_POSITION,))
+    bus.sync_write_goals({i: start[i][Item.PRESENT_POSITION] for i in ids})
+    bus.torque(ids, True)
     bus.torque(released, False)
     t0 = clock.now()
     try:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import random
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 
 from drivers.control_table import HardwareError, Item, control_table
@@ -62,6 +62,11 @@ class SimBus:
         self.lock = threading.Lock()
         self.received_packets = 0
         self.goal_log: list[tuple[float, int, int]] = []  # (time, id, goal) of every accepted goal write
+        # a person moving the limbs: time since a servo's torque went off -> {id: position in ticks}, applied to
+        # servos with torque off (kinesthetic teaching on the simulator)
+        self.backdrive: Callable[[float], Mapping[int, float]] | None = None
+        self._released_at: dict[int, float] = {}  # when each servo went from torque on to off
+        self._held: set[int] = set()  # servos seen with torque on
 
     # -- simulated time ---------------------------------------------------------------------
     def advance(self, now: float | None = None) -> None:
@@ -77,6 +82,22 @@ class SimBus:
             for s in self.servos.values():
                 s.step(dt)
         self._last_t += n * CONTROL_PERIOD_S
+        if self.backdrive is not None:
+            self._apply_backdrive(self._last_t)
+
+    def _apply_backdrive(self, t: float) -> None:
+        for dxl_id, s in self.servos.items():
+            if s.raw_item(Item.TORQUE_ENABLE):
+                self._held.add(dxl_id)
+                self._released_at.pop(dxl_id, None)
+                continue
+            if dxl_id not in self._held:  # never held since boot: nobody released it
+                continue
+            t0 = self._released_at.setdefault(dxl_id, t)
+            assert self.backdrive is not None
+            target = self.backdrive(t - t0).get(dxl_id)
+            if target is not None:
+                s.move_by_hand(float(target))
 
     def byte_time_s(self) -> float:
         return BITS_PER_BYTE / self.baud_rate

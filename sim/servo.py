@@ -177,6 +177,12 @@ class SimServo:
         self.velocity = 0.0
         self.profile_position = self.position
 
+    def move_by_hand(self, position_ticks: float) -> None:
+        """An outside force puts the output shaft here (a person moving a released limb)."""
+        self.position = self.profile_position = float(position_ticks)
+        self.velocity = 0.0
+        self._dirty = True
+
     def heard_from_host(self) -> None:
         self.watchdog_idle_s = 0.0
 

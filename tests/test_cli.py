@@ -59,8 +59,8 @@ def test_bad_inputs_give_one_line_and_exit_2(tmp_path: Path) -> None:
     assert "unknown action 'juggle'" in one_clear_line(run("database", "juggle"))
 
 
-def _serve(robot: str) -> tuple[subprocess.Popen[str], str]:
-    server = subprocess.Popen([sys.executable, "-m", "blendwalk", "sim", "serve", "--robot", robot],
+def _serve(robot: str, *extra: str) -> tuple[subprocess.Popen[str], str]:
+    server = subprocess.Popen([sys.executable, "-m", "blendwalk", "sim", "serve", "--robot", robot, *extra],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     assert server.stdout is not None
     server.stdout.readline()

@@ -5,6 +5,8 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import numpy as np
+
 import sim
 from blendwalk.config import load_robot_config
 from blendwalk.databases import ACTIONS_DIR, load_action_database
@@ -55,6 +57,34 @@ def test_a_taught_motion_is_recorded_and_joins_the_database(tmp_path: Path) -> N
     assert load_recorded_clip(path).released == tuple(arm.joint_names)
     db = load_action_database(robot, "press", "right", folder=folder, cache_dir=None)
     assert db.n_examples == before + 1 and "taught_01" in db.example_names
+
+
+def test_record_through_the_cli_on_a_backdriven_pty_simulator(tmp_path: Path) -> None:
+    cfg = load_robot_config("bw_humanoid")
+    robot = cfg.robot
+    t = np.linspace(0.0, 1.0, 26)
+    q = np.tile(robot.home(), (len(t), 1))
+    u = np.clip(t / 0.8, 0, 1)
+    q[:, robot.joint_names.index("r_sho_pitch")] = 1.0 * u * u * (3 - 2 * u)  # the person raises the arm
+    from blendwalk.record import RecordedClip
+
+    guide = save_recorded_clip(tmp_path / "guide.robot.npz",
+                               RecordedClip(robot.name, tuple(robot.joint_names), t, q, ("r_sho_pitch",)))
+    folder = tmp_path / "actions"
+    shutil.copytree(ACTIONS_DIR / "point", folder / "point")
+    server, device = _serve("bw_humanoid", "--backdrive", str(guide))
+    try:
+        proc = run("record", "point", "--port", device, "--seconds", "1.2", "--rate", "25", "--yes", "--name", "t1",
+                   "--out", str(folder), "--quiet")
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        assert "the point database now has 37 examples" in proc.stdout, proc.stdout
+        rec = load_recorded_clip(folder / "point" / "t1.robot.npz")
+        assert abs(rec.q_rad[-1, robot.joint_names.index("r_sho_pitch")] - 1.0) < 0.02
+        again = one_clear_line(run("record", "point", "--port", device, "--yes", "--name", "t1", "--out", str(folder)))
+        assert "exists" in again
+    finally:
+        server.terminate()
+        server.wait(timeout=10)
 
 
 def test_record_on_the_pty_simulator_refuses_when_nothing_was_taught(tmp_path: Path) -> None:
