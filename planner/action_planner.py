@@ -155,6 +155,7 @@ class _Search:
         # the motion starts from the body's posture q_a: q_a - M(w_g)(t_a), faded out by START_FADE_SHARE of the reach
         self.start_offset = np.zeros(db.motions.shape[2]) if start_offset is None else np.asarray(start_offset, float)
         self.fade_frames = START_FADE_SHARE * t_goal
+        self._md: tuple | None = None  # type: ignore[type-arg]
         self.arrays: list[tuple[np.ndarray, ...]] = []
         self.sizes = np.zeros(2, dtype=np.int64)
         self.n_seeds = (0, 0)
@@ -182,10 +183,22 @@ class _Search:
             out[late] = self.contact_checker.collides_batch(Q[late], self.p.margin_m)
         return out
 
+    def motion_data(self) -> tuple:  # type: ignore[type-arg]
+        """The blended motions as the compiled code reads them (see planner.blend_search._posture)."""
+        if self._md is None:
+            spread = np.ptp(self.db.motions, axis=(0, 1))
+            varying = np.nonzero(spread > 0.0)[0].astype(np.int64)
+            const = np.where(spread > 0.0, 0.0, self.db.motions[0, 0])  # joints that never vary: their one value
+            self._md = (self.by_frame, self.start_offset, float(self.fade_frames), varying,
+                        np.ascontiguousarray(const))
+        return self._md
+
     def edge_samples(self, wa: np.ndarray, ta: float, wb: np.ndarray, tb: float, with_ends: bool = False,
                      ) -> tuple[np.ndarray, np.ndarray]:
         """Samples of the eased edge between two nodes (ta < tb) at the check resolution."""
-        n = max(edge_sample_count(wa, ta, wb, tb, self.step), 1)  # as the compiled edge check samples it
+        md = self.motion_data()
+        n = max(edge_sample_count(md, np.ascontiguousarray(wa), float(ta), np.ascontiguousarray(wb), float(tb),
+                                  self.step), 1)  # as the compiled edge check samples it
         u = np.linspace(0.0, 1.0, n + 1)
         if not with_ends:
             u = u[1:-1]
@@ -229,7 +242,7 @@ class _Search:
         result = np.zeros(2, dtype=np.int64)
         (W1, T1, P1, C1, F1, A1), (W2, T2, P2, C2, F2, A2) = self.arrays
         deadline = time.perf_counter() + p.time_limit_s
-        md = (self.by_frame, self.start_offset, float(self.fade_frames))
+        md = self.motion_data()
         done = 0
         chunk = 0
         status = STATUS_EXHAUSTED

@@ -22,7 +22,7 @@ __all__ = ["search_kernel", "sample_weight_time", "seed_rng", "STATUS_FOUND", "S
 
 STATUS_EXHAUSTED = 0
 STATUS_FOUND = 1
-WEIGHT_CHECK_STEP = 0.1  # edges are also checked every this much L1 weight change
+JOINT_CHECK_STEP_RAD = 0.05  # edges are also sampled so that the weight change moves no joint more than this
 
 
 @njit(cache=True)
@@ -42,23 +42,30 @@ def _collides(q, c, poses):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _posture(md, w, t, out):  # pragma: no cover - compiled
-    """Frame t of M(w), plus the start offset faded out by t = md[2] (md = (by_frame, offset, fade_frames))."""
+    """Frame t of M(w), plus the start offset faded out by t = md[2].
+
+    md = (by_frame (T, E, n_q), start offset (n_q,), fade frames, indices of the joints that vary across the
+    examples, values of all joints where they do not vary): only the varying joints are blended.
+    """
     by_frame = md[0]
+    varying = md[3]
     T = by_frame.shape[0]
     tt = min(max(t, 0.0), T - 1.000001)
     i0 = int(math.floor(tt))
     f = tt - i0
     E = by_frame.shape[1]
     nq = by_frame.shape[2]
+    const = md[4]
     for j in range(nq):
-        out[j] = 0.0
+        out[j] = const[j]
     for e in range(E):
         we = w[e]
         if we == 0.0:
             continue
         a = we * (1.0 - f)
         b = we * f
-        for j in range(nq):
+        for jj in range(varying.shape[0]):
+            j = varying[jj]
             out[j] += a * by_frame[i0, e, j] + b * by_frame[i0 + 1, e, j]
     fade_frames = md[2]
     if t < fade_frames:
@@ -76,19 +83,26 @@ def _ease(u):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def edge_sample_count(wa, ta, wb, tb, step):  # pragma: no cover - compiled
-    """Samples of an edge: every ``step`` frames and every WEIGHT_CHECK_STEP of L1 weight change."""
-    dw = 0.0
-    for e in range(wa.shape[0]):
-        dw += abs(wb[e] - wa[e])
-    return max(int(math.ceil((tb - ta) / step)), int(math.ceil(dw / WEIGHT_CHECK_STEP)))
+def edge_sample_count(md, wa, ta, wb, tb, step):  # pragma: no cover - compiled
+    """Samples of an edge: every ``step`` frames, and so that the change of weights moves no joint more than
+    JOINT_CHECK_STEP_RAD between samples (measured at the edge's middle time)."""
+    nq = md[0].shape[2]
+    q1 = np.empty(nq)
+    q2 = np.empty(nq)
+    tm = 0.5 * (ta + tb)
+    _posture(md, wa, tm, q1)
+    _posture(md, wb, tm, q2)
+    dq = 0.0
+    for j in range(q1.shape[0]):
+        dq = max(dq, abs(q2[j] - q1[j]))
+    return max(int(math.ceil((tb - ta) / step)), int(math.ceil(dq / JOINT_CHECK_STEP_RAD)))
 
 
 @njit(cache=True)
 def _edge_free(md, wa, ta, wb, tb, step, t_contact, use_contact, cA, cB, poses, q, w, counters):  # pragma: no cover
     """The eased edge between two nodes (ta < tb) is collision-free at the check resolution (midpoints first):
     sampled in time and in weight change, so a fast change of weights is checked along its way too."""
-    n = edge_sample_count(wa, ta, wb, tb, step)
+    n = edge_sample_count(md, wa, ta, wb, tb, step)
     if n <= 1:
         return True
     seen = np.zeros(n, dtype=np.bool_)

@@ -125,6 +125,9 @@ def _segment_obstacle_clearance(ax, ay, az, bx, by, bz, radius, k, kind, param, 
 def _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mask, o_kind, o_inv, o_param, o_center,
                         o_radius, o_margin, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band, pairs,
                         stop_below):  # pragma: no cover
+    """Smallest clearance of the posed capsules. With stop_below = -inf it is exact; otherwise the answer to
+    "is it below stop_below?" is exact, and a value above stop_below is only known to be above it (it may be
+    any lower bound of the clearance, or 1e9)."""
     best = 1e9
     nc = env_caps.shape[0]
     wa = np.empty((cap_link.shape[0], 3))
@@ -174,20 +177,32 @@ def _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mas
                 best = d
             if best < stop_below:
                 return best
+    # bounding spheres first (most pairs are far apart): centres and radii once per capsule, squared distances per pair
+    n_caps = cap_link.shape[0]
+    cen = np.empty((n_caps, 3))
+    reach_c = np.empty(n_caps)
+    for c in range(n_caps):
+        hx = wb[c, 0] - wa[c, 0]
+        hy = wb[c, 1] - wa[c, 1]
+        hz = wb[c, 2] - wa[c, 2]
+        cen[c, 0] = 0.5 * (wa[c, 0] + wb[c, 0])
+        cen[c, 1] = 0.5 * (wa[c, 1] + wb[c, 1])
+        cen[c, 2] = 0.5 * (wa[c, 2] + wb[c, 2])
+        reach_c[c] = 0.5 * math.sqrt(hx * hx + hy * hy + hz * hz) + cap_r[c]
+    yes_no = stop_below > -1e300
     for p in range(pairs.shape[0]):
         i = pairs[p, 0]
         j = pairs[p, 1]
-        # bounding spheres first: most pairs are far apart
-        dx = 0.5 * (wa[i, 0] + wb[i, 0] - wa[j, 0] - wb[j, 0])
-        dy = 0.5 * (wa[i, 1] + wb[i, 1] - wa[j, 1] - wb[j, 1])
-        dz = 0.5 * (wa[i, 2] + wb[i, 2] - wa[j, 2] - wb[j, 2])
-        hi_x, hi_y, hi_z = wb[i, 0] - wa[i, 0], wb[i, 1] - wa[i, 1], wb[i, 2] - wa[i, 2]
-        hj_x, hj_y, hj_z = wb[j, 0] - wa[j, 0], wb[j, 1] - wa[j, 1], wb[j, 2] - wa[j, 2]
-        reach = 0.5 * (math.sqrt(hi_x * hi_x + hi_y * hi_y + hi_z * hi_z)
-                       + math.sqrt(hj_x * hj_x + hj_y * hj_y + hj_z * hj_z)) + cap_r[i] + cap_r[j]
-        gap = math.sqrt(dx * dx + dy * dy + dz * dz) - reach
-        if gap >= best:
-            continue
+        dx = cen[i, 0] - cen[j, 0]
+        dy = cen[i, 1] - cen[j, 1]
+        dz = cen[i, 2] - cen[j, 2]
+        reach = reach_c[i] + reach_c[j]
+        # a yes/no question is decided by pairs closer than stop_below; the exact minimum needs those closer than best
+        cut = min(best, stop_below) if yes_no else best
+        lim = reach + cut
+        d2 = dx * dx + dy * dy + dz * dz
+        if lim <= 0.0 or d2 >= lim * lim:
+            continue  # (a yes/no answer then says only "not below stop_below", as documented)
         d = segment_segment_distance(wa[i], wb[i], wa[j], wb[j]) - cap_r[i] - cap_r[j]
         if d < best:
             best = d
