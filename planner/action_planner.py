@@ -134,6 +134,24 @@ class ActionPlan:
 _CHUNK = 100  # expansions per compiled call (the time limit is checked between calls)
 
 
+_VARYING_CACHE: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _varying_joints(motions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of the joints that vary across a database's examples, and every joint's value where it does not
+    (cached per motions array: a database is loaded once and planned with many times)."""
+    hit = _VARYING_CACHE.get(id(motions))
+    if hit is not None and hit[0] is motions:
+        return hit[1], hit[2]
+    spread = np.ptp(motions, axis=(0, 1))
+    varying = np.nonzero(spread > 0.0)[0].astype(np.int64)
+    const = np.ascontiguousarray(np.where(spread > 0.0, 0.0, motions[0, 0]))
+    if len(_VARYING_CACHE) > 64:
+        _VARYING_CACHE.clear()
+    _VARYING_CACHE[id(motions)] = (motions, varying, const)
+    return varying, const
+
+
 class _Search:
     """State of one bidirectional search: the trees (as arrays, for the compiled loop), postures, checks."""
 
@@ -186,11 +204,8 @@ class _Search:
     def motion_data(self) -> tuple:  # type: ignore[type-arg]
         """The blended motions as the compiled code reads them (see planner.blend_search._posture)."""
         if self._md is None:
-            spread = np.ptp(self.db.motions, axis=(0, 1))
-            varying = np.nonzero(spread > 0.0)[0].astype(np.int64)
-            const = np.where(spread > 0.0, 0.0, self.db.motions[0, 0])  # joints that never vary: their one value
-            self._md = (self.by_frame, self.start_offset, float(self.fade_frames), varying,
-                        np.ascontiguousarray(const))
+            varying, const = _varying_joints(self.db.motions)
+            self._md = (self.by_frame, self.start_offset, float(self.fade_frames), varying, const)
         return self._md
 
     def edge_samples(self, wa: np.ndarray, ta: float, wb: np.ndarray, tb: float, with_ends: bool = False,
