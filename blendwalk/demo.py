@@ -11,14 +11,18 @@ import numpy as np
 import planner
 
 from .action import plan_scene_action
-from .config import load_robot_config, shipped_scene
+from .config import CONFIG_DIR, load_robot_config, shipped_scene
 from .dryrun import dry_run
 from .errors import UserError
 from .log import TrajectoryLog, write_footsteps
-from .planfile import plan_file_of
+from .planfile import plan_file_of, save_plan
 from .render import render_plan_problem, render_scene, render_whole_body
 
 __all__ = ["run_demo"]
+
+
+def robot_toml_default() -> Path:
+    return CONFIG_DIR / "robots" / "bw_humanoid.toml"
 
 
 def run_demo(out_dir: Path, say: Callable[[str], None]) -> dict[str, object]:
@@ -50,8 +54,12 @@ def run_demo(out_dir: Path, say: Callable[[str], None]) -> dict[str, object]:
                          scene, hand_path=hand, title="light_switch: the planned press at the stroke")
     search = render_plan_problem(out_dir / "light_switch_search.png", robot, placed.base_pose, scene, plan,
                                  placed.database)
-    walk_png = render_whole_body(out_dir / "light_switch_walk.png", robot, scene,
-                                 plan_file_of("", "", robot.joint_names, placed, {}))
+    robot_path = str(Path(cfg.robot.source or robot_toml_default()).resolve())
+    pf = plan_file_of(robot_path, str(Path(shipped_scene("light_switch")).resolve()), robot.joint_names, placed,
+                      {"scene": scene.name, "robot": robot.name, "action": scene.target.action,
+                       "placement": [placed.placement.x_m, placed.placement.y_m, placed.placement.yaw_rad]})
+    plan_path = save_plan(out_dir / "light_switch.npz", pf)
+    walk_png = render_whole_body(out_dir / "light_switch_walk.png", robot, scene, pf)
     log_path = out_dir / "light_switch_dryrun.mcap"
     with TrajectoryLog(log_path) as log:
         log.write("/plan", {"summary": {"scene": scene.name, "robot": robot.name, "action": scene.target.action,
@@ -60,7 +68,7 @@ def run_demo(out_dir: Path, say: Callable[[str], None]) -> dict[str, object]:
                                         "residual_mm": plan.residual_m * 1e3, "expansions": plan.stats.expansions},
                             "joint_names": list(robot.joint_names), "times_s": wb.t_s.tolist(),
                             "q_rad": wb.q.round(6).tolist()})
-        write_footsteps(log, plan_file_of("", "", robot.joint_names, placed, {}).footsteps)
+        write_footsteps(log, pf.footsteps)
         result = dry_run(wb.t_s, wb.q, robot.joint_names, cfg.servo_map, log, name="demo")
     rep = result.report
     say(f"dry run on the simulated bus ({len(cfg.servo_map.servos)} servos, protocol {cfg.servo_map.bus.protocol}): "
@@ -68,7 +76,9 @@ def run_demo(out_dir: Path, say: Callable[[str], None]) -> dict[str, object]:
         f"re-timed x{result.scaling.stretch:.2f} for the servo limits, {result.limit_violations} limit violations, "
         f"torque {rep.torque_on_exit} at the end")
     say(f"pictures: {walk_png}\n          {views}\n          {search}")
+    say(f"plan: {plan_path}  (blendwalk render {plan_path} draws it again, with an animation)")
     say(f"log: {log_path}")
     say(f"review it: blendwalk review {log_path}")
     return {"views": str(views), "search": str(search), "walk": str(walk_png), "log": str(log_path),
+            "plan": str(plan_path),
             "residual_m": plan.residual_m, "seconds": time.perf_counter() - t0, "violations": result.limit_violations}

@@ -54,12 +54,16 @@ def test_demo_runs_and_draws(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "blendwalk", "demo", "--out", str(out)], capture_output=True,
                           text=True, cwd=ROOT, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    for name in ("light_switch_views.png", "light_switch_search.png"):
+    for name in ("light_switch_views.png", "light_switch_search.png", "light_switch_walk.png"):
         png = out / name
         assert png.is_file() and png.stat().st_size > 20_000
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "0 limit violations" in proc.stdout and "completed" in proc.stdout
     from blendwalk.log import read_log
+    from blendwalk.planfile import load_plan
+
+    plan = load_plan(out / "light_switch.npz")  # the plan file too, walk and press
+    assert len(plan.footsteps) > 4 and plan.handover_t_s > 0 and len(plan.root_in_world) == len(plan.times_s)
 
     log = read_log(out / "light_switch_dryrun.mcap")
     assert len(log["/plan"]) == 1 and len(log["/joint_commands"]) > 100 and len(log["/joint_states"]) > 100
