@@ -32,6 +32,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from .action_db import ActionDatabase
 from .blend_search import STATUS_EXHAUSTED, STATUS_FOUND, edge_sample_count, search_kernel
@@ -124,17 +125,23 @@ class ActionPlan:
     residual_m: float
     initial_motion: np.ndarray  # M(w_g) over [t_a, t_g] at the check resolution
     initial_collisions: np.ndarray  # bool per sample of initial_motion
-    trees: tuple[list[Node], list[Node]] = field(default_factory=lambda: ([], []))
+    tree_source: _Search | None = None  # the search whose trees :attr:`trees` lists (built when first asked for)
     retimed: bool = False
     used_examples: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     sample_weights: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # weights of every planned sample
     hand_goal_m: np.ndarray = field(default_factory=lambda: np.zeros(3))  # where the end effector goes at t_g
+
+    @property
+    def trees(self) -> tuple[list[Node], list[Node]]:
+        """T1 and T2 as node lists (for pictures and inspection; built on demand, they cost as much as a search)."""
+        return self.tree_source.trees() if self.tree_source is not None else ([], [])
 
 
 _CHUNK = 100  # expansions per compiled call (the time limit is checked between calls)
 
 
 _VARYING_CACHE: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+_REF_ARC_CACHE: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]] = {}
 
 
 def _varying_joints(motions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -315,8 +322,6 @@ def _chain_samples(search: _Search, chain: list[tuple[np.ndarray, float]]) -> tu
 def _smooth(q: np.ndarray, sigma_samples: float) -> np.ndarray:
     """Gaussian smoothing along time with both ends kept exactly (the start posture, the stroke): the corners left
     where the solution chain turns become bends (the result is collision-checked like the others)."""
-    from scipy.ndimage import gaussian_filter1d
-
     if len(q) < 3 or sigma_samples <= 0:
         return q
     out = gaussian_filter1d(q, sigma_samples, axis=0, mode="nearest")
@@ -333,8 +338,16 @@ def _retime(robot: Robot, db: ActionDatabase, q: np.ndarray, weights: np.ndarray
     """
     duration = float(weights @ db.durations_s)
     ref = int(np.argmin(np.abs(db.durations_s - duration)))
-    ref_path = robot.tree.fk_batch(db.motions[ref, : db.stroke_frame + 1])[:, eef, :3, 3]
-    ref_s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(ref_path, axis=0), axis=1))])
+    key = (id(db.motions), ref, eef)
+    hit = _REF_ARC_CACHE.get(key)
+    if hit is not None and hit[0] is db.motions:
+        ref_s = hit[1]
+    else:  # the example's hand arc length, once per database and example
+        ref_path = robot.tree.fk_batch(db.motions[ref, : db.stroke_frame + 1])[:, eef, :3, 3]
+        ref_s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(ref_path, axis=0), axis=1))])
+        if len(_REF_ARC_CACHE) > 1024:
+            _REF_ARC_CACHE.clear()
+        _REF_ARC_CACHE[key] = (db.motions, ref_s)
     sol_path = robot.tree.fk_batch(q)[:, eef, :3, 3]
     sol_s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(sol_path, axis=0), axis=1))])
     if ref_s[-1] <= 0 or sol_s[-1] <= 0:
@@ -414,7 +427,7 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
                 search: _Search | None = None) -> ActionPlan:
         return ActionPlan(False, reason, np.zeros(0), empty, -1, [], stats, ib.weights, ib.residual_m, initial,
                           np.zeros(len(initial), bool) if collisions is None else collisions,
-                          search.trees() if search else ([], []), used_examples=ib.used, hand_goal_m=hand_goal)
+                          search, used_examples=ib.used, hand_goal_m=hand_goal)
 
     if not ib.success:
         return failure(f"inverse blending: {ib.reason} (residual {ib.residual_m * 1000:.1f} mm)")
@@ -477,5 +490,5 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     dt = frame_dt / p.samples_per_frame
     stats.ms_output = (time.perf_counter() - t3) * 1e3
     return ActionPlan(True, "", np.arange(len(q)) * dt, q, len(reach) - 1, [(w, t * frame_dt) for w, t in chain], stats,
-                      ib.weights, ib.residual_m, initial, collisions, search.trees(), retimed, ib.used, W,
+                      ib.weights, ib.residual_m, initial, collisions, search, retimed, ib.used, W,
                       hand_goal)
