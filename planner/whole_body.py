@@ -27,7 +27,8 @@ from .footsteps import Footstep, footsteps_along, step_limit_violations
 from .locomotion import ReachRegion, SegmentPath, UnrollStats, WalkNode, unroll, walk_root_path
 from .motion_graph import MotionGraph
 from .robot import Robot
-from .transforms import invert_transform, transform_points
+from .obstacles import SphereObstacle
+from .transforms import invert_transform, make_transform, transform_points
 from .walking_pattern import WalkingPattern, generate_walk
 
 __all__ = ["WholeBodyParams", "WholeBodyPlan", "plan_whole_body", "REACH_DISTANCES_M", "OUTPUT_DT_S",
@@ -77,6 +78,28 @@ def _resample(t_src: np.ndarray, values: np.ndarray, t_out: np.ndarray) -> np.nd
     return out.reshape((len(t_out), *values.shape[1:]))
 
 
+_WARM: set[tuple[str, str, str]] = set()
+
+
+def warm_up_kernels(robot: Robot, db: ActionDatabase, body_checker: CollisionChecker) -> None:
+    """Run every compiled kernel the whole-body planner uses once on a tiny problem, so that compiling them (first
+    use on a machine; seconds) or loading them from numba's cache does not count against a planning time limit."""
+    key = (robot.name, db.action, db.arm)
+    if key in _WARM:
+        return
+    q = robot.home()
+    base = robot.base_pose()
+    body_checker.first_collision_at(q, base[None])
+    body_checker.collides_at_each(q, base[None])
+    body_checker.collides_batch(q[None])
+    # the action planner's search: a ball on the hand path of an example, so that the compiled loop runs
+    eef = robot.arm(db.arm).end_effector_link
+    path = robot.tree.fk_batch(db.motions[0, : db.stroke_frame + 1])[:, eef, :3, 3]
+    ball = SphereObstacle("warm-up", make_transform(path[len(path) // 2]), 0.02)
+    plan_action(robot, db, CollisionChecker(robot, [ball]), db.reached_m[0], params=PlannerParams(n_max=5))
+    _WARM.add(key)
+
+
 def _body_radius(robot: Robot, q: np.ndarray) -> float:
     """The largest horizontal distance of the body's capsules from the root's vertical axis."""
     poses = robot.tree.fk(q)
@@ -116,6 +139,7 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
     placement); ``upper_checker``: the links that move in the action (with contact exemptions made inside);
     ``arm_cycle``: the arms' swing over one gait cycle, from a walking clip (see :func:`generate_walk`)."""
     p = params or WholeBodyParams()
+    warm_up_kernels(robot, db, body_checker)  # compiling the kernels is not planning: the time limit starts after
     t_begin = time.perf_counter()
     target = np.asarray(target_in_world_m, dtype=float)
     stats: dict[str, float] = {"expansions": 0, "placements_tried": 0, "ms_walk_search": 0.0, "ms_actions": 0.0,
