@@ -26,8 +26,8 @@ from .floor_plan import build_floor_guide
 from .footsteps import Footstep, footsteps_along, step_limit_violations
 from .locomotion import ReachRegion, SegmentPath, UnrollStats, WalkNode, unroll, walk_root_path
 from .motion_graph import MotionGraph
-from .robot import Robot
 from .obstacles import SphereObstacle
+from .robot import Robot
 from .transforms import invert_transform, make_transform, transform_points
 from .walking_pattern import WalkingPattern, generate_walk
 

@@ -191,3 +191,18 @@ def test_whole_body_plan_file_round_trip(tmp_path) -> None:  # type: ignore[no-u
     np.testing.assert_array_equal(pf.root_in_world, placed.whole_body.root_in_world)
     assert len(pf.footsteps) == len(placed.whole_body.footsteps) > 2
     assert pf.handover_t_s == placed.whole_body.handover_t_s > 0
+
+
+def test_planning_on_a_cold_compile_cache_is_not_cut_short_by_compiling(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    # a fresh machine compiles every kernel on first use (seconds): that must not eat the planner's time limit
+    import os
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    proc = subprocess.run([sys.executable, "-m", "blendwalk", "plan", "light_switch", "--out", str(tmp_path / "p.npz"),
+                           "--quiet"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "press planned after" in proc.stdout
