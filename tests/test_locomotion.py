@@ -110,11 +110,15 @@ def test_every_expanded_segment_is_collision_free(humanoid: planner.Robot, walki
     q = humanoid.home()
     blocked = 0
 
+    accepted: list[np.ndarray] = []
+
     def sweep(poses: np.ndarray) -> bool:
         nonlocal blocked
         bases = np.stack([humanoid.base_pose(*p) for p in poses])
         hit = body.first_collision_at(q, bases, 0.01) >= 0
         blocked += hit
+        if not hit:
+            accepted.append(bases)
         return hit
 
     stats = UnrollStats()
@@ -127,6 +131,12 @@ def test_every_expanded_segment_is_collision_free(humanoid: planner.Robot, walki
     assert body.first_collision_at(q, bases) == -1
     exact = np.array([body.at(b).exact_clearance(q[None])[0] for b in bases[::3]])
     assert exact.min() > 0.0
+    # every segment the search expanded (not only the chosen ones) is free under the exact checker
+    every = np.concatenate(accepted)
+    assert len(accepted) > 20
+    picks = np.unique(np.linspace(0, len(every) - 1, 300).round().astype(int))  # spread over all of them
+    exact_all = np.array([body.at(b).exact_clearance(q[None])[0] for b in every[picks]])
+    assert exact_all.min() > 0.0
     assert np.abs(path[:, 2]).max() > 0.4  # around the end of the wall, not through it
 
 
