@@ -8,12 +8,12 @@ planner (:func:`planner.plan_whole_body`); a robot on a stand acts from where it
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 import planner
-from planner.action_planner import ActionPlan
+from planner.action_planner import ActionPlan, PlanStats
 from planner.whole_body import WholeBodyParams, WholeBodyPlan, plan_whole_body
 
 from .databases import load_action_database
@@ -74,21 +74,12 @@ def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0,
                           _failed_action(wb.reason, robot), upper, wb.placements_tried, db, wb)
     base = robot.base_pose(*wb.placement)
     target_in_root = planner.transform_points(planner.invert_transform(base), target[None])[0]
-    plan = wb.action if wb.success else replace_reason(wb.action, wb.reason)
+    plan = wb.action if wb.success else replace(wb.action, success=False, reason=wb.reason)
     return PlacedPlan(planner.Placement(*wb.placement), base, target_in_root, plan, upper.at(base),
                       wb.placements_tried, db, wb)
 
 
-def replace_reason(plan: ActionPlan, reason: str) -> ActionPlan:
-    """The action plan marked failed with the whole-body planner's reason."""
-    from dataclasses import replace
-
-    return replace(plan, success=False, reason=reason)
-
-
 def _failed_action(reason: str, robot: planner.Robot) -> ActionPlan:
-    from planner.action_planner import PlanStats
-
     empty = np.zeros((0, robot.tree.n_q))
     return ActionPlan(False, reason, np.zeros(0), empty, -1, [], PlanStats(), np.zeros(0), float("nan"), empty,
                       np.zeros(0, bool))

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -348,7 +349,7 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
     from .config import load_robot_config
     from .dryrun import dry_run
     from .log import TrajectoryLog, write_footsteps
-    from .planfile import load_plan, plan_file_of
+    from .planfile import footstep_rows, load_plan
 
     source = Path(args.source)
     if source.suffix == ".npz":
@@ -362,7 +363,7 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
             raise UserError(f"planning {scene.name!r} failed: {placed.plan.reason}")
         wb = placed.whole_body
         times, q, names, label = wb.t_s, wb.q, cfg.robot.joint_names, scene.name
-        steps = plan_file_of("", "", names, placed, {}).footsteps
+        steps = footstep_rows(wb.footsteps)
     log_path = Path(args.log) if args.log else Path("out") / f"{label}_dryrun.mcap"
     with TrajectoryLog(log_path) as log:
         log.write("/plan", {"summary": {"source": str(source), "robot": cfg.robot.name},
@@ -389,8 +390,33 @@ def check_bus_matches(found: dict, servo_map) -> list[str]:  # type: ignore[no-u
     return problems
 
 
+@contextlib.contextmanager
+def _checked_bus(port: str, servo_map: Any, robot_name: str) -> Iterator[Any]:
+    """The bus on ``port`` at the servo map's settings, after warning about the USB latency timer; raises
+    ServoMismatch naming the differences when the servos found do not match the map. Closed on exit."""
+    from drivers import DynamixelBus, ServoMismatch, latency_warning
+
+    warning = latency_warning(port)
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
+    with DynamixelBus(port, servo_map.bus.protocol, servo_map.bus.baud_rate,
+                      models={s.id: s.model.name for s in servo_map.servos}) as bus:
+        problems = check_bus_matches(bus.scan([s.id for s in servo_map.servos]), servo_map)
+        if problems:
+            raise ServoMismatch(f"the servos on {port} do not match the servo map of {robot_name}: "
+                                + "; ".join(problems))
+        yield bus
+
+
+def _confirmed(question: str, refusal: str) -> bool:
+    """Ask on the terminal; without one, refuse (a UserError saying to pass --yes)."""
+    if not sys.stdin.isatty():
+        raise UserError(f"{refusal}: run in a terminal or pass --yes")
+    return input(f"{question} [y/N] ").strip().lower() in ("y", "yes")
+
+
 def cmd_execute(args: argparse.Namespace) -> int:
-    from drivers import DynamixelBus, MonotonicClock, ServoMismatch, latency_warning
+    from drivers import MonotonicClock
     from retarget.servo_mapping import to_servo_trajectory
 
     from .config import load_robot_config
@@ -402,25 +428,13 @@ def cmd_execute(args: argparse.Namespace) -> int:
     cfg = load_robot_config(args.robot or pf.robot)
     smap = cfg.servo_map
     port = args.port or smap.bus.port
-    warning = latency_warning(port)
-    if warning:
-        print(f"warning: {warning}", file=sys.stderr)
     trajectory, scaling = to_servo_trajectory(pf.times_s, pf.q_rad, pf.joint_names, smap)
-    models = {s.id: s.model.name for s in smap.servos}
-    with DynamixelBus(port, smap.bus.protocol, smap.bus.baud_rate, models=models) as bus:
-        found = bus.scan([s.id for s in smap.servos])
-        problems = check_bus_matches(found, smap)
-        if problems:
-            raise ServoMismatch(f"the servos on {port} do not match the servo map of {cfg.robot.name}: "
-                                + "; ".join(problems))
-        if not args.yes:
-            if not sys.stdin.isatty():
-                raise UserError("refusing to move the robot without confirmation: run in a terminal or pass --yes")
-            answer = input(f"move {len(smap.servos)} servos on {port} through {pf.summary.get('scene', 'the plan')} "
-                           f"({trajectory.duration_s:.1f} s)? [y/N] ")
-            if answer.strip().lower() not in ("y", "yes"):
-                print("not moving")
-                return 1
+    with _checked_bus(port, smap, cfg.robot.name) as bus:
+        if not args.yes and not _confirmed(
+                f"move {len(smap.servos)} servos on {port} through {pf.summary.get('scene', 'the plan')} "
+                f"({trajectory.duration_s:.1f} s)?", "refusing to move the robot without confirmation"):
+            print("not moving")
+            return 1
         log_path = Path(args.log) if args.log else Path("out") / f"{Path(args.plan).stem}_execute.mcap"
         with TrajectoryLog(log_path) as log:
             log.write("/plan", {"summary": pf.summary, "joint_names": list(pf.joint_names),
@@ -439,7 +453,7 @@ def cmd_record(args: argparse.Namespace) -> int:
     import time as _time
 
     import planner
-    from drivers import DynamixelBus, MonotonicClock, ServoMismatch, latency_warning
+    from drivers import MonotonicClock
 
     from .config import load_robot_config
     from .databases import ACTIONS_DIR, load_action_database
@@ -455,27 +469,16 @@ def cmd_record(args: argparse.Namespace) -> int:
     joints = [j.strip() for j in args.joints.split(",") if j.strip()] if args.joints \
         else list(robot.arm(args.arm).joint_names)
     port = args.port or smap.bus.port
-    warning = latency_warning(port)
-    if warning:
-        print(f"warning: {warning}", file=sys.stderr)
     name = args.name or f"taught_{_time.strftime('%Y%m%d_%H%M%S')}"
     folder = Path(args.out) if args.out else ACTIONS_DIR
     target = folder / args.action / f"{name}{ROBOT_CLIP_SUFFIX}"
     if target.exists() and not args.force:
         raise UserError(f"{target} exists; choose another --name or pass --force")
-    models = {s.id: s.model.name for s in smap.servos}
-    with DynamixelBus(port, smap.bus.protocol, smap.bus.baud_rate, models=models) as bus:
-        problems = check_bus_matches(bus.scan([s.id for s in smap.servos]), smap)
-        if problems:
-            raise ServoMismatch(f"the servos on {port} do not match the servo map of {robot.name}: "
-                                + "; ".join(problems))
-        if not args.yes:
-            if not sys.stdin.isatty():
-                raise UserError("refusing to release torque without confirmation: run in a terminal or pass --yes")
-            answer = input(f"release {', '.join(joints)} (hold the arm!) and record {args.seconds:g} s? [y/N] ")
-            if answer.strip().lower() not in ("y", "yes"):
-                print("not recording")
-                return 1
+    with _checked_bus(port, smap, robot.name) as bus:
+        if not args.yes and not _confirmed(f"release {', '.join(joints)} (hold the arm!) and record {args.seconds:g} s?",
+                                           "refusing to release torque without confirmation"):
+            print("not recording")
+            return 1
         bar = progress_bar("recording", args.quiet)
         n = int(round(args.seconds * args.rate)) + 1
         clip = record_clip(bus, smap, robot, joints, args.seconds, args.rate, MonotonicClock(),

@@ -111,13 +111,25 @@ def walking_for(robot: planner.Robot, graph: MotionGraph | None = None) -> Walki
     """The walk data scaled to ``robot``'s legs (hip to ankle against the clips' unit leg); None without legs."""
     if not robot.legged or "left" not in robot.legs:
         return None
+    key = None
+    if graph is None:  # the shipped clips: kept per robot and clip set for the life of the process
+        clips = sorted((ACTIONS_DIR / "walk").glob("*.bvh"))
+        key = (robot.name, str(robot.source), _graph_key(clips, DEFAULT_SKELETON_MAP, DEFAULT_THRESHOLD))
+        if key in _WALKING:
+            return _WALKING[key]
     g = graph or cached_graph()
     legs = leg_geometry(robot, "left")
     scale = legs.thigh_m + legs.shank_m
     frame_time = g.clips[0].frame_time_s if g.clips else 1.0 / 30.0
     paths = segment_paths(g, scale, frame_time)
     transforms = transition_transforms(g, scale)
-    return Walking(g, paths, transforms, scale, distinct_successors(g, paths, transforms), arm_swing_cycle(robot))
+    walking = Walking(g, paths, transforms, scale, distinct_successors(g, paths, transforms), arm_swing_cycle(robot))
+    if key is not None:
+        _WALKING[key] = walking
+    return walking
+
+
+_WALKING: dict[tuple[str, str, str], Walking] = {}
 
 
 ARM_SWING_CLIP = "walk_straight_0.8"

@@ -12,7 +12,7 @@ import numpy as np
 
 from .errors import UserError
 
-__all__ = ["PlanFile", "save_plan", "load_plan", "plan_file_of", "PLAN_SCHEMA"]
+__all__ = ["PlanFile", "save_plan", "load_plan", "plan_file_of", "footstep_rows", "PLAN_SCHEMA"]
 
 PLAN_SCHEMA = 2  # 2: the whole body (root poses per sample, footsteps, the walk's root path, the hand-over time)
 _READABLE = (1, 2)
@@ -75,7 +75,11 @@ def plan_file_of(robot_path: str, scene_path: str, joint_names: tuple[str, ...],
                  summary: dict[str, Any]) -> PlanFile:
     """The plan file of a :class:`blendwalk.action.PlacedPlan` (its whole-body motion)."""
     wb = placed.whole_body
-    steps = np.array([[0.0 if f.side == "left" else 1.0, f.x_m, f.y_m, f.yaw_rad, f.t_s] for f in wb.footsteps]
-                     ).reshape(-1, 5)
-    return PlanFile(robot_path, scene_path, joint_names, wb.t_s, wb.q, summary, wb.root_in_world, steps,
-                    wb.root_path, wb.handover_t_s)
+    return PlanFile(robot_path, scene_path, joint_names, wb.t_s, wb.q, summary, wb.root_in_world,
+                    footstep_rows(wb.footsteps), wb.root_path, wb.handover_t_s)
+
+
+def footstep_rows(footsteps: Any) -> np.ndarray:
+    """Footsteps as the plan file keeps them: (K, 5) rows of side (0 left, 1 right), x, y, yaw, t."""
+    return np.array([[0.0 if f.side == "left" else 1.0, f.x_m, f.y_m, f.yaw_rad, f.t_s] for f in footsteps]
+                    ).reshape(-1, 5)

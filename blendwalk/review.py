@@ -42,6 +42,11 @@ def _is_error(event: dict[str, Any]) -> bool:
     return event.get("kind") in ("refused", "stop_failed") or "error" in str(event.get("data", {})).lower()
 
 
+def _series(states: list[dict[str, Any]], servo: str, item: str) -> np.ndarray:
+    """One state item of one servo over the log (NaN where a read lacks it)."""
+    return np.array([st["servos"].get(servo, {}).get(item, np.nan) for st in states], dtype=float)
+
+
 def review_log(path: Path, out_dir: Path | None = None) -> ReviewSummary:
     """Read a log, check it, and draw its plots (when ``out_dir`` is given)."""
     if not path.is_file():
@@ -69,7 +74,7 @@ def review_log(path: Path, out_dir: Path | None = None) -> ReviewSummary:
     for s in servos:
         key = str(s["id"])
         goal = np.array([c["goals"].get(key, np.nan) for c in cmds], dtype=float)
-        meas = np.array([st["servos"].get(key, {}).get("present_position", np.nan) for st in states], dtype=float)
+        meas = _series(states, key, "present_position")
         steps = np.abs(np.diff(goal))
         bound = max(1, int(s["max_ticks_per_s"] / rate))
         violations = int(np.sum((goal < s["min_tick"]) | (goal > s["max_tick"])) + np.sum(steps > bound))
@@ -77,7 +82,7 @@ def review_log(path: Path, out_dir: Path | None = None) -> ReviewSummary:
         err = np.abs(np.interp(t_state, t_cmd, goal) - meas) if len(t_state) and len(t_cmd) else np.zeros(0)
         summary.max_tracking_error_deg[s["joint"]] = float(np.degrees(np.nanmax(err) * s["rad_per_tick"])) \
             if err.size else float("nan")
-        temp = np.array([st["servos"].get(key, {}).get("present_temperature", np.nan) for st in states], dtype=float)
+        temp = _series(states, key, "present_temperature")
         summary.max_temperature_c[s["joint"]] = float(np.nanmax(temp)) if np.isfinite(temp).any() else float("nan")
         per_servo[s["joint"]] = (goal, meas, err, steps * rate, s, temp)
     if out_dir is not None and cmds:

@@ -225,32 +225,24 @@ def _clearance_batch(Q, base, parent, jtype, qidx, origin, axis, n_links, cap_li
 
 
 @njit(cache=True)
-def _clearance_at_bases(q, bases, parent, jtype, qidx, origin, axis, n_links, cap_link, cap_a, cap_b, cap_r, env_caps,
-                        pair_mask, o_kind, o_inv, o_param, o_center, o_radius, o_margin, gidx, g_origin, g_cell, g_dims,
-                        g_off, g_data, g_band, pairs, margin):  # pragma: no cover
-    """Index of the first base pose (N, 4, 4) at which configuration q comes closer than margin; -1 if none."""
+def _collisions_at_bases(q, bases, parent, jtype, qidx, origin, axis, n_links, cap_link, cap_a, cap_b, cap_r,
+                         env_caps, pair_mask, o_kind, o_inv, o_param, o_center, o_radius, o_margin, gidx, g_origin,
+                         g_cell, g_dims, g_off, g_data, g_band, pairs, margin, first_only, out):  # pragma: no cover
+    """out[i]: configuration q comes closer than margin with the robot at base pose i (N, 4, 4). Returns the first
+    such index (-1 if none); with first_only it stops there (later entries of out are left as they were)."""
     poses = np.empty((n_links, 4, 4))
-    for i in range(bases.shape[0]):
-        _fk_into(q, bases[i], parent, jtype, qidx, origin, axis, poses)
-        c = _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mask, o_kind, o_inv, o_param,
-                                o_center, o_radius, o_margin, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band,
-                                pairs, margin)
-        if c < margin:
-            return i
-    return -1
-
-
-@njit(cache=True)
-def _collides_each_base(q, bases, parent, jtype, qidx, origin, axis, n_links, cap_link, cap_a, cap_b, cap_r, env_caps,
-                        pair_mask, o_kind, o_inv, o_param, o_center, o_radius, o_margin, gidx, g_origin, g_cell, g_dims,
-                        g_off, g_data, g_band, pairs, margin, out):  # pragma: no cover
-    poses = np.empty((n_links, 4, 4))
+    first = -1
     for i in range(bases.shape[0]):
         _fk_into(q, bases[i], parent, jtype, qidx, origin, axis, poses)
         c = _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mask, o_kind, o_inv, o_param,
                                 o_center, o_radius, o_margin, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band,
                                 pairs, margin)
         out[i] = c < margin
+        if out[i] and first < 0:
+            first = i
+            if first_only:
+                return first
+    return first
 
 
 @njit(cache=True)
@@ -409,30 +401,27 @@ class CollisionChecker:
                                     o.radius, o.margin, o.grid_index, o.grid_origin, o.grid_cell, o.grid_dims,
                                     o.grid_offset, o.grid_data, o.grid_band, self._pairs, margin_m))
 
-    def first_collision_at(self, q: np.ndarray, base_poses: np.ndarray, margin_m: float = 0.0) -> int:
-        """Index of the first base pose (N, 4, 4) at which configuration ``q`` collides, -1 when none does
-        (a body swept along a path, e.g. a walk's root poses)."""
-        tree, caps, o = self.robot.tree, self.robot.capsules, self.obstacle_set
-        q = np.ascontiguousarray(q, dtype=np.float64)
-        B = np.ascontiguousarray(base_poses, dtype=np.float64).reshape(-1, 4, 4)
-        return int(_clearance_at_bases(q, B, tree.parent_link, tree.joint_type, tree.q_index, tree.origin, tree.axis,
-                                       tree.n_links, caps.link, caps.a_in_link, caps.b_in_link, caps.radius_m,
-                                       self.env_capsules, self.pair_mask, o.kind, o.world_to_local, o.param, o.center,
-                                       o.radius, o.margin, o.grid_index, o.grid_origin, o.grid_cell, o.grid_dims,
-                                       o.grid_offset, o.grid_data, o.grid_band, self._pairs, margin_m))
-
-    def collides_at_each(self, q: np.ndarray, base_poses: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
-        """Boolean (N,): configuration ``q`` collides with the robot at each base pose (N, 4, 4)."""
+    def _at_bases(self, q: np.ndarray, base_poses: np.ndarray, margin_m: float, first_only: bool,
+                  ) -> tuple[int, np.ndarray]:
         tree, caps, o = self.robot.tree, self.robot.capsules, self.obstacle_set
         q = np.ascontiguousarray(q, dtype=np.float64)
         B = np.ascontiguousarray(base_poses, dtype=np.float64).reshape(-1, 4, 4)
         out = np.zeros(len(B), dtype=np.bool_)
-        _collides_each_base(q, B, tree.parent_link, tree.joint_type, tree.q_index, tree.origin, tree.axis, tree.n_links,
-                            caps.link, caps.a_in_link, caps.b_in_link, caps.radius_m, self.env_capsules, self.pair_mask,
-                            o.kind, o.world_to_local, o.param, o.center, o.radius, o.margin, o.grid_index,
-                            o.grid_origin, o.grid_cell, o.grid_dims, o.grid_offset, o.grid_data, o.grid_band, self._pairs,
-                            margin_m, out)
-        return out
+        first = _collisions_at_bases(q, B, tree.parent_link, tree.joint_type, tree.q_index, tree.origin, tree.axis,
+                                     tree.n_links, caps.link, caps.a_in_link, caps.b_in_link, caps.radius_m,
+                                     self.env_capsules, self.pair_mask, o.kind, o.world_to_local, o.param, o.center,
+                                     o.radius, o.margin, o.grid_index, o.grid_origin, o.grid_cell, o.grid_dims,
+                                     o.grid_offset, o.grid_data, o.grid_band, self._pairs, margin_m, first_only, out)
+        return int(first), out
+
+    def first_collision_at(self, q: np.ndarray, base_poses: np.ndarray, margin_m: float = 0.0) -> int:
+        """Index of the first base pose (N, 4, 4) at which configuration ``q`` collides, -1 when none does
+        (a body swept along a path, e.g. a walk's root poses); stops there."""
+        return self._at_bases(q, base_poses, margin_m, True)[0]
+
+    def collides_at_each(self, q: np.ndarray, base_poses: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
+        """Boolean (N,): configuration ``q`` collides with the robot at each base pose (N, 4, 4)."""
+        return self._at_bases(q, base_poses, margin_m, False)[1]
 
     def collides(self, q: np.ndarray, margin_m: float = 0.0) -> bool:
         """True when configuration ``q`` comes closer than ``margin_m`` to an obstacle or itself (fast checker)."""

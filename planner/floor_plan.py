@@ -18,6 +18,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from .collision import CollisionChecker
 from .locomotion import ReachRegion
+from .transforms import planar_poses
 
 __all__ = ["FloorGuide", "build_floor_guide"]
 
@@ -59,12 +60,7 @@ def build_floor_guide(body_checker: CollisionChecker, q_stand: np.ndarray, base_
     X, Y = np.meshgrid(xs, ys, indexing="ij")
     blocked = np.ones((nx, ny), dtype=bool)
     for yaw in _HEADINGS:
-        c, s = math.cos(yaw), math.sin(yaw)
-        bases = np.zeros((nx * ny, 4, 4))
-        bases[:, 0, 0], bases[:, 0, 1], bases[:, 1, 0], bases[:, 1, 1] = c, -s, s, c
-        bases[:, 2, 2] = bases[:, 3, 3] = 1.0
-        bases[:, 0, 3], bases[:, 1, 3], bases[:, 2, 3] = X.ravel(), Y.ravel(), base_height_m
-        hit = body_checker.collides_at_each(q_stand, bases)
+        hit = body_checker.collides_at_each(q_stand, planar_poses(X.ravel(), Y.ravel(), base_height_m, yaw))
         blocked &= hit.reshape(nx, ny)
     free = ~blocked
     idx = np.arange(nx * ny).reshape(nx, ny)
@@ -80,8 +76,7 @@ def build_floor_guide(body_checker: CollisionChecker, q_stand: np.ndarray, base_
         weights.append(np.full(int(ok.sum()), cell_m * math.hypot(di, dj)))
     graph = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))),
                        shape=(nx * ny, nx * ny)).tocsr()
-    d_target = np.hypot(X - tx, Y - ty)
-    goal = free & (d_target >= region.min_distance_m) & (d_target <= region.max_distance_m)
+    goal = free & (region.distances_to(np.column_stack([X.ravel(), Y.ravel()])).reshape(nx, ny) == 0.0)
     distance = np.full((nx, ny), np.inf)
     if goal.any():
         dist = dijkstra(graph, directed=False, indices=idx[goal], min_only=True)

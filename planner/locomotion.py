@@ -117,8 +117,14 @@ class ReachRegion:
         return self.min_distance_m <= d <= self.max_distance_m and err <= self.max_heading_error_rad
 
     def distance_to(self, x: float, y: float) -> float:
+        """How far (on the floor) a root at (x, y) is from the region's ring; 0 inside."""
         d = math.hypot(self.target_xy_m[0] - x, self.target_xy_m[1] - y)
         return max(0.0, d - self.max_distance_m, self.min_distance_m - d)
+
+    def distances_to(self, xy: np.ndarray) -> np.ndarray:
+        """:meth:`distance_to` for (N, 2) positions."""
+        d = np.hypot(xy[:, 0] - self.target_xy_m[0], xy[:, 1] - self.target_xy_m[1])
+        return np.maximum(0.0, np.maximum(d - self.max_distance_m, self.min_distance_m - d))
 
 
 @dataclass(frozen=True)

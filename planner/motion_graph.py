@@ -84,9 +84,12 @@ class MotionGraph:
 
     @property
     def transitions(self) -> list[Transition]:
+        return self._as_objects(np.ones(len(self.source), dtype=bool))
+
+    def _as_objects(self, mask: np.ndarray) -> list[Transition]:
         return [Transition(int(a), int(b), float(d), float(r), (float(t[0]), float(t[1])))
-                for a, b, d, r, t in zip(self.source, self.target, self.distance, self.rotation_rad, self.translation,
-                                         strict=True)]
+                for a, b, d, r, t in zip(self.source[mask], self.target[mask], self.distance[mask],
+                                         self.rotation_rad[mask], self.translation[mask], strict=True)]
 
     def _in_kept(self) -> np.ndarray:
         keep = np.zeros(len(self.segments), dtype=bool)
@@ -102,13 +105,10 @@ class MotionGraph:
         return int(self._in_kept().sum())
 
     def kept_transitions(self) -> list[Transition]:
-        mask = self._in_kept()
-        return [Transition(int(a), int(b), float(d), float(r), (float(t[0]), float(t[1])))
-                for a, b, d, r, t in zip(self.source[mask], self.target[mask], self.distance[mask],
-                                         self.rotation_rad[mask], self.translation[mask], strict=True)]
+        return self._as_objects(self._in_kept())
 
     def successors(self, segment: int) -> list[Transition]:
-        return [t for t in self.kept_transitions() if t.source == segment]
+        return self._as_objects(self._in_kept() & (self.source == segment))
 
 
 def foot_crossing(clip: WalkClip) -> np.ndarray:

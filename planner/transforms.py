@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = [
+__all__ = ["planar_poses",
     "axis_angle_matrix",
     "invert_transform",
     "make_transform",
@@ -77,3 +77,15 @@ def invert_transform(T: np.ndarray) -> np.ndarray:
 def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Apply a rigid transform to an (..., 3) array of points."""
     return points @ T[:3, :3].T + T[:3, 3]
+
+
+def planar_poses(x_m: np.ndarray | float, y_m: np.ndarray | float, z_m: np.ndarray | float,
+                 yaw_rad: np.ndarray | float) -> np.ndarray:
+    """Stacked transforms (N, 4, 4) at (x, y, z) turned by yaw about Z (scalars broadcast against arrays)."""
+    x, y, z, yaw = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x_m, y_m, z_m, yaw_rad)))
+    c, s = np.cos(yaw.ravel()), np.sin(yaw.ravel())
+    T = np.zeros((c.size, 4, 4))
+    T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
+    T[:, 2, 2] = T[:, 3, 3] = 1.0
+    T[:, 0, 3], T[:, 1, 3], T[:, 2, 3] = x.ravel(), y.ravel(), z.ravel()
+    return T

@@ -20,6 +20,7 @@ from .errors import PlannerError
 from .footsteps import Footstep
 from .leg_ik import leg_geometry, solve_leg_batch
 from .robot import Robot
+from .transforms import planar_poses
 from .zmp import DEFAULT_PREVIEW_S, PreviewController
 
 __all__ = ["WalkingPattern", "generate_walk", "sole_rectangle", "zmp_support_margins", "DT_S"]
@@ -172,11 +173,12 @@ def generate_walk(robot: Robot, steps: list[Footstep], q_upper: np.ndarray | Non
     com_in_root = (np.linalg.inv(base_root) @ np.append(robot.center_of_mass(q0, base_root), 1.0))[:3]
     z_c = float(robot.base_height_m - KNEE_BEND_M + com_in_root[2])
     ctrl = PreviewController.design(dt_s, z_c, preview_s)
-    ref_c = ref.copy()
-    for k in range(N):  # shift toward the support rectangles' centres (by the feet's mean heading)
-        yaw = math.atan2(np.sin(feet[k, :, 3]).mean(), np.cos(feet[k, :, 3]).mean())
-        off = 0.5 * (rects[0][0] + rects[1][0])
-        ref_c[k] += (math.cos(yaw) * off[0] - math.sin(yaw) * off[1], math.sin(yaw) * off[0] + math.cos(yaw) * off[1])
+    # the heading midway between the feet: the pelvis turns with it, and the ZMP reference is shifted by it toward
+    # the support rectangles' centres
+    yaw = np.arctan2(np.sin(feet[:, :, 3]).mean(1), np.cos(feet[:, :, 3]).mean(1))
+    c, s = np.cos(yaw), np.sin(yaw)
+    off = 0.5 * (rects[0][0] + rects[1][0])
+    ref_c = ref + np.stack([c * off[0] - s * off[1], s * off[0] + c * off[1]], axis=1)
     com, zmp = ctrl.track(ref_c)
     # pelvis and legs
     q = np.tile(q0, (N, 1))
@@ -197,23 +199,12 @@ def generate_walk(robot: Robot, steps: list[Footstep], q_upper: np.ndarray | Non
         w = w * w * (3 - 2 * w)
         q[:, arm_cols] = np.clip(q[:, arm_cols] + w[:, None] * offset, robot.tree.lower[arm_cols],
                                  robot.tree.upper[arm_cols])  # the swing's shape stays inside the arms' limits
-    roots = np.zeros((N, 4, 4))
     unreachable = 0
-    yaw = np.arctan2(np.sin(feet[:, :, 3]).mean(1), np.cos(feet[:, :, 3]).mean(1))
-    c, s = np.cos(yaw), np.sin(yaw)
-    roots[:, 0, 0], roots[:, 0, 1], roots[:, 1, 0], roots[:, 1, 1] = c, -s, s, c
-    roots[:, 2, 2] = roots[:, 3, 3] = 1.0
-    roots[:, 0, 3] = com[:, 0] - (c * com_in_root[0] - s * com_in_root[1])
-    roots[:, 1, 3] = com[:, 1] - (s * com_in_root[0] + c * com_in_root[1])
-    roots[:, 2, 3] = robot.base_height_m - KNEE_BEND_M
+    roots = planar_poses(com[:, 0] - (c * com_in_root[0] - s * com_in_root[1]),
+                         com[:, 1] - (s * com_in_root[0] + c * com_in_root[1]), robot.base_height_m - KNEE_BEND_M, yaw)
     for name, g in legs.items():
         f = feet[:, side_index[name]]
-        soles = np.zeros((N, 4, 4))
-        cf, sf = np.cos(f[:, 3]), np.sin(f[:, 3])
-        soles[:, 0, 0], soles[:, 0, 1], soles[:, 1, 0], soles[:, 1, 1] = cf, -sf, sf, cf
-        soles[:, 2, 2] = soles[:, 3, 3] = 1.0
-        soles[:, :3, 3] = f[:, :3]
-        qs, ok = solve_leg_batch(g, roots, soles)
+        qs, ok = solve_leg_batch(g, roots, planar_poses(f[:, 0], f[:, 1], f[:, 2], f[:, 3]))
         unreachable += int((~ok).sum())
         q[:, list(g.q_indices)] = qs
     landings = tuple((i, int(np.searchsorted(t, land_t[i] - 1e-9))) for i in range(2, len(steps)))

@@ -28,7 +28,7 @@ from .locomotion import ReachRegion, SegmentPath, UnrollStats, WalkNode, unroll,
 from .motion_graph import MotionGraph
 from .obstacles import SphereObstacle
 from .robot import Robot
-from .transforms import invert_transform, make_transform, transform_points
+from .transforms import invert_transform, make_transform, planar_poses, transform_points
 from .walking_pattern import WalkingPattern, generate_walk
 
 __all__ = ["WholeBodyParams", "WholeBodyPlan", "plan_whole_body", "REACH_DISTANCES_M", "OUTPUT_DT_S",
@@ -214,14 +214,9 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
             d = np.linalg.norm(poses_xyyaw[:, None, :2] - o_xy[None], axis=2) - o_r[None]
             if d.min() > body_radius:
                 return False
-        c, s_ = np.cos(poses_xyyaw[:, 2]), np.sin(poses_xyyaw[:, 2])
-        bases = np.zeros((len(poses_xyyaw), 4, 4))
-        bases[:, 0, 0], bases[:, 0, 1], bases[:, 1, 0], bases[:, 1, 1] = c, -s_, s_, c
-        bases[:, 2, 2] = bases[:, 3, 3] = 1.0
-        bases[:, 0, 3], bases[:, 1, 3], bases[:, 2, 3] = poses_xyyaw[:, 0], poses_xyyaw[:, 1], base_z
+        bases = planar_poses(poses_xyyaw[:, 0], poses_xyyaw[:, 1], base_z, poses_xyyaw[:, 2])
         # the final approach may pass closer (slow steps next to the action's obstacles); the walk is checked anyway
-        d_t = np.hypot(poses_xyyaw[:, 0] - region.target_xy_m[0], poses_xyyaw[:, 1] - region.target_xy_m[1])
-        near = np.maximum(d_t - region.max_distance_m, region.min_distance_m - d_t) < APPROACH_M
+        near = region.distances_to(poses_xyyaw[:, :2]) < APPROACH_M
         for mask, margin in ((~near, p.sweep_margin_m), (near, p.approach_margin_m)):
             if mask.any() and body_checker.first_collision_at(q_stand, bases[mask], margin) >= 0:
                 return True
@@ -262,16 +257,16 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
             walk = generate_walk(robot, steps, q_stand, arm_cycle=arm_cycle)
             stats["ms_pattern"] += (time.perf_counter() - t0) * 1e3
             # the legs, the sway of the pelvis and the feet beside the route: the walk itself is checked
-            hit = _walk_collision(body_checker, walk)
             if walk.ik_unreachable or walk.limit_violations:
-                stats["walks_rejected"] = stats.get("walks_rejected", 0) + 1
-                plan = replace(plan, success=False, reason=f"the legs cannot walk there ({walk.ik_unreachable} samples "
-                               f"out of reach, {walk.limit_violations} outside the joint limits)")
-            elif hit is None:
-                return finish(plan, base, steps, root_path, walk, [n.segment for n in node.chain()])
+                why = (f"the legs cannot walk there ({walk.ik_unreachable} samples out of reach, "
+                       f"{walk.limit_violations} outside the joint limits)")
             else:
-                stats["walks_rejected"] = stats.get("walks_rejected", 0) + 1
-                plan = replace(plan, success=False, reason=f"the walk there collides at t={hit:.2f} s")
+                hit = _walk_collision(body_checker, walk)
+                if hit is None:
+                    return finish(plan, base, steps, root_path, walk, [n.segment for n in node.chain()])
+                why = f"the walk there collides at t={hit:.2f} s"
+            stats["walks_rejected"] = stats.get("walks_rejected", 0) + 1
+            plan = replace(plan, success=False, reason=why)
         last = plan
         if time.perf_counter() > deadline_at:
             break
