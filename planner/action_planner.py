@@ -11,7 +11,12 @@ database:
 3. **Sampling** — t_rand in [t_a + dt_a, t_g - dt_b] (biased toward nodes that failed
    to expand: obstacle proximity, within +-t_delta); w_rand puts a weight in [0.5, 1]
    on one example m (biased toward examples outside the k of inverse blending) and
-   scales the others of w_g down uniformly.
+   scales the others of w_g down uniformly. The weight is drawn mostly near 1
+   (``weight_power``): samples close to single examples, whose own motions are the
+   detours the blending space offers (500 trials: 85 % solved with a uniform weight,
+   about 89 % with this bias).
+   Postures are checked by the checker specialised to the joints the search moves
+   (planner.moving_check), all inside one compiled loop.
 4. **Expansion** — the nodes of T1 and T2 closest in time with t1 < t_rand < t2; try to
    connect them, otherwise grow both toward (w_rand, t_rand) by t_delta; a node is
    inserted only if its posture is collision-free.
@@ -27,7 +32,6 @@ database:
 
 from __future__ import annotations
 
-import itertools
 import time
 from dataclasses import dataclass, field
 
@@ -35,9 +39,17 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
 from .action_db import ActionDatabase
-from .blend_search import STATUS_EXHAUSTED, STATUS_FOUND, edge_sample_count, search_kernel
+from .blend_search import (
+    STATUS_EXHAUSTED,
+    STATUS_FOUND,
+    blend_postures,
+    chain_sample_counts,
+    collisions_along,
+    search_kernel,
+)
 from .collision import CollisionChecker
 from .inverse_blending import DEFAULT_K, inverse_blend
+from .moving_check import moving_joints, moving_kernel_args
 from .robot import Robot
 
 __all__ = ["PlannerParams", "Node", "PlanStats", "ActionPlan", "plan_action", "ease", "ACTION_TOLERANCE_M",
@@ -74,6 +86,9 @@ class PlannerParams:
     outside_k_bias: float = 0.7  # probability of sampling an example outside the k of inverse blending
     obstacle_bias: float = 0.5  # probability of sampling time near nodes that failed to expand
     failed_node_threshold: int = 2  # failed expansions before a node counts as close to an obstacle
+    # the weight on the sampled example is 1 - 0.5 u^weight_power (u uniform in [0, 1]): in [0.5, 1] as in the
+    # paper, uniform for a power of 1, mostly near 1 (samples close to one example) for larger powers
+    weight_power: float = 8.0
     samples_per_frame: int = 2  # check and output resolution: samples per database frame
     margin_m: float = 0.0  # extra clearance demanded by the fast checker
     contact_window_share: float = 0.2  # contact actions: the hand may touch the target's obstacle this close to t_g
@@ -140,23 +155,24 @@ class ActionPlan:
 _CHUNK = 100  # expansions per compiled call (the time limit is checked between calls)
 
 
-_VARYING_CACHE: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+_LAYOUT_CACHE: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
 _REF_ARC_CACHE: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]] = {}
 
 
-def _varying_joints(motions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Indices of the joints that vary across a database's examples, and every joint's value where it does not
-    (cached per motions array: a database is loaded once and planned with many times)."""
-    hit = _VARYING_CACHE.get(id(motions))
+def _motion_layout(motions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The examples frame-major (T, E, n_q), the indices of the joints that vary across them, and every joint's
+    value where it does not (cached per motions array: a database is loaded once and planned with many times)."""
+    hit = _LAYOUT_CACHE.get(id(motions))
     if hit is not None and hit[0] is motions:
-        return hit[1], hit[2]
+        return hit[1], hit[2], hit[3]
     spread = np.ptp(motions, axis=(0, 1))
     varying = np.nonzero(spread > 0.0)[0].astype(np.int64)
     const = np.ascontiguousarray(np.where(spread > 0.0, 0.0, motions[0, 0]))
-    if len(_VARYING_CACHE) > 64:
-        _VARYING_CACHE.clear()
-    _VARYING_CACHE[id(motions)] = (motions, varying, const)
-    return varying, const
+    by_frame = np.ascontiguousarray(motions.transpose(1, 0, 2))
+    if len(_LAYOUT_CACHE) > 64:
+        _LAYOUT_CACHE.clear()
+    _LAYOUT_CACHE[id(motions)] = (motions, by_frame, varying, const)
+    return by_frame, varying, const
 
 
 class _Search:
@@ -171,61 +187,83 @@ class _Search:
         self.t_contact = (1.0 - params.contact_window_share) * t_goal
         self.t_goal = t_goal
         self.used = np.asarray(used, dtype=np.int64)
-        self.outside = np.setdiff1d(np.arange(db.n_examples), used).astype(np.int64)
+        outside = np.ones(db.n_examples, dtype=bool)
+        outside[self.used] = False
+        self.outside = np.nonzero(outside)[0]
         self.w_goal = w_goal
         self.step = 1.0 / params.samples_per_frame
         self.t_delta = max(params.t_delta_share * t_goal, 2 * self.step)
         self.timed_out = False
-        self.by_frame = np.ascontiguousarray(db.motions.transpose(1, 0, 2))  # (T, E, n_q)
+        self.by_frame, self._varying, self._const = _motion_layout(db.motions)  # (T, E, n_q)
         # the motion starts from the body's posture q_a: q_a - M(w_g)(t_a), faded out by START_FADE_SHARE of the reach
         self.start_offset = np.zeros(db.motions.shape[2]) if start_offset is None else np.asarray(start_offset, float)
         self.fade_frames = START_FADE_SHARE * t_goal
         self._md: tuple | None = None  # type: ignore[type-arg]
+        self._q_ref: np.ndarray | None = None
+        self._kernels: dict[bytes, tuple[tuple, tuple]] = {}  # type: ignore[type-arg]
         self.arrays: list[tuple[np.ndarray, ...]] = []
         self.sizes = np.zeros(2, dtype=np.int64)
         self.n_seeds = (0, 0)
 
-    # -- postures -----------------------------------------------------------------------------
+    # -- postures and checks -------------------------------------------------------------------
     def postures(self, w: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """q(w_i, t_i) for weights (N, E) and fractional frames (N,)."""
-        t = np.clip(t, 0.0, self.db.n_frames - 1.000001)
-        i0 = np.floor(t).astype(np.int64)
-        f = (t - i0)[:, None]
-        a = np.einsum("ne,neq->nq", w, self.by_frame[i0])
-        b = np.einsum("ne,neq->nq", w, self.by_frame[i0 + 1])
-        keep = 1.0 - ease(t / self.fade_frames) if self.fade_frames > 0 else np.zeros_like(t)
-        return a * (1 - f) + b * f + keep[:, None] * self.start_offset[None]
+        """q(w_i, t_i) for weights (N, E) and fractional frames (N,) (the start offset faded in)."""
+        out = np.empty((len(t), self.db.motions.shape[2]))
+        blend_postures(self.motion_data(), np.ascontiguousarray(w, dtype=np.float64),
+                       np.ascontiguousarray(t, dtype=np.float64), out)
+        return out
 
-    def collides(self, Q: np.ndarray, T: np.ndarray) -> np.ndarray:
-        """Fast collision check of postures at times T (the contact checker near the stroke)."""
-        if self.contact_checker is None:
-            return self.checker.collides_batch(Q, self.p.margin_m)
-        late = T >= self.t_contact
-        out = np.zeros(len(T), dtype=bool)
-        if (~late).any():
-            out[~late] = self.checker.collides_batch(Q[~late], self.p.margin_m)
-        if late.any():
-            out[late] = self.contact_checker.collides_batch(Q[late], self.p.margin_m)
+    def reference_posture(self) -> np.ndarray:
+        """A posture of the search: every joint that no search posture moves has its value here."""
+        if self._q_ref is None:
+            self._q_ref = self.postures(self.w_goal[None], np.zeros(1))[0]
+        return self._q_ref
+
+    def kernels(self, moving: np.ndarray | None = None) -> tuple[tuple, tuple]:  # type: ignore[type-arg]
+        """The checkers (full, contact) specialised to the joints ``moving`` (default: those the search moves)."""
+        md = self.motion_data()
+        moving = moving_joints(md[3], self.start_offset) if moving is None else moving
+        key = np.asarray(moving, dtype=np.int64).tobytes()
+        hit = self._kernels.get(key)
+        if hit is None:
+            q_ref, m = self.reference_posture(), self.p.margin_m
+            cA = moving_kernel_args(self.checker, q_ref, moving, m)
+            cB = moving_kernel_args(self.contact_checker, q_ref, moving, m) if self.contact_checker else cA
+            hit = self._kernels[key] = (cA, cB)
+        return hit
+
+    def collides(self, Q: np.ndarray, T: np.ndarray, first_only: bool = False) -> np.ndarray:
+        """Fast collision check of postures at frames T (the contact checker near the stroke); with first_only the
+        entries after the first collision are left False."""
+        Q = np.ascontiguousarray(Q, dtype=np.float64)
+        moving = np.union1d(moving_joints(self.motion_data()[3], self.start_offset),
+                            np.nonzero((Q != self.reference_posture()).any(axis=0))[0])
+        cA, cB = self.kernels(moving)
+        out = np.zeros(len(Q), dtype=np.bool_)
+        collisions_along(Q, np.ascontiguousarray(T, dtype=np.float64), self.t_contact,
+                         self.contact_checker is not None, cA, cB, first_only, out)
         return out
 
     def motion_data(self) -> tuple:  # type: ignore[type-arg]
         """The blended motions as the compiled code reads them (see planner.blend_search._posture)."""
         if self._md is None:
-            varying, const = _varying_joints(self.db.motions)
-            self._md = (self.by_frame, self.start_offset, float(self.fade_frames), varying, const)
+            self._md = (self.by_frame, self.start_offset, float(self.fade_frames), self._varying, self._const)
         return self._md
 
-    def edge_samples(self, wa: np.ndarray, ta: float, wb: np.ndarray, tb: float, with_ends: bool = False,
-                     ) -> tuple[np.ndarray, np.ndarray]:
-        """Samples of the eased edge between two nodes (ta < tb) at the check resolution."""
-        md = self.motion_data()
-        n = max(edge_sample_count(md, np.ascontiguousarray(wa), float(ta), np.ascontiguousarray(wb), float(tb),
-                                  self.step), 1)  # as the compiled edge check samples it
-        u = np.linspace(0.0, 1.0, n + 1)
-        if not with_ends:
-            u = u[1:-1]
+    def chain_samples(self, CW: np.ndarray, CT: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Weights and frames of a node chain's eased edges at the check resolution, both ends included (the
+        samples the edge checks took)."""
+        CW = np.ascontiguousarray(CW, dtype=np.float64)
+        CT = np.ascontiguousarray(CT, dtype=np.float64)
+        counts = np.zeros(len(CT) - 1, dtype=np.int64)
+        chain_sample_counts(self.motion_data(), CW, CT, self.step, counts)
+        edge = np.repeat(np.arange(len(counts)), counts)
+        starts = np.cumsum(counts) - counts
+        u = (np.arange(int(counts.sum())) - starts[edge] + 1) / counts[edge]
         s = ease(u)[:, None]
-        return wa[None] * (1 - s) + wb[None] * s, ta + (tb - ta) * u
+        W = CW[edge] * (1 - s) + CW[edge + 1] * s
+        T = CT[edge] + (CT[edge + 1] - CT[edge]) * u
+        return np.concatenate([CW[:1], W]), np.concatenate([CT[:1], T])
 
     # -- trees -------------------------------------------------------------------------------------
     def seed(self, first_invalid: int, last_invalid: int, n_samples: int) -> None:
@@ -257,23 +295,21 @@ class _Search:
     def run(self) -> list[tuple[np.ndarray, float]] | None:
         """Expansions in compiled chunks until the trees connect, N_max is reached or time runs out."""
         p = self.p
-        cA = self.checker.kernel_args(p.margin_m)
-        cB = (self.contact_checker or self.checker).kernel_args(p.margin_m)
+        md = self.motion_data()
+        cA, cB = self.kernels()  # the checkers specialised to the joints this search moves
         lo, hi = p.dt_a_share * self.t_goal, (1.0 - p.dt_b_share) * self.t_goal
         counters = np.zeros(6, dtype=np.int64)
         result = np.zeros(2, dtype=np.int64)
         (W1, T1, P1, C1, F1, A1), (W2, T2, P2, C2, F2, A2) = self.arrays
         deadline = time.perf_counter() + p.time_limit_s
-        md = self.motion_data()
         done = 0
         chunk = 0
         status = STATUS_EXHAUSTED
         while done < p.n_max:
             n = min(_CHUNK, p.n_max - done)
             status = search_kernel(md, self.w_goal, self.used, self.outside, self.step, self.t_delta, p.w_step,
-                                   p.w_metric_frames,
-                                   lo, hi,
-                                   p.outside_k_bias, p.obstacle_bias, p.failed_node_threshold, n, self.t_contact,
+                                   p.w_metric_frames, lo, hi, p.outside_k_bias, p.obstacle_bias,
+                                   p.failed_node_threshold, p.weight_power, n, self.t_contact,
                                    self.contact_checker is not None, cA, cB, self.seed_value * 7919 + chunk,
                                    W1, T1, P1, C1, F1, A1, W2, T2, P2, C2, F2, A2, self.sizes, counters, result)
             done = int(counters[4])
@@ -308,15 +344,6 @@ class _Search:
             out.append([Node(W[i].copy(), float(T[i]), int(P[i]), bool(C[i]), i < seeds, int(F[i]), bool(A[i]))
                         for i in range(int(n))])
         return out[0], out[1]
-
-
-def _chain_samples(search: _Search, chain: list[tuple[np.ndarray, float]]) -> tuple[np.ndarray, np.ndarray]:
-    Ws, Ts = [chain[0][0][None]], [np.array([chain[0][1]])]
-    for (wa, ta), (wb, tb) in itertools.pairwise(chain):
-        W, T = search.edge_samples(wa, ta, wb, tb, with_ends=True)
-        Ws.append(W[1:])
-        Ts.append(T[1:])
-    return np.concatenate(Ws), np.concatenate(Ts)
 
 
 def _smooth(q: np.ndarray, sigma_samples: float) -> np.ndarray:
@@ -459,7 +486,7 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
             return failure(why, initial, collisions, search)
         chain = found
     t3 = time.perf_counter()
-    W, Tc = _chain_samples(search, chain)
+    W, Tc = search.chain_samples(np.array([w for w, _ in chain]), np.array([t for _, t in chain]))
     planned = search.postures(W, Tc)
 
     def finish(motion: np.ndarray, use_gaze: bool) -> np.ndarray:
@@ -478,7 +505,7 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     out_t = np.linspace(0.0, t_goal, len(planned))
     for motion, is_retimed, use_gaze in options:
         candidate = finish(motion, use_gaze)
-        if not search.collides(candidate, out_t).any():
+        if not search.collides(candidate, out_t, first_only=True).any():
             reach, retimed = candidate, is_retimed
             break
     if reach is None:

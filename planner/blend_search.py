@@ -15,13 +15,14 @@ import math
 import numpy as np
 from numba import njit
 
-from .collision import _clearance_of_poses
-from .kinematics import _fk_into
+from .moving_check import collides_moving
 
-__all__ = ["search_kernel", "sample_weight_time", "seed_rng", "STATUS_FOUND", "STATUS_EXHAUSTED"]
+__all__ = ["search_kernel", "sample_weight_time", "seed_rng", "blend_postures", "collisions_along", "chain_sample_counts",
+           "edge_sample_count", "STATUS_FOUND", "STATUS_EXHAUSTED"]
 
 STATUS_EXHAUSTED = 0
 STATUS_FOUND = 1
+
 JOINT_CHECK_STEP_RAD = 0.05  # edges are also sampled so that the weight change moves no joint more than this
 
 
@@ -31,16 +32,7 @@ def seed_rng(seed):  # pragma: no cover - compiled
     np.random.seed(seed)
 
 
-@njit(cache=True)
-def _collides(q, c, poses):  # pragma: no cover - compiled
-    _fk_into(q, c[0], c[1], c[2], c[3], c[4], c[5], poses)
-    margin = c[27]
-    d = _clearance_of_poses(poses, c[7], c[8], c[9], c[10], c[11], c[12], c[13], c[14], c[15], c[16], c[17], c[18],
-                            c[19], c[20], c[21], c[22], c[23], c[24], c[25], c[26], margin)
-    return d < margin
-
-
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _posture(md, w, t, out):  # pragma: no cover - compiled
     """Frame t of M(w), plus the start offset faded out by t = md[2].
 
@@ -76,13 +68,13 @@ def _posture(md, w, t, out):  # pragma: no cover - compiled
             out[j] += keep * offset[j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _ease(u):  # pragma: no cover - compiled
     u = min(max(u, 0.0), 1.0)
     return u * u * (3.0 - 2.0 * u)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def edge_sample_count(md, wa, ta, wb, tb, step):  # pragma: no cover - compiled
     """Samples of an edge: every ``step`` frames, and so that the change of weights moves no joint more than
     JOINT_CHECK_STEP_RAD between samples (measured at the edge's middle time)."""
@@ -98,8 +90,8 @@ def edge_sample_count(md, wa, ta, wb, tb, step):  # pragma: no cover - compiled
     return max(int(math.ceil((tb - ta) / step)), int(math.ceil(dq / JOINT_CHECK_STEP_RAD)))
 
 
-@njit(cache=True)
-def _edge_free(md, wa, ta, wb, tb, step, t_contact, use_contact, cA, cB, poses, q, w, counters):  # pragma: no cover
+@njit(cache=True, inline="always")
+def _edge_free(md, wa, ta, wb, tb, step, t_contact, use_contact, cA, cB, poses, scratch, q, w, counters):  # pragma: no cover
     """The eased edge between two nodes (ta < tb) is collision-free at the check resolution (midpoints first):
     sampled in time and in weight change, so a fast change of weights is checked along its way too."""
     n = edge_sample_count(md, wa, ta, wb, tb, step)
@@ -123,7 +115,7 @@ def _edge_free(md, wa, ta, wb, tb, step, t_contact, use_contact, cA, cB, poses, 
             t = ta + (tb - ta) * u
             _posture(md, w, t, q)
             counters[5] += 1
-            if _collides(q, cB if (use_contact and t >= t_contact) else cA, poses):
+            if collides_moving(q, cB if (use_contact and t >= t_contact) else cA, poses, scratch):
                 return False
         level *= 2
     return True
@@ -131,7 +123,7 @@ def _edge_free(md, wa, ta, wb, tb, step, t_contact, use_contact, cA, cB, poses, 
 
 @njit(cache=True)
 def sample_weight_time(w_goal, used, outside, lo_t, hi_t, p_outside, failed_t, n_failed, p_obstacle, t_delta,
-                       w_out):  # pragma: no cover - compiled
+                       weight_power, w_out):  # pragma: no cover - compiled
     """The paper's sampler: one example m (biased outside the k used), weight in [0.5, 1], the rest of w_goal
     scaled down uniformly; t uniform in [lo_t, hi_t] or near a node that failed to expand."""
     if n_failed > 0 and np.random.random() < p_obstacle:
@@ -143,7 +135,7 @@ def sample_weight_time(w_goal, used, outside, lo_t, hi_t, p_outside, failed_t, n
         m = outside[np.random.randint(outside.shape[0])]
     else:
         m = used[np.random.randint(used.shape[0])]
-    weight = np.random.uniform(0.5, 1.0)
+    weight = 1.0 - 0.5 * np.random.random() ** weight_power  # in [0.5, 1]; toward 1 for a power above 1
     total = 0.0
     for e in range(w_goal.shape[0]):
         total += w_goal[e] if e != m else 0.0
@@ -153,7 +145,7 @@ def sample_weight_time(w_goal, used, outside, lo_t, hi_t, p_outside, failed_t, n
     return t
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _nearest(T, W, A, n, t, w, w_metric, before):  # pragma: no cover - compiled
     """The node nearest to (w, t) on the given side of t: |dt| in frames, plus w_metric x |dw|_1 when > 0."""
     best = -1
@@ -166,10 +158,15 @@ def _nearest(T, W, A, n, t, w, w_metric, before):  # pragma: no cover - compiled
         if (not before) and T[i] <= t:
             continue
         d = abs(T[i] - t)
+        if d >= best_d:
+            continue  # |dt| alone is a lower bound of the distance
         if w_metric > 0.0:
             dw = 0.0
+            bound = (best_d - d) / w_metric
             for e in range(w.shape[0]):
                 dw += abs(W[i, e] - w[e])
+                if dw >= bound:
+                    break
             d += w_metric * dw
         if d < best_d:
             best = i
@@ -177,7 +174,7 @@ def _nearest(T, W, A, n, t, w, w_metric, before):  # pragma: no cover - compiled
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _drop_subtree(P, A, n, j):  # pragma: no cover - compiled
     A[j] = False
     for k in range(j + 1, n):
@@ -185,8 +182,8 @@ def _drop_subtree(P, A, n, j):  # pragma: no cover - compiled
             A[k] = False
 
 
-@njit(cache=True)
-def _check_root_path(md, W, T, P, C, A, n, start, forward, step, t_contact, use_contact, cA, cB, poses, q, w,
+@njit(cache=True, inline="always")
+def _check_root_path(md, W, T, P, C, A, n, start, forward, step, t_contact, use_contact, cA, cB, poses, scratch, q, w,
                      counters):  # pragma: no cover - compiled
     j = start
     while P[j] >= 0:
@@ -194,7 +191,7 @@ def _check_root_path(md, W, T, P, C, A, n, start, forward, step, t_contact, use_
             p = P[j]
             counters[1] += 1
             a, b = (p, j) if forward else (j, p)
-            ok = _edge_free(md, W[a], T[a], W[b], T[b], step, t_contact, use_contact, cA, cB, poses, q, w,
+            ok = _edge_free(md, W[a], T[a], W[b], T[b], step, t_contact, use_contact, cA, cB, poses, scratch, q, w,
                             counters)
             if not ok:
                 counters[3] += 1
@@ -205,9 +202,9 @@ def _check_root_path(md, W, T, P, C, A, n, start, forward, step, t_contact, use_
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _expand(md, W, T, P, C, F, A, n, i, w_rand, t_rand, t_delta, w_step, t_contact, use_contact, cA, cB, poses,
-            q, counters):  # pragma: no cover - compiled
+            scratch, q, counters):  # pragma: no cover - compiled
     span = t_rand - T[i]
     if abs(span) < 1e-9 or n >= T.shape[0]:
         return n
@@ -224,7 +221,7 @@ def _expand(md, W, T, P, C, F, A, n, i, w_rand, t_rand, t_delta, w_step, t_conta
         W[n, e] = W[i, e] + (w_rand[e] - W[i, e]) * u
     counters[0] += 1
     _posture(md, W[n], t_new, q)
-    if _collides(q, cB if (use_contact and t_new >= t_contact) else cA, poses):
+    if collides_moving(q, cB if (use_contact and t_new >= t_contact) else cA, poses, scratch):
         F[i] += 1
         return n
     T[n] = t_new
@@ -237,7 +234,7 @@ def _expand(md, W, T, P, C, F, A, n, i, w_rand, t_rand, t_delta, w_step, t_conta
 
 @njit(cache=True)
 def search_kernel(md, w_goal, used, outside, step, t_delta, w_step, w_metric, lo_t, hi_t, p_outside, p_obstacle,
-                  fail_threshold,
+                  fail_threshold, weight_power,
                   n_expansions, t_contact, use_contact, cA, cB, seed,
                   W1, T1, P1, C1, F1, A1, W2, T2, P2, C2, F2, A2, sizes, counters, result):  # pragma: no cover
     """Run up to ``n_expansions`` expansions on the trees (sizes = [n1, n2], updated).
@@ -246,8 +243,8 @@ def search_kernel(md, w_goal, used, outside, step, t_delta, w_step, w_metric, lo
     result = [i1, i2] (the connected nodes) and STATUS_FOUND is returned.
     """
     np.random.seed(seed)
-    n_links = cA[6]
-    poses = np.empty((n_links, 4, 4))
+    poses = cA[0].copy()  # the static link poses; collides_moving overwrites only the moving links
+    scratch = np.empty((3, 4))
     nq = md[0].shape[2]
     q = np.empty(nq)
     w = np.empty(md[0].shape[1])
@@ -268,18 +265,19 @@ def search_kernel(md, w_goal, used, outside, step, t_delta, w_step, w_metric, lo
                 failed_t[n_failed] = T2[i]
                 n_failed += 1
         t_rand = sample_weight_time(w_goal, used, outside, lo_t, hi_t, p_outside, failed_t, n_failed, p_obstacle,
-                                    t_delta, w_rand)
+                                    t_delta, weight_power, w_rand)
         i1 = _nearest(T1, W1, A1, n1, t_rand, w_rand, w_metric, True)
         i2 = _nearest(T2, W2, A2, n2, t_rand, w_rand, w_metric, False)
         if i1 < 0 or i2 < 0:
             continue
         counters[2] += 1
         counters[1] += 1
-        if _edge_free(md, W1[i1], T1[i1], W2[i2], T2[i2], step, t_contact, use_contact, cA, cB, poses, q, w, counters):
+        if _edge_free(md, W1[i1], T1[i1], W2[i2], T2[i2], step, t_contact, use_contact, cA, cB, poses, scratch, q, w,
+                      counters):
             if _check_root_path(md, W1, T1, P1, C1, A1, n1, i1, True, step, t_contact, use_contact, cA, cB,
-                                poses, q, w, counters) and \
+                                poses, scratch, q, w, counters) and \
                     _check_root_path(md, W2, T2, P2, C2, A2, n2, i2, False, step, t_contact, use_contact, cA,
-                                     cB, poses, q, w, counters):
+                                     cB, poses, scratch, q, w, counters):
                 sizes[0] = n1
                 sizes[1] = n2
                 result[0] = i1
@@ -289,9 +287,39 @@ def search_kernel(md, w_goal, used, outside, step, t_delta, w_step, w_metric, lo
             F1[i1] += 1
             F2[i2] += 1
         n1 = _expand(md, W1, T1, P1, C1, F1, A1, n1, i1, w_rand, t_rand, t_delta, w_step, t_contact, use_contact, cA,
-                     cB, poses, q, counters)
+                     cB, poses, scratch, q, counters)
         n2 = _expand(md, W2, T2, P2, C2, F2, A2, n2, i2, w_rand, t_rand, t_delta, w_step, t_contact, use_contact, cA,
-                     cB, poses, q, counters)
+                     cB, poses, scratch, q, counters)
     sizes[0] = n1
     sizes[1] = n2
     return STATUS_EXHAUSTED
+
+
+@njit(cache=True)
+def blend_postures(md, W, T, out):  # pragma: no cover - compiled
+    """out[i] = q(W[i], T[i]) (see _posture) for weights (N, E) and fractional frames (N,)."""
+    for i in range(W.shape[0]):
+        _posture(md, W[i], T[i], out[i])
+
+
+@njit(cache=True)
+def collisions_along(Q, T, t_contact, use_contact, cA, cB, first_only, out):  # pragma: no cover - compiled
+    """out[i]: posture Q[i] (at frame T[i]) collides (the contact checker cB from t_contact on). Returns the first
+    colliding index or -1; with first_only it stops there (later entries of out are left as they were)."""
+    poses = cA[0].copy()
+    scratch = np.empty((3, 4))
+    first = -1
+    for i in range(Q.shape[0]):
+        out[i] = collides_moving(Q[i], cB if (use_contact and T[i] >= t_contact) else cA, poses, scratch)
+        if out[i] and first < 0:
+            first = i
+            if first_only:
+                return first
+    return first
+
+
+@njit(cache=True)
+def chain_sample_counts(md, CW, CT, step, counts):  # pragma: no cover - compiled
+    """Samples of each edge of a node chain (weights CW (n, E), frames CT (n,)), as the edge checks take them."""
+    for i in range(CW.shape[0] - 1):
+        counts[i] = max(edge_sample_count(md, CW[i], CT[i], CW[i + 1], CT[i + 1], step), 1)

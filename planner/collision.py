@@ -7,6 +7,8 @@ Two checkers share one interface:
   meshes and point clouds a signed-distance grid baked once in the obstacle's own
   frame. It is conservative: grid interpolation error is added as a margin, so it may
   report a collision a few millimetres early but never misses one that the grid sees.
+  A yes/no question ("closer than m?") traces along each capsule near an obstacle
+  (sphere tracing on the distance bound) and stops at the first answer.
 * the **exact** checker (``exact_clearance``, ``exact_collides``) queries every
   obstacle's exact distance (open3d ``RaycastingScene`` for meshes) along each capsule
   axis and refines the minimum; it is for final verification.
@@ -25,7 +27,7 @@ import numpy as np
 from numba import njit
 
 from .errors import CollisionError
-from .geometry import box_sdf, cylinder_sdf, segment_segment_distance
+from .geometry import box_sdf, cylinder_sdf, segment_segment_distance, segment_segment_distance_xyz
 from .kinematics import _fk_into
 from .obstacles import BoxObstacle, CylinderObstacle, Obstacle, SdfGrid, SphereObstacle
 from .robot import Robot
@@ -37,6 +39,8 @@ KIND_BOX, KIND_SPHERE, KIND_CYLINDER, KIND_GRID = 0, 1, 2, 3
 _SAMPLE_SPACING_M = 0.01
 # Iterations of the ternary refinement around the closest sample.
 _REFINE_ITERATIONS = 14
+# Yes/no questions trace along a capsule in steps no shorter than this (m); nearer counts as a collision.
+_MIN_TRACE_STEP_M = 0.0005
 # Spacing of the exact checker's samples along a capsule axis (m).
 _EXACT_SPACING_M = 0.002
 
@@ -122,6 +126,30 @@ def _segment_obstacle_clearance(ax, ay, az, bx, by, bz, radius, k, kind, param, 
 
 
 @njit(cache=True)
+def _segment_trace(ax, ay, az, bx, by, bz, radius, k, kind, param, margin, gidx, g_origin, g_cell, g_dims, g_off,
+                   g_data, g_band, limit):  # pragma: no cover
+    """Some point of the segment may have sdf - radius - margin below ``limit``: returns that clearance, or 1e9 when
+    none has. Sphere tracing from a to b: a point whose clearance c exceeds the limit clears the next c - limit
+    of the segment (the true distance is 1-Lipschitz and the margin covers the grid's error), so a free capsule
+    takes a few distance queries; a step shorter than _MIN_TRACE_STEP_M counts as closer (conservative)."""
+    dx, dy, dz = bx - ax, by - ay, bz - az
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    s = 0.0
+    while True:
+        u = s / length if length > 0.0 else 0.0
+        c = _sdf_local(kind, k, ax + u * dx, ay + u * dy, az + u * dz, param, gidx, g_origin, g_cell, g_dims, g_off,
+                       g_data, g_band) - radius - margin
+        if c < limit:
+            return c
+        step = c - limit
+        if s + step >= length:
+            return 1e9
+        if step < _MIN_TRACE_STEP_M:
+            return limit - _MIN_TRACE_STEP_M
+        s += step
+
+
+@njit(cache=True, inline="always")
 def _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mask, o_kind, o_inv, o_param, o_center,
                         o_radius, o_margin, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band, pairs,
                         stop_below):  # pragma: no cover
@@ -171,6 +199,11 @@ def _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mas
                     if bound < best:
                         best = bound
                     continue
+                d = _segment_trace(ax, ay, az, bx, by, bz, cap_r[c], k, o_kind[k], o_param, o_margin[k], gidx,
+                                   g_origin, g_cell, g_dims, g_off, g_data, g_band, stop_below)
+                if d < stop_below:
+                    return d
+                continue
             d = _segment_obstacle_clearance(ax, ay, az, bx, by, bz, cap_r[c], k, o_kind[k], o_param, o_margin[k],
                                             gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band, stop_below)
             if d < best:
@@ -203,7 +236,8 @@ def _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mas
         d2 = dx * dx + dy * dy + dz * dz
         if lim <= 0.0 or d2 >= lim * lim:
             continue  # (a yes/no answer then says only "not below stop_below", as documented)
-        d = segment_segment_distance(wa[i], wb[i], wa[j], wb[j]) - cap_r[i] - cap_r[j]
+        d = segment_segment_distance_xyz(wa[i, 0], wa[i, 1], wa[i, 2], wb[i, 0], wb[i, 1], wb[i, 2], wa[j, 0],
+                                         wa[j, 1], wa[j, 2], wb[j, 0], wb[j, 1], wb[j, 2]) - cap_r[i] - cap_r[j]
         if d < best:
             best = d
         if best < stop_below:

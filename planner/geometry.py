@@ -7,7 +7,8 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["box_sdf", "cylinder_sdf", "point_segment_distance", "segment_segment_distance"]
+__all__ = ["box_sdf", "cylinder_sdf", "point_segment_distance", "segment_segment_distance",
+           "segment_segment_distance_xyz"]
 
 
 @njit(cache=True)
@@ -23,15 +24,16 @@ def point_segment_distance(p, a, b):  # pragma: no cover - compiled
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-@njit(cache=True)
-def segment_segment_distance(p1, q1, p2, q2):  # pragma: no cover - compiled
-    """Closest distance between segments p1-q1 and p2-q2 (Ericson, Real-Time Collision Detection 5.1.9)."""
-    d1 = q1 - p1
-    d2 = q2 - p2
-    r = p1 - p2
-    a = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
-    e = d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2]
-    f = d2[0] * r[0] + d2[1] * r[1] + d2[2] * r[2]
+@njit(cache=True, inline="always")
+def segment_segment_distance_xyz(p1x, p1y, p1z, q1x, q1y, q1z, p2x, p2y, p2z, q2x, q2y, q2z):  # pragma: no cover
+    """Closest distance between segments p1-q1 and p2-q2 given as coordinates (Ericson, Real-Time Collision
+    Detection 5.1.9); scalars only, so compiled callers pay for no temporary arrays or views."""
+    d1x, d1y, d1z = q1x - p1x, q1y - p1y, q1z - p1z
+    d2x, d2y, d2z = q2x - p2x, q2y - p2y, q2z - p2z
+    rx, ry, rz = p1x - p2x, p1y - p2y, p1z - p2z
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    f = d2x * rx + d2y * ry + d2z * rz
     eps = 1e-18
     if a <= eps and e <= eps:
         s = 0.0
@@ -40,12 +42,12 @@ def segment_segment_distance(p1, q1, p2, q2):  # pragma: no cover - compiled
         s = 0.0
         t = min(max(f / e, 0.0), 1.0)
     else:
-        c = d1[0] * r[0] + d1[1] * r[1] + d1[2] * r[2]
+        c = d1x * rx + d1y * ry + d1z * rz
         if e <= eps:
             t = 0.0
             s = min(max(-c / a, 0.0), 1.0)
         else:
-            b = d1[0] * d2[0] + d1[1] * d2[1] + d1[2] * d2[2]
+            b = d1x * d2x + d1y * d2y + d1z * d2z
             den = a * e - b * b
             s = min(max((b * f - c * e) / den, 0.0), 1.0) if den > eps else 0.0
             t = (b * s + f) / e
@@ -55,10 +57,17 @@ def segment_segment_distance(p1, q1, p2, q2):  # pragma: no cover - compiled
             elif t > 1.0:
                 t = 1.0
                 s = min(max((b - c) / a, 0.0), 1.0)
-    dx = r[0] + d1[0] * s - d2[0] * t
-    dy = r[1] + d1[1] * s - d2[1] * t
-    dz = r[2] + d1[2] * s - d2[2] * t
+    dx = rx + d1x * s - d2x * t
+    dy = ry + d1y * s - d2y * t
+    dz = rz + d1z * s - d2z * t
     return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit(cache=True)
+def segment_segment_distance(p1, q1, p2, q2):  # pragma: no cover - compiled
+    """Closest distance between segments p1-q1 and p2-q2 (points as arrays of 3)."""
+    return segment_segment_distance_xyz(p1[0], p1[1], p1[2], q1[0], q1[1], q1[2], p2[0], p2[1], p2[2], q2[0], q2[1],
+                                        q2[2])
 
 
 @njit(cache=True)

@@ -24,64 +24,76 @@ JOINT_REVOLUTE = 1
 JOINT_PRISMATIC = 2
 
 
+@njit(cache=True, inline="always")
+def _fk_joint_into(q, j, parent, jtype, qidx, origin, axis, out, A):  # pragma: no cover - compiled
+    """Pose of the child link of joint ``j`` (link j + 1) from its parent's pose in ``out``; A is (3, 4) scratch."""
+    p = parent[j]
+    # A = out[p] @ origin[j] (upper 3x4 only; last rows are 0 0 0 1)
+    for r in range(3):
+        for c in range(4):
+            s = out[p, r, 0] * origin[j, 0, c] + out[p, r, 1] * origin[j, 1, c] + out[p, r, 2] * origin[j, 2, c]
+            if c == 3:
+                s += out[p, r, 3]
+            A[r, c] = s
+    k = j + 1
+    t = jtype[j]
+    if t == 1:
+        theta = q[qidx[j]]
+        x = axis[j, 0]
+        y = axis[j, 1]
+        z = axis[j, 2]
+        cth = math.cos(theta)
+        sth = math.sin(theta)
+        v = 1.0 - cth
+        R00 = v * x * x + cth
+        R01 = v * x * y - sth * z
+        R02 = v * x * z + sth * y
+        R10 = v * x * y + sth * z
+        R11 = v * y * y + cth
+        R12 = v * y * z - sth * x
+        R20 = v * x * z - sth * y
+        R21 = v * y * z + sth * x
+        R22 = v * z * z + cth
+        for r in range(3):
+            a0 = A[r, 0]
+            a1 = A[r, 1]
+            a2 = A[r, 2]
+            out[k, r, 0] = a0 * R00 + a1 * R10 + a2 * R20
+            out[k, r, 1] = a0 * R01 + a1 * R11 + a2 * R21
+            out[k, r, 2] = a0 * R02 + a1 * R12 + a2 * R22
+            out[k, r, 3] = A[r, 3]
+    elif t == 2:
+        d = q[qidx[j]]
+        for r in range(3):
+            out[k, r, 0] = A[r, 0]
+            out[k, r, 1] = A[r, 1]
+            out[k, r, 2] = A[r, 2]
+            out[k, r, 3] = A[r, 3] + d * (A[r, 0] * axis[j, 0] + A[r, 1] * axis[j, 1] + A[r, 2] * axis[j, 2])
+    else:
+        for r in range(3):
+            for c in range(4):
+                out[k, r, c] = A[r, c]
+    out[k, 3, 0] = 0.0
+    out[k, 3, 1] = 0.0
+    out[k, 3, 2] = 0.0
+    out[k, 3, 3] = 1.0
+
+
 @njit(cache=True)
 def _fk_into(q, base, parent, jtype, qidx, origin, axis, out):  # pragma: no cover - compiled
     for r in range(4):
         for c in range(4):
             out[0, r, c] = base[r, c]
-    n = parent.shape[0]
     A = np.empty((3, 4))
-    for j in range(n):
-        p = parent[j]
-        # A = out[p] @ origin[j] (upper 3x4 only; last rows are 0 0 0 1)
-        for r in range(3):
-            for c in range(4):
-                s = out[p, r, 0] * origin[j, 0, c] + out[p, r, 1] * origin[j, 1, c] + out[p, r, 2] * origin[j, 2, c]
-                if c == 3:
-                    s += out[p, r, 3]
-                A[r, c] = s
-        k = j + 1
-        t = jtype[j]
-        if t == 1:
-            theta = q[qidx[j]]
-            x = axis[j, 0]
-            y = axis[j, 1]
-            z = axis[j, 2]
-            cth = math.cos(theta)
-            sth = math.sin(theta)
-            v = 1.0 - cth
-            R00 = v * x * x + cth
-            R01 = v * x * y - sth * z
-            R02 = v * x * z + sth * y
-            R10 = v * x * y + sth * z
-            R11 = v * y * y + cth
-            R12 = v * y * z - sth * x
-            R20 = v * x * z - sth * y
-            R21 = v * y * z + sth * x
-            R22 = v * z * z + cth
-            for r in range(3):
-                a0 = A[r, 0]
-                a1 = A[r, 1]
-                a2 = A[r, 2]
-                out[k, r, 0] = a0 * R00 + a1 * R10 + a2 * R20
-                out[k, r, 1] = a0 * R01 + a1 * R11 + a2 * R21
-                out[k, r, 2] = a0 * R02 + a1 * R12 + a2 * R22
-                out[k, r, 3] = A[r, 3]
-        elif t == 2:
-            d = q[qidx[j]]
-            for r in range(3):
-                out[k, r, 0] = A[r, 0]
-                out[k, r, 1] = A[r, 1]
-                out[k, r, 2] = A[r, 2]
-                out[k, r, 3] = A[r, 3] + d * (A[r, 0] * axis[j, 0] + A[r, 1] * axis[j, 1] + A[r, 2] * axis[j, 2])
-        else:
-            for r in range(3):
-                for c in range(4):
-                    out[k, r, c] = A[r, c]
-        out[k, 3, 0] = 0.0
-        out[k, 3, 1] = 0.0
-        out[k, 3, 2] = 0.0
-        out[k, 3, 3] = 1.0
+    for j in range(parent.shape[0]):
+        _fk_joint_into(q, j, parent, jtype, qidx, origin, axis, out, A)
+
+
+@njit(cache=True)
+def _fk_joints_into(q, joints, parent, jtype, qidx, origin, axis, out, A):  # pragma: no cover - compiled
+    """Recompute only the child links of ``joints`` (in tree order); the other poses in ``out`` are kept."""
+    for jj in range(joints.shape[0]):
+        _fk_joint_into(q, joints[jj], parent, jtype, qidx, origin, axis, out, A)
 
 
 @njit(cache=True)

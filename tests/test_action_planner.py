@@ -126,9 +126,10 @@ def test_sampler_follows_the_paper(setup) -> None:  # type: ignore[no-untyped-de
     lo, hi = p.dt_a_share * 40, (1 - p.dt_b_share) * 40
     seed_rng(0)
     w = np.zeros(db.n_examples)
-    ms, ts = [], []
+    ms, ts, tops = [], [], []
     for _ in range(2000):
-        t = sample_weight_time(w_goal, used, outside, lo, hi, p.outside_k_bias, np.zeros(1), 0, p.obstacle_bias, 4.0, w)
+        t = sample_weight_time(w_goal, used, outside, lo, hi, p.outside_k_bias, np.zeros(1), 0, p.obstacle_bias, 4.0,
+                               p.weight_power, w)
         assert abs(w.sum() - 1) < 1e-12 and np.all(w >= 0)
         m = int(np.argmax(w))
         assert 0.5 <= w[m] <= 1.0
@@ -140,12 +141,16 @@ def test_sampler_follows_the_paper(setup) -> None:  # type: ignore[no-untyped-de
         np.testing.assert_allclose(rest, ref * (rest.sum() / ref.sum()), atol=1e-12)
         ms.append(m)
         ts.append(t)
+        tops.append(w[m])
+    # the weight on m: 1 - 0.5 u^power, so P(weight > 1 - 0.5 x) = x^(1 / power)
+    assert abs(np.mean(np.array(tops) > 0.9) - 0.2 ** (1 / p.weight_power)) < 0.03
     outside_share = np.mean([m >= 10 for m in ms])
     assert 0.6 < outside_share < 0.8  # biased toward examples outside the k of inverse blending
     assert min(ts) >= lo and max(ts) <= hi
     # near failed nodes: with only the obstacle bias, times stay within t_delta of the failed node
     seed_rng(1)
-    near = [sample_weight_time(w_goal, used, outside, lo, hi, 0.7, np.array([20.0]), 1, 1.0, 4.0, w) for _ in range(200)]
+    near = [sample_weight_time(w_goal, used, outside, lo, hi, 0.7, np.array([20.0]), 1, 1.0, 4.0, 1.0, w)
+            for _ in range(200)]
     assert min(near) >= 16.0 and max(near) <= 24.0
 
 

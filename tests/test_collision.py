@@ -139,3 +139,61 @@ def test_batched_equals_single_on_a_scene(humanoid: planner.Robot, rng: np.rando
     assert 0 < batch.sum() < len(Q)  # the test sees both outcomes
     exact = checker.exact_collides(Q)
     assert not np.any(exact & ~batch)  # conservative
+
+
+@pytest.mark.parametrize("contact", [False, True])
+def test_checker_specialised_to_moving_joints_agrees_with_the_full_one(humanoid: planner.Robot,
+                                                                        rng: np.random.Generator,
+                                                                        contact: bool) -> None:
+    from planner.blend_search import collisions_along
+    from planner.moving_check import moving_kernel_args
+
+    tree = humanoid.tree
+    torus = planner.MeshObstacle("torus", planner.make_transform(np.array([0.12, -0.12, 0.25])),
+                                 *_torus_arrays(0.05, 0.015))
+    box = planner.BoxObstacle("box", planner.make_transform(np.array([0.05, 0.2, 0.2])), np.array([0.06, 0.06, 0.06]))
+    checker = planner.CollisionChecker(humanoid, [torus, box], links=["r_upper_arm", "r_forearm", "r_hand", "l_hand",
+                                                                       "head"])
+    if contact:
+        checker = checker.with_contact(["r_hand"], [0])
+    moving = np.array([tree.joint_index(n) for n in ("r_sho_pitch", "r_sho_roll", "r_sho_yaw", "r_el")])
+    q_ref = humanoid.home()
+    Q = np.tile(q_ref, (3000, 1))
+    Q[:, moving] = rng.uniform(tree.lower[moving], tree.upper[moving], size=(len(Q), len(moving)))
+    full = checker.collides_batch(Q)
+    c = moving_kernel_args(checker, q_ref, moving)
+    mine = np.zeros(len(Q), dtype=np.bool_)
+    collisions_along(Q, np.zeros(len(Q)), 0.0, False, c, c, False, mine)
+    self_only = planner.CollisionChecker(humanoid, [], links=["r_upper_arm", "r_forearm", "r_hand"]).collides_batch(Q)
+    assert 0.03 < full.mean() < 0.97 and self_only.any() and (full & ~self_only).any()  # both kinds of contact
+    assert np.array_equal(mine, full)
+    # fewer pairs are read than the full checker has (the legs cannot reach the arms' work)
+    assert len(c[26]) < len(checker._pairs)
+    # a posture that moves a joint outside the set is not what the specialised checker answers for: the static
+    # part's verdict is taken at q_ref, so a colliding static part makes every posture collide
+    bare = planner.CollisionChecker(humanoid, [])
+    crossed = []
+    for yaw in (-np.pi / 2, np.pi / 2):
+        q_bad = q_ref.copy()
+        q_bad[tree.joint_index("l_sho_yaw")] = yaw
+        q_bad[tree.joint_index("l_el")] = np.pi / 2
+        crossed.append(q_bad)
+    q_bad = next(q for q in crossed if bare.collides(q))  # the left forearm (static here) crosses the torso
+    assert moving_kernel_args(bare, q_bad, moving)[28] and not moving_kernel_args(bare, q_ref, moving)[28]
+
+
+def _torus_arrays(major_m: float, minor_m: float) -> tuple[np.ndarray, np.ndarray]:
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 24, endpoint=False), np.linspace(0, 2 * np.pi, 12, endpoint=False),
+                       indexing="ij")
+    x = (major_m + minor_m * np.cos(v)) * np.cos(u)
+    y = (major_m + minor_m * np.cos(v)) * np.sin(u)
+    z = minor_m * np.sin(v)
+    vertices = np.stack([x, y, z], axis=-1).reshape(-1, 3)
+    n_u, n_v = u.shape
+    faces = []
+    for i in range(n_u):
+        for j in range(n_v):
+            a, b = i * n_v + j, ((i + 1) % n_u) * n_v + j
+            c, d = ((i + 1) % n_u) * n_v + (j + 1) % n_v, i * n_v + (j + 1) % n_v
+            faces += [[a, b, c], [a, c, d]]
+    return vertices, np.array(faces)
