@@ -182,7 +182,7 @@ def _drop_subtree(P, A, n, j):  # pragma: no cover - compiled
             A[k] = False
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _check_root_path(md, W, T, P, C, A, n, start, forward, step, t_contact, use_contact, cA, cB, poses, scratch, q, w,
                      counters):  # pragma: no cover - compiled
     j = start

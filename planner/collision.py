@@ -149,7 +149,7 @@ def _segment_trace(ax, ay, az, bx, by, bz, radius, k, kind, param, margin, gidx,
         s += step
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mask, o_kind, o_inv, o_param, o_center,
                         o_radius, o_margin, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band, pairs,
                         stop_below):  # pragma: no cover
