@@ -74,7 +74,7 @@ def _ease(u):  # pragma: no cover - compiled
     return u * u * (3.0 - 2.0 * u)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def edge_sample_count(md, wa, ta, wb, tb, step):  # pragma: no cover - compiled
     """Samples of an edge: every ``step`` frames, and so that the change of weights moves no joint more than
     JOINT_CHECK_STEP_RAD between samples (measured at the edge's middle time)."""
@@ -90,7 +90,7 @@ def edge_sample_count(md, wa, ta, wb, tb, step):  # pragma: no cover - compiled
     return max(int(math.ceil((tb - ta) / step)), int(math.ceil(dq / JOINT_CHECK_STEP_RAD)))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _edge_free(md, wa, ta, wb, tb, step, t_contact, use_contact, cA, cB, poses, scratch, q, w, counters):  # pragma: no cover
     """The eased edge between two nodes (ta < tb) is collision-free at the check resolution (midpoints first):
     sampled in time and in weight change, so a fast change of weights is checked along its way too."""
@@ -202,7 +202,7 @@ def _check_root_path(md, W, T, P, C, A, n, start, forward, step, t_contact, use_
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _expand(md, W, T, P, C, F, A, n, i, w_rand, t_rand, t_delta, w_step, t_contact, use_contact, cA, cB, poses,
             scratch, q, counters):  # pragma: no cover - compiled
     span = t_rand - T[i]
