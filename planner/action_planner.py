@@ -5,7 +5,9 @@ database:
 
 1. **Start** — inverse blending gives ``w_g``; if ``M(w_g)`` is collision-free over
    [t_a, t_g] at the check resolution, it is the answer.
-2. **Seeding** — otherwise ``M(w_g)`` is split at its invalid frames; a few frames
+2. **Seeding** — otherwise, unless at some invalid frame every example's own posture
+   collides too (then no blend is expected to pass there, and the planner says so:
+   ``stop_when_blocked``), ``M(w_g)`` is split at its invalid frames; a few frames
    equally spaced in time on the valid piece from t_a seed tree T1, on the valid piece
    to t_g tree T2 (only when ``q_g = M(w_g)(t_g)`` is valid).
 3. **Sampling** — t_rand in [t_a + dt_a, t_g - dt_b] (biased toward nodes that failed
@@ -36,7 +38,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
 
 from .action_db import ActionDatabase
 from .blend_search import (
@@ -45,6 +46,7 @@ from .blend_search import (
     blend_postures,
     chain_sample_counts,
     collisions_along,
+    first_blocked_time,
     search_kernel,
 )
 from .collision import CollisionChecker
@@ -89,6 +91,9 @@ class PlannerParams:
     # the weight on the sampled example is 1 - 0.5 u^weight_power (u uniform in [0, 1]): in [0.5, 1] as in the
     # paper, uniform for a power of 1, mostly near 1 (samples close to one example) for larger powers
     weight_power: float = 8.0
+    # before searching: stop when at some frame where M(w_g) collides every example's own posture collides too
+    # (then no blend is expected to pass there; on 500 bench problems none of those was solved even at N_max 3,000)
+    stop_when_blocked: bool = True
     samples_per_frame: int = 2  # check and output resolution: samples per database frame
     margin_m: float = 0.0  # extra clearance demanded by the fast checker
     contact_window_share: float = 0.2  # contact actions: the hand may touch the target's obstacle this close to t_g
@@ -200,6 +205,7 @@ class _Search:
         self.fade_frames = START_FADE_SHARE * t_goal
         self._md: tuple | None = None  # type: ignore[type-arg]
         self._q_ref: np.ndarray | None = None
+        self.moving = moving_joints(self._varying, self.start_offset)  # the joints the search's postures move
         self._kernels: dict[bytes, tuple[tuple, tuple]] = {}  # type: ignore[type-arg]
         self.arrays: list[tuple[np.ndarray, ...]] = []
         self.sizes = np.zeros(2, dtype=np.int64)
@@ -221,8 +227,7 @@ class _Search:
 
     def kernels(self, moving: np.ndarray | None = None) -> tuple[tuple, tuple]:  # type: ignore[type-arg]
         """The checkers (full, contact) specialised to the joints ``moving`` (default: those the search moves)."""
-        md = self.motion_data()
-        moving = moving_joints(md[3], self.start_offset) if moving is None else moving
+        moving = self.moving if moving is None else moving
         key = np.asarray(moving, dtype=np.int64).tobytes()
         hit = self._kernels.get(key)
         if hit is None:
@@ -236,13 +241,19 @@ class _Search:
         """Fast collision check of postures at frames T (the contact checker near the stroke); with first_only the
         entries after the first collision are left False."""
         Q = np.ascontiguousarray(Q, dtype=np.float64)
-        moving = np.union1d(moving_joints(self.motion_data()[3], self.start_offset),
-                            np.nonzero((Q != self.reference_posture()).any(axis=0))[0])
-        cA, cB = self.kernels(moving)
+        moves = (Q != self.reference_posture()).any(axis=0)
+        moves[self.moving] = True
+        cA, cB = self.kernels(np.nonzero(moves)[0])
         out = np.zeros(len(Q), dtype=np.bool_)
         collisions_along(Q, np.ascontiguousarray(T, dtype=np.float64), self.t_contact,
                          self.contact_checker is not None, cA, cB, first_only, out)
         return out
+
+    def blocked_time(self, T: np.ndarray) -> int:
+        """Index of the first frame of T at which every example's own posture collides (-1: none is blocked)."""
+        cA, cB = self.kernels()
+        return int(first_blocked_time(self.motion_data(), np.ascontiguousarray(T, dtype=np.float64), self.t_contact,
+                                      self.contact_checker is not None, cA, cB))
 
     def motion_data(self) -> tuple:  # type: ignore[type-arg]
         """The blended motions as the compiled code reads them (see planner.blend_search._posture)."""
@@ -346,12 +357,35 @@ class _Search:
         return out[0], out[1]
 
 
+_SMOOTHING_MATRICES: dict[tuple[int, float], np.ndarray] = {}
+_GAUSS_TRUNCATE = 4.0  # the kernel reaches this many sigmas (as scipy.ndimage.gaussian_filter1d)
+
+
+def _smoothing_matrix(n: int, sigma: float) -> np.ndarray:
+    """(n, n) Gaussian smoothing along time, edges repeated (scipy.ndimage.gaussian_filter1d, mode "nearest"),
+    built once per length."""
+    hit = _SMOOTHING_MATRICES.get((n, sigma))
+    if hit is None:
+        radius = int(_GAUSS_TRUNCATE * sigma + 0.5)
+        k = np.arange(-radius, radius + 1)
+        weights = np.exp(-0.5 * (k / sigma) ** 2)
+        weights /= weights.sum()
+        hit = np.zeros((n, n))
+        rows = np.repeat(np.arange(n), len(k))
+        cols = np.clip(rows + np.tile(k, n), 0, n - 1)
+        np.add.at(hit, (rows, cols), np.tile(weights, n))
+        if len(_SMOOTHING_MATRICES) > 256:
+            _SMOOTHING_MATRICES.clear()
+        _SMOOTHING_MATRICES[(n, sigma)] = hit
+    return hit
+
+
 def _smooth(q: np.ndarray, sigma_samples: float) -> np.ndarray:
     """Gaussian smoothing along time with both ends kept exactly (the start posture, the stroke): the corners left
     where the solution chain turns become bends (the result is collision-checked like the others)."""
     if len(q) < 3 or sigma_samples <= 0:
         return q
-    out = gaussian_filter1d(q, sigma_samples, axis=0, mode="nearest")
+    out = _smoothing_matrix(len(q), float(sigma_samples)) @ q
     u = np.linspace(0.0, 1.0, len(q))[:, None]
     return out + (1 - u) * (q[0] - out[0]) + u * (q[-1] - out[-1])
 
@@ -408,12 +442,28 @@ def _gaze(robot: Robot, q: np.ndarray, target_in_root: np.ndarray) -> np.ndarray
     return out
 
 
-def pointing_goal(robot: Robot, db: ActionDatabase, target: np.ndarray) -> np.ndarray:
-    """Where the fingertip goes to point at ``target``: on the ray from the shoulder, at the examples' reach."""
+_SHOULDER_CACHE: dict[tuple[int, int], tuple[Robot, ActionDatabase, np.ndarray, float]] = {}
+
+
+def _shoulder_and_reach(robot: Robot, db: ActionDatabase) -> tuple[np.ndarray, float]:
+    """Where the acting arm's shoulder axes meet, and the examples' median reach from there (kept per pair)."""
+    key = (id(robot), id(db))
+    hit = _SHOULDER_CACHE.get(key)
+    if hit is not None and hit[0] is robot and hit[1] is db:
+        return hit[2], hit[3]
     arm = robot.arm(db.arm)
     centre = robot.tree.tree_joint_names.index(arm.joint_names[1]) + 1  # where the shoulder axes meet
-    shoulder = robot.tree.fk(robot.home())[centre, :3, 3]
+    shoulder = robot.tree.fk(robot.home())[centre, :3, 3].copy()
     reach = float(np.median(np.linalg.norm(db.reached_m - shoulder, axis=1)))
+    if len(_SHOULDER_CACHE) > 64:
+        _SHOULDER_CACHE.clear()
+    _SHOULDER_CACHE[key] = (robot, db, shoulder, reach)
+    return shoulder, reach
+
+
+def pointing_goal(robot: Robot, db: ActionDatabase, target: np.ndarray) -> np.ndarray:
+    """Where the fingertip goes to point at ``target``: on the ray from the shoulder, at the examples' reach."""
+    shoulder, reach = _shoulder_and_reach(robot, db)
     d = target - shoulder
     dist = float(np.linalg.norm(d))
     return target.copy() if dist <= reach or dist < 1e-9 else shoulder + d * (reach / dist)
@@ -477,6 +527,14 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
             return failure("the start posture collides", initial, collisions)
         bad = np.nonzero(collisions)[0]
         t2 = time.perf_counter()
+        if p.stop_when_blocked:
+            i_blocked = search.blocked_time(T[bad])
+            if i_blocked >= 0:
+                stats.ms_search = (time.perf_counter() - t2) * 1e3
+                return failure(f"every one of the {db.n_examples} examples collides on its own at "
+                               f"t = {T[bad][i_blocked] * frame_dt:.2f} s, so no blend of them is expected to pass the "
+                               f"obstacle there (a heuristic; stop_when_blocked=False searches anyway)",
+                               initial, collisions)
         search.seed(int(bad[0]), int(bad[-1]), n_samples)
         found = search.run()
         stats.ms_search = (time.perf_counter() - t2) * 1e3

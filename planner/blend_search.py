@@ -18,7 +18,7 @@ from numba import njit
 from .moving_check import collides_moving
 
 __all__ = ["search_kernel", "sample_weight_time", "seed_rng", "blend_postures", "collisions_along", "chain_sample_counts",
-           "edge_sample_count", "STATUS_FOUND", "STATUS_EXHAUSTED"]
+           "edge_sample_count", "first_blocked_time", "STATUS_FOUND", "STATUS_EXHAUSTED"]
 
 STATUS_EXHAUSTED = 0
 STATUS_FOUND = 1
@@ -146,32 +146,51 @@ def sample_weight_time(w_goal, used, outside, lo_t, hi_t, p_outside, failed_t, n
 
 
 @njit(cache=True, inline="always")
-def _nearest(T, W, A, n, t, w, w_metric, before):  # pragma: no cover - compiled
-    """The node nearest to (w, t) on the given side of t: |dt| in frames, plus w_metric x |dw|_1 when > 0."""
+def _node_distance(T, W, i, t, w, w_metric, best_d):  # pragma: no cover - compiled
+    """|dt| (frames) + w_metric x |dw|_1 of node i to (w, t); any value >= best_d once it cannot beat best_d."""
+    d = abs(T[i] - t)
+    if d >= best_d or w_metric <= 0.0:
+        return d
+    dw = 0.0
+    bound = (best_d - d) / w_metric
+    for e in range(w.shape[0]):
+        dw += abs(W[i, e] - w[e])
+        if dw > bound:
+            break
+    return d + w_metric * dw
+
+
+@njit(cache=True, inline="always")
+def _nearest(T, W, A, head, nxt, t, w, w_metric, before):  # pragma: no cover - compiled
+    """The node nearest to (w, t) strictly on the given side of t (ties: the lower index). Nodes are listed per
+    frame (bucket b holds the nodes with b <= T < b + 1: head[b], then nxt[i]); buckets are visited outward from
+    t's and the visit stops once |dt| alone cannot beat the best distance found."""
     best = -1
     best_d = 1e300
-    for i in range(n):
-        if not A[i]:
-            continue
-        if before and T[i] >= t:
-            continue
-        if (not before) and T[i] <= t:
-            continue
-        d = abs(T[i] - t)
-        if d >= best_d:
-            continue  # |dt| alone is a lower bound of the distance
-        if w_metric > 0.0:
-            dw = 0.0
-            bound = (best_d - d) / w_metric
-            for e in range(w.shape[0]):
-                dw += abs(W[i, e] - w[e])
-                if dw >= bound:
-                    break
-            d += w_metric * dw
-        if d < best_d:
-            best = i
-            best_d = d
+    nb = head.shape[0]
+    b0 = min(max(int(t), 0), nb - 1)
+    b = b0
+    while 0 <= b < nb:
+        gap = (t - (b + 1)) if before else (b - t)  # |dt| of the bucket's nearest possible node
+        if b != b0 and gap >= best_d:
+            break
+        i = head[b]
+        while i >= 0:
+            if A[i] and ((T[i] < t) if before else (T[i] > t)):
+                d = _node_distance(T, W, i, t, w, w_metric, best_d)
+                if d < best_d or (d == best_d and i < best):
+                    best = i
+                    best_d = d
+            i = nxt[i]
+        b = b - 1 if before else b + 1
     return best
+
+
+@njit(cache=True, inline="always")
+def _bucket_insert(T, head, nxt, i):  # pragma: no cover - compiled
+    b = min(max(int(T[i]), 0), head.shape[0] - 1)
+    nxt[i] = head[b]
+    head[b] = i
 
 
 @njit(cache=True, inline="always")
@@ -253,25 +272,40 @@ def search_kernel(md, w_goal, used, outside, step, t_delta, w_step, w_metric, lo
     failed_t = np.empty(cap)
     n1 = sizes[0]
     n2 = sizes[1]
+    n_buckets = int(hi_t) + 2
+    head1 = np.full(n_buckets + 1, -1, dtype=np.int64)
+    head2 = np.full(n_buckets + 1, -1, dtype=np.int64)
+    nxt1 = np.full(T1.shape[0], -1, dtype=np.int64)
+    nxt2 = np.full(T2.shape[0], -1, dtype=np.int64)
+    for i in range(n1):
+        _bucket_insert(T1, head1, nxt1, i)
+    for i in range(n2):
+        _bucket_insert(T2, head2, nxt2, i)
+    n_failed = 0
+    dirty = True  # the list of nodes near an obstacle (alive, F >= fail_threshold) needs rebuilding
     for _ in range(n_expansions):
         counters[4] += 1
-        n_failed = 0
-        for i in range(n1):
-            if A1[i] and F1[i] >= fail_threshold:
-                failed_t[n_failed] = T1[i]
-                n_failed += 1
-        for i in range(n2):
-            if A2[i] and F2[i] >= fail_threshold:
-                failed_t[n_failed] = T2[i]
-                n_failed += 1
+        if dirty:
+            n_failed = 0
+            for i in range(n1):
+                if A1[i] and F1[i] >= fail_threshold:
+                    failed_t[n_failed] = T1[i]
+                    n_failed += 1
+            for i in range(n2):
+                if A2[i] and F2[i] >= fail_threshold:
+                    failed_t[n_failed] = T2[i]
+                    n_failed += 1
+            dirty = False
         t_rand = sample_weight_time(w_goal, used, outside, lo_t, hi_t, p_outside, failed_t, n_failed, p_obstacle,
                                     t_delta, weight_power, w_rand)
-        i1 = _nearest(T1, W1, A1, n1, t_rand, w_rand, w_metric, True)
-        i2 = _nearest(T2, W2, A2, n2, t_rand, w_rand, w_metric, False)
+        i1 = _nearest(T1, W1, A1, head1, nxt1, t_rand, w_rand, w_metric, True)
+        i2 = _nearest(T2, W2, A2, head2, nxt2, t_rand, w_rand, w_metric, False)
         if i1 < 0 or i2 < 0:
             continue
         counters[2] += 1
         counters[1] += 1
+        f1_before = F1[i1]
+        f2_before = F2[i2]
         if _edge_free(md, W1[i1], T1[i1], W2[i2], T2[i2], step, t_contact, use_contact, cA, cB, poses, scratch, q, w,
                       counters):
             if _check_root_path(md, W1, T1, P1, C1, A1, n1, i1, True, step, t_contact, use_contact, cA, cB,
@@ -283,13 +317,21 @@ def search_kernel(md, w_goal, used, outside, step, t_delta, w_step, w_metric, lo
                 result[0] = i1
                 result[1] = i2
                 return STATUS_FOUND
+            dirty = True  # a broken edge dropped a subtree
         else:
             F1[i1] += 1
             F2[i2] += 1
-        n1 = _expand(md, W1, T1, P1, C1, F1, A1, n1, i1, w_rand, t_rand, t_delta, w_step, t_contact, use_contact, cA,
+        m1 = _expand(md, W1, T1, P1, C1, F1, A1, n1, i1, w_rand, t_rand, t_delta, w_step, t_contact, use_contact, cA,
                      cB, poses, scratch, q, counters)
-        n2 = _expand(md, W2, T2, P2, C2, F2, A2, n2, i2, w_rand, t_rand, t_delta, w_step, t_contact, use_contact, cA,
+        m2 = _expand(md, W2, T2, P2, C2, F2, A2, n2, i2, w_rand, t_rand, t_delta, w_step, t_contact, use_contact, cA,
                      cB, poses, scratch, q, counters)
+        if m1 > n1:
+            _bucket_insert(T1, head1, nxt1, n1)
+        if m2 > n2:
+            _bucket_insert(T2, head2, nxt2, n2)
+        n1, n2 = m1, m2
+        if f1_before < fail_threshold <= F1[i1] or f2_before < fail_threshold <= F2[i2]:
+            dirty = True  # a node reached the threshold (F only grows: the only way into the list)
     sizes[0] = n1
     sizes[1] = n2
     return STATUS_EXHAUSTED
@@ -323,3 +365,26 @@ def chain_sample_counts(md, CW, CT, step, counts):  # pragma: no cover - compile
     """Samples of each edge of a node chain (weights CW (n, E), frames CT (n,)), as the edge checks take them."""
     for i in range(CW.shape[0] - 1):
         counts[i] = max(edge_sample_count(md, CW[i], CT[i], CW[i + 1], CT[i + 1], step), 1)
+
+
+@njit(cache=True)
+def first_blocked_time(md, T, t_contact, use_contact, cA, cB):  # pragma: no cover - compiled
+    """Index of the first frame T[i] at which every example's own posture (weight 1 on it, the start offset faded
+    in) collides, or -1 when each frame has a free example. At each frame the examples are tried until one is free."""
+    E = md[0].shape[1]
+    w = np.zeros(E)
+    q = np.empty(md[0].shape[2])
+    poses = cA[0].copy()
+    scratch = np.empty((3, 4))
+    for i in range(T.shape[0]):
+        blocked = True
+        for e in range(E):
+            w[e] = 1.0
+            _posture(md, w, T[i], q)
+            w[e] = 0.0
+            if not collides_moving(q, cB if (use_contact and T[i] >= t_contact) else cA, poses, scratch):
+                blocked = False
+                break
+        if blocked:
+            return i
+    return -1

@@ -158,3 +158,66 @@ def test_helpers() -> None:
     assert ease(0.0) == 0.0 and ease(1.0) == 1.0 and abs(ease(0.5) - 0.5) < 1e-12
     u = np.linspace(0, 1, 11)
     assert np.all(np.diff(ease(u)) >= 0)
+
+
+def test_output_smoothing_is_a_gaussian_with_its_ends_pinned(rng: np.random.Generator) -> None:
+    from scipy.ndimage import gaussian_filter1d
+
+    from planner.action_planner import _smooth, _smoothing_matrix
+
+    for n in (4, 31, 97):
+        q = rng.normal(size=(n, 5))
+        np.testing.assert_allclose(_smoothing_matrix(n, 2.5) @ q, gaussian_filter1d(q, 2.5, axis=0, mode="nearest"),
+                                   atol=1e-12)
+        out = _smooth(q, 2.5)
+        np.testing.assert_allclose(out[[0, -1]], q[[0, -1]], atol=1e-12)
+    still = np.ones((50, 3)) * np.array([0.1, -0.2, 0.3])
+    np.testing.assert_allclose(_smooth(still, 2.5), still, atol=1e-12)  # a posture held stays as it is
+
+
+def test_a_frame_at_which_every_example_collides_stops_the_search(setup) -> None:  # type: ignore[no-untyped-def]
+    from planner.action_planner import PlanStats, _Search
+
+    robot, dbs = setup
+    db = dbs["point"]
+    eef = robot.arm("right").end_effector_link
+    mid = int(0.6 * db.stroke_frame)
+    hands = robot.tree.fk_batch(db.motions[:, mid])[:, eef, :3, 3]  # every example's hand on its way to the stroke
+    centre = hands.mean(axis=0)
+    ball = planner.SphereObstacle("ball", planner.make_transform(centre),
+                                  float(np.linalg.norm(hands - centre, axis=1).max()) + 0.005)
+    checker = planner.CollisionChecker(robot, [ball], links=UPPER_BODY)
+    ib = planner.inverse_blend(db, robot, db.reached_m[3])
+    search = _Search(db, checker, PlannerParams(), PlanStats(), float(db.stroke_frame), ib.used, ib.weights)
+    frames = np.linspace(0.0, float(db.stroke_frame), 25)
+    E = db.n_examples
+    each = np.array([search.collides(search.postures(np.eye(E), np.full(E, t)), np.full(E, t)).all() for t in frames])
+    assert each.any() and not each.all()  # some frames are blocked for every example, others are not
+    assert search.blocked_time(frames) == int(np.argmax(each))
+    assert search.blocked_time(frames[~each]) == -1
+
+
+def test_the_planner_stops_early_where_every_example_is_blocked(setup) -> None:  # type: ignore[no-untyped-def]
+    robot, dbs = setup
+    db = dbs["point"]
+    eef = robot.arm("right").end_effector_link
+    rng = np.random.default_rng(3)
+    stopped = 0
+    for _ in range(60):
+        target = db.reached_m[rng.integers(db.n_examples)] + rng.normal(scale=0.01, size=3)
+        w = planner.inverse_blend(db, robot, target).weights
+        path = robot.tree.fk_batch(db.blend(w)[: db.stroke_frame + 1])[:, eef, :3, 3]
+        centre = path[rng.integers(len(path) // 3, 2 * len(path) // 3)] + rng.normal(scale=0.01, size=3)
+        ball = planner.SphereObstacle("ball", planner.make_transform(centre), float(rng.uniform(0.03, 0.07)))
+        checker = planner.CollisionChecker(robot, [ball], links=UPPER_BODY)
+        plan = plan_action(robot, db, checker, target, q_a=robot.home(), seed=1)
+        if "collides on its own" not in plan.reason:
+            continue
+        stopped += 1
+        assert not plan.success and plan.stats.expansions == 0
+        assert plan.initial_collisions.any() and not plan.initial_collisions[[0, -1]].any()  # the search's case
+        # searching anyway finds no motion either (what the stop saves)
+        searched = plan_action(robot, db, checker, target, q_a=robot.home(), seed=1,
+                               params=PlannerParams(stop_when_blocked=False))
+        assert not searched.success and searched.stats.expansions == PlannerParams().n_max
+    assert stopped >= 2
