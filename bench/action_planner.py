@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import time
 from pathlib import Path
@@ -213,7 +214,7 @@ def main() -> int:
                        corr=mq.velocity_profile_corr)
         ours_rows.append(row)
         if not plan.success:
-            why = plan.reason.split(" after ")[0].split(" (")[0]
+            why = re.sub(r"[0-9.]+ s\b", "# s", plan.reason.split(" after ")[0].split(" (")[0])
             reasons[why] = reasons.get(why, 0) + 1
         if not args.no_rrt:
             q_g = ib.weights @ db.stroke_postures

@@ -51,7 +51,7 @@ from .blend_search import (
 )
 from .collision import CollisionChecker
 from .inverse_blending import DEFAULT_K, inverse_blend
-from .moving_check import moving_joints, moving_kernel_args
+from .moving_check import link_positions, moving_joints, moving_kernel_args
 from .robot import Robot
 
 __all__ = ["PlannerParams", "Node", "PlanStats", "ActionPlan", "plan_action", "ease", "ACTION_TOLERANCE_M",
@@ -249,6 +249,15 @@ class _Search:
                          self.contact_checker is not None, cA, cB, first_only, out)
         return out
 
+    def link_path(self, Q: np.ndarray, link: int) -> np.ndarray:
+        """Positions (N, 3) of ``link`` in the world (the checker's frame) along postures of the search."""
+        cA = self.kernels()[0]
+        if link - 1 in set(cA[1].tolist()):  # a moving link: only the moving joints are recomputed
+            out = np.empty((len(Q), 3))
+            link_positions(np.ascontiguousarray(Q, dtype=np.float64), cA, link, out)
+            return out
+        return self.checker.robot.tree.fk_batch(Q, self.checker.base_pose)[:, link, :3, 3]
+
     def blocked_time(self, T: np.ndarray) -> int:
         """Index of the first frame of T at which every example's own posture collides (-1: none is blocked)."""
         cA, cB = self.kernels()
@@ -287,12 +296,13 @@ class _Search:
         E = self.db.n_examples
         self.arrays = []
         for idx in (idx1, idx2):
-            W = np.zeros((capacity, E))
-            T = np.zeros(capacity)
-            P = np.full(capacity, -1, dtype=np.int64)
-            C = np.zeros(capacity, dtype=np.bool_)
+            # (entries past the tree's size are never read: every loop runs to it)
+            W = np.empty((capacity, E))
+            T = np.empty(capacity)
+            P = np.empty(capacity, dtype=np.int64)
+            C = np.empty(capacity, dtype=np.bool_)
             F = np.zeros(capacity, dtype=np.int64)
-            A = np.zeros(capacity, dtype=np.bool_)
+            A = np.empty(capacity, dtype=np.bool_)
             for j, i in enumerate(idx):
                 W[j] = self.w_goal
                 T[j] = i * self.step
@@ -390,7 +400,8 @@ def _smooth(q: np.ndarray, sigma_samples: float) -> np.ndarray:
     return out + (1 - u) * (q[0] - out[0]) + u * (q[-1] - out[-1])
 
 
-def _retime(robot: Robot, db: ActionDatabase, q: np.ndarray, weights: np.ndarray, eef: int) -> np.ndarray:
+def _retime(robot: Robot, db: ActionDatabase, q: np.ndarray, weights: np.ndarray, eef: int,
+            sol_path: np.ndarray | None = None) -> np.ndarray:
     """Resample ``q`` so that the end effector's progress follows that of the example closest in duration.
 
     Progress is the hand's arc length mixed with normalised time (RETIME_TIME_SHARE of it): where the
@@ -409,7 +420,8 @@ def _retime(robot: Robot, db: ActionDatabase, q: np.ndarray, weights: np.ndarray
         if len(_REF_ARC_CACHE) > 1024:
             _REF_ARC_CACHE.clear()
         _REF_ARC_CACHE[key] = (db.motions, ref_s)
-    sol_path = robot.tree.fk_batch(q)[:, eef, :3, 3]
+    if sol_path is None:
+        sol_path = robot.tree.fk_batch(q)[:, eef, :3, 3]
     sol_s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(sol_path, axis=0), axis=1))])
     if ref_s[-1] <= 0 or sol_s[-1] <= 0:
         return q
@@ -555,7 +567,8 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     # the post-processing passes are kept only when the result stays collision-free
     options = []
     if p.retime:
-        retimed_q = _retime(robot, db, planned, ib.weights, eef)
+        # (the hand's arc length is all the re-timing reads, so the world frame serves as well as the root's)
+        retimed_q = _retime(robot, db, planned, ib.weights, eef, search.link_path(planned, eef))
         options += [(_smooth(retimed_q, SMOOTHING_SAMPLES), True, p.gaze), (retimed_q, True, p.gaze)]
     options += [(planned, False, p.gaze), (planned, False, False)]
     reach = None

@@ -31,7 +31,7 @@ from .geometry import point_segment_distance
 from .kinematics import JOINT_PRISMATIC, _fk_joints_into
 from .robot import Robot
 
-__all__ = ["moving_kernel_args", "collides_moving", "moving_joints"]
+__all__ = ["moving_kernel_args", "collides_moving", "moving_joints", "link_positions"]
 
 # Static parts are culled only when farther than the margin by at least this much (m): rounding never decides.
 _CULL_SLACK_M = 1e-6
@@ -195,3 +195,16 @@ def collides_moving(q, c, poses, A):  # pragma: no cover - compiled
     d = _clearance_of_poses(poses, c[7], c[8], c[9], c[10], c[11], c[12], c[13], c[14], c[15], c[16], c[17], c[18],
                             c[19], c[20], c[21], c[22], c[23], c[24], c[25], c[26], margin)
     return d < margin
+
+
+@njit(cache=True)
+def link_positions(Q, c, link, out):  # pragma: no cover - compiled
+    """out[i] = position of ``link`` for posture Q[i] (c from :func:`moving_kernel_args`; the link must be one
+    that moves, or lie on the static body, whose pose c[0] holds)."""
+    poses = c[0].copy()
+    A = np.empty((3, 4))
+    for i in range(Q.shape[0]):
+        _fk_joints_into(Q[i], c[1], c[2], c[3], c[4], c[5], c[6], poses, A)
+        out[i, 0] = poses[link, 0, 3]
+        out[i, 1] = poses[link, 1, 3]
+        out[i, 2] = poses[link, 2, 3]
