@@ -223,7 +223,7 @@ def _check_root_path(md, W, T, P, C, A, n, start, forward, step, t_contact, use_
 
 @njit(cache=True)
 def _expand(md, W, T, P, C, F, A, n, i, w_rand, t_rand, t_delta, w_step, t_contact, use_contact, cA, cB, poses,
-            scratch, q, counters):  # pragma: no cover - compiled
+            scratch, q, w_scratch, probes, counters):  # pragma: no cover - compiled
     span = t_rand - T[i]
     if abs(span) < 1e-9 or n >= T.shape[0]:
         return n
@@ -243,6 +243,18 @@ def _expand(md, W, T, P, C, F, A, n, i, w_rand, t_rand, t_delta, w_step, t_conta
     if collides_moving(q, cB if (use_contact and t_new >= t_contact) else cA, poses, scratch):
         F[i] += 1
         return n
+    for k in range(probes):  # a few points of its edge too (midpoint first; the full edge waits for a connection)
+        level = 1 << int(math.log2(k + 1))  # bisection order: 1/2, 1/4, 3/4, 1/8, 3/8, ...
+        u = (2 * (k + 1 - level) + 1) / (2.0 * level)
+        sm = _ease(u)
+        t_mid = T[i] + (t_new - T[i]) * u
+        for e in range(W.shape[1]):
+            w_scratch[e] = W[i, e] * (1.0 - sm) + W[n, e] * sm
+        counters[0] += 1
+        _posture(md, w_scratch, t_mid, q)
+        if collides_moving(q, cB if (use_contact and t_mid >= t_contact) else cA, poses, scratch):
+            F[i] += 1
+            return n
     T[n] = t_new
     P[n] = i
     C[n] = False
@@ -253,7 +265,7 @@ def _expand(md, W, T, P, C, F, A, n, i, w_rand, t_rand, t_delta, w_step, t_conta
 
 @njit(cache=True)
 def search_kernel(md, w_goal, used, outside, step, t_delta, w_step, w_metric, lo_t, hi_t, p_outside, p_obstacle,
-                  fail_threshold, weight_power,
+                  fail_threshold, weight_power, edge_probes,
                   n_expansions, t_contact, use_contact, cA, cB, seed,
                   W1, T1, P1, C1, F1, A1, W2, T2, P2, C2, F2, A2, sizes, counters, result):  # pragma: no cover
     """Run up to ``n_expansions`` expansions on the trees (sizes = [n1, n2], updated).
@@ -322,9 +334,9 @@ def search_kernel(md, w_goal, used, outside, step, t_delta, w_step, w_metric, lo
             F1[i1] += 1
             F2[i2] += 1
         m1 = _expand(md, W1, T1, P1, C1, F1, A1, n1, i1, w_rand, t_rand, t_delta, w_step, t_contact, use_contact, cA,
-                     cB, poses, scratch, q, counters)
+                     cB, poses, scratch, q, w, edge_probes, counters)
         m2 = _expand(md, W2, T2, P2, C2, F2, A2, n2, i2, w_rand, t_rand, t_delta, w_step, t_contact, use_contact, cA,
-                     cB, poses, scratch, q, counters)
+                     cB, poses, scratch, q, w, edge_probes, counters)
         if m1 > n1:
             _bucket_insert(T1, head1, nxt1, n1)
         if m2 > n2:

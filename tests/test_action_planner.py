@@ -61,6 +61,18 @@ def test_blend_that_collides_is_repaired(setup) -> None:  # type: ignore[no-unty
     ray = (tip - shoulder) / np.linalg.norm(tip - shoulder)
     off_ray = np.linalg.norm(np.cross(target - shoulder, ray))
     assert off_ray < 0.01 * np.linalg.norm(target - shoulder) + 0.002
+    # every grown node's posture, and its edge to the parent at 1/4, 1/2 and 3/4, is free (edge_probes = 3)
+    search = plan.tree_source
+    assert search is not None and PlannerParams().edge_probes == 3
+    for tree, n_seeds in zip(plan.trees, search.n_seeds, strict=True):
+        grown = [nd for nd in tree[n_seeds:] if nd.parent >= 0]
+        assert grown
+        for nd in grown:
+            parent = tree[nd.parent]
+            s = ease(np.array([0.25, 0.5, 0.75, 1.0]))[:, None]
+            W = parent.w[None] * (1 - s) + nd.w[None] * s
+            T = parent.t + (nd.t - parent.t) * np.array([0.25, 0.5, 0.75, 1.0])
+            assert not search.collides(search.postures(W, T), T).any()
 
 
 def test_collision_free_blend_is_the_answer(setup) -> None:  # type: ignore[no-untyped-def]
