@@ -24,10 +24,13 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+import blendwalk  # noqa: E402, F401  (first: it keeps BLAS single-threaded, see blendwalk/__init__.py)
+
+# isort: split
+import numpy as np  # noqa: E402
 
 import planner  # noqa: E402
 from blendwalk.databases import load_action_database  # noqa: E402

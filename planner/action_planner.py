@@ -39,6 +39,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from .action_db import ActionDatabase
 from .blend_search import (
@@ -372,27 +373,29 @@ class _Search:
         return out[0], out[1]
 
 
-_SMOOTHING_MATRICES: dict[tuple[int, float], np.ndarray] = {}
 _GAUSS_TRUNCATE = 4.0  # the kernel reaches this many sigmas (as scipy.ndimage.gaussian_filter1d)
 
 
-def _smoothing_matrix(n: int, sigma: float) -> np.ndarray:
-    """(n, n) Gaussian smoothing along time, edges repeated (scipy.ndimage.gaussian_filter1d, mode "nearest"),
-    built once per length."""
-    hit = _SMOOTHING_MATRICES.get((n, sigma))
-    if hit is None:
-        radius = int(_GAUSS_TRUNCATE * sigma + 0.5)
-        k = np.arange(-radius, radius + 1)
-        weights = np.exp(-0.5 * (k / sigma) ** 2)
-        weights /= weights.sum()
-        hit = np.zeros((n, n))
-        rows = np.repeat(np.arange(n), len(k))
-        cols = np.clip(rows + np.tile(k, n), 0, n - 1)
-        np.add.at(hit, (rows, cols), np.tile(weights, n))
-        if len(_SMOOTHING_MATRICES) > 256:
-            _SMOOTHING_MATRICES.clear()
-        _SMOOTHING_MATRICES[(n, sigma)] = hit
-    return hit
+def _gaussian_weights(sigma: float) -> np.ndarray:
+    radius = int(_GAUSS_TRUNCATE * sigma + 0.5)
+    k = np.arange(-radius, radius + 1)
+    weights = np.exp(-0.5 * (k / sigma) ** 2)
+    return weights / weights.sum()
+
+
+@njit(cache=True)
+def _convolve_nearest(q, weights, out):  # pragma: no cover - compiled
+    """out = q convolved along axis 0 with ``weights`` (odd length, centred), edges repeated (mode "nearest")."""
+    n = q.shape[0]
+    r = weights.shape[0] // 2
+    for i in range(n):
+        for j in range(q.shape[1]):
+            out[i, j] = 0.0
+        for k in range(-r, r + 1):
+            src = min(max(i + k, 0), n - 1)
+            wk = weights[k + r]
+            for j in range(q.shape[1]):
+                out[i, j] += wk * q[src, j]
 
 
 def _smooth(q: np.ndarray, sigma_samples: float) -> np.ndarray:
@@ -400,7 +403,8 @@ def _smooth(q: np.ndarray, sigma_samples: float) -> np.ndarray:
     where the solution chain turns become bends (the result is collision-checked like the others)."""
     if len(q) < 3 or sigma_samples <= 0:
         return q
-    out = _smoothing_matrix(len(q), float(sigma_samples)) @ q
+    out = np.empty_like(q)  # (compiled: a BLAS product here would wake its threads for a small matrix)
+    _convolve_nearest(np.ascontiguousarray(q, dtype=np.float64), _gaussian_weights(float(sigma_samples)), out)
     u = np.linspace(0.0, 1.0, len(q))[:, None]
     return out + (1 - u) * (q[0] - out[0]) + u * (q[-1] - out[-1])
 

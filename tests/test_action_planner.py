@@ -175,12 +175,13 @@ def test_helpers() -> None:
 def test_output_smoothing_is_a_gaussian_with_its_ends_pinned(rng: np.random.Generator) -> None:
     from scipy.ndimage import gaussian_filter1d
 
-    from planner.action_planner import _smooth, _smoothing_matrix
+    from planner.action_planner import _convolve_nearest, _gaussian_weights, _smooth
 
     for n in (4, 31, 97):
         q = rng.normal(size=(n, 5))
-        np.testing.assert_allclose(_smoothing_matrix(n, 2.5) @ q, gaussian_filter1d(q, 2.5, axis=0, mode="nearest"),
-                                   atol=1e-12)
+        out = np.empty_like(q)
+        _convolve_nearest(q, _gaussian_weights(2.5), out)
+        np.testing.assert_allclose(out, gaussian_filter1d(q, 2.5, axis=0, mode="nearest"), atol=1e-12)
         out = _smooth(q, 2.5)
         np.testing.assert_allclose(out[[0, -1]], q[[0, -1]], atol=1e-12)
     still = np.ones((50, 3)) * np.array([0.1, -0.2, 0.3])
