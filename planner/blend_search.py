@@ -5,7 +5,14 @@ Trees are preallocated arrays: weights W (capacity, E), times T (frames), parent
 failures F (failed expansions, for obstacle-biased sampling) and alive A. Children are
 always stored after their parents, so a subtree is dropped in one forward pass.
 Collision data come as two tuples (the full checker, and the contact checker used at
-times >= t_contact) in the layout of :meth:`planner.collision.CollisionChecker.kernel_args`.
+times >= t_contact) in the layout of :func:`planner.moving_check.moving_kernel_args`:
+the checkers specialised to the joints the search moves.
+
+Per call of :func:`search_kernel` the nodes are also listed per frame (buckets, for the
+nearest-node query), and the nodes near an obstacle (alive, with at least
+``fail_threshold`` failed expansions) are listed once and re-listed only when that set
+changes. The posture check is inlined at its call sites; passing the checkers' ~30 arrays
+to a function per posture cost about half the search time.
 """
 
 from __future__ import annotations
@@ -270,7 +277,8 @@ def search_kernel(md, w_goal, used, outside, step, t_delta, w_step, w_metric, lo
                   W1, T1, P1, C1, F1, A1, W2, T2, P2, C2, F2, A2, sizes, counters, result):  # pragma: no cover
     """Run up to ``n_expansions`` expansions on the trees (sizes = [n1, n2], updated).
 
-    counters: [node checks, edge checks, connections tried, broken edges, expansions]. On success
+    counters: [node checks (edge probes included), edge checks, connections tried, broken edges, expansions,
+    edge samples]. ``edge_probes`` points of a new node's edge are checked before it is inserted. On success
     result = [i1, i2] (the connected nodes) and STATUS_FOUND is returned.
     """
     np.random.seed(seed)
