@@ -130,12 +130,15 @@ def _edge_free(md, wa, ta, wb, tb, step, t_contact, use_contact, cA, cB, poses, 
 
 @njit(cache=True)
 def sample_weight_time(w_goal, used, outside, lo_t, hi_t, p_outside, failed_t, n_failed, p_obstacle, t_delta,
-                       weight_power, w_out):  # pragma: no cover - compiled
+                       weight_power, w_out, p_window=0.0, win_lo=0.0, win_hi=0.0):  # pragma: no cover - compiled
     """The paper's sampler: one example m (biased outside the k used), weight in [0.5, 1], the rest of w_goal
-    scaled down uniformly; t uniform in [lo_t, hi_t] or near a node that failed to expand."""
+    scaled down uniformly; t uniform in [lo_t, hi_t], near a node that failed to expand (p_obstacle), or within
+    t_delta of the frames [win_lo, win_hi] where M(w_g) collides (p_window)."""
     if n_failed > 0 and np.random.random() < p_obstacle:
         t = failed_t[np.random.randint(n_failed)] + np.random.uniform(-t_delta, t_delta)
         t = min(max(t, lo_t), hi_t)
+    elif p_window > 0.0 and np.random.random() < p_window:
+        t = np.random.uniform(max(win_lo - t_delta, lo_t), min(win_hi + t_delta, hi_t))
     else:
         t = np.random.uniform(lo_t, hi_t)
     if outside.shape[0] > 0 and np.random.random() < p_outside:
@@ -272,7 +275,7 @@ def _expand(md, W, T, P, C, F, A, n, i, w_rand, t_rand, t_delta, w_step, t_conta
 
 @njit(cache=True)
 def search_kernel(md, w_goal, used, outside, step, t_delta, w_step, w_metric, lo_t, hi_t, p_outside, p_obstacle,
-                  fail_threshold, weight_power, edge_probes,
+                  fail_threshold, weight_power, edge_probes, p_window, win_lo, win_hi,
                   n_expansions, t_contact, use_contact, cA, cB, seed,
                   W1, T1, P1, C1, F1, A1, W2, T2, P2, C2, F2, A2, sizes, counters, result):  # pragma: no cover
     """Run up to ``n_expansions`` expansions on the trees (sizes = [n1, n2], updated).
@@ -317,7 +320,7 @@ def search_kernel(md, w_goal, used, outside, step, t_delta, w_step, w_metric, lo
                     n_failed += 1
             dirty = False
         t_rand = sample_weight_time(w_goal, used, outside, lo_t, hi_t, p_outside, failed_t, n_failed, p_obstacle,
-                                    t_delta, weight_power, w_rand)
+                                    t_delta, weight_power, w_rand, p_window, win_lo, win_hi)
         i1 = _nearest(T1, W1, A1, head1, nxt1, t_rand, w_rand, w_metric, True)
         i2 = _nearest(T2, W2, A2, head2, nxt2, t_rand, w_rand, w_metric, False)
         if i1 < 0 or i2 < 0:

@@ -164,6 +164,11 @@ def test_sampler_follows_the_paper(setup) -> None:  # type: ignore[no-untyped-de
     near = [sample_weight_time(w_goal, used, outside, lo, hi, 0.7, np.array([20.0]), 1, 1.0, 4.0, 1.0, w)
             for _ in range(200)]
     assert min(near) >= 16.0 and max(near) <= 24.0
+    # toward the frames where M(w_g) collides: within t_delta of them, and both sides reached
+    seed_rng(3)
+    window = [sample_weight_time(w_goal, used, outside, lo, hi, 0.7, np.zeros(1), 0, 0.0, 4.0, 1.0, w, 1.0, 15.0, 18.0)
+              for _ in range(300)]
+    assert min(window) >= 11.0 and max(window) <= 22.0 and min(window) < 12.0 and max(window) > 21.0
 
 
 def test_helpers() -> None:
