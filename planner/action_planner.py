@@ -85,8 +85,8 @@ class PlannerParams:
     t_delta_share: float = 0.12  # t_delta as a share of [t_a, t_g]
     w_step: float = 0.0  # > 0: weights may move this far (L1) per expansion; 0: in proportion to the time step
     w_metric_frames: float = 10.0  # nearest node: |dt| (frames) + this x |dw|_1; 0: nearest in time only (the paper)
-    dt_a_share: float = 0.08  # sampling margins at both ends (share of [t_a, t_g])
-    dt_b_share: float = 0.08
+    dt_a_share: float = 0.02  # sampling margins at both ends (share of [t_a, t_g]); see BENCHMARKS.md for 0.08
+    dt_b_share: float = 0.02
     seeds_per_piece: int = 3
     outside_k_bias: float = 0.7  # probability of sampling an example outside the k of inverse blending
     obstacle_bias: float = 0.5  # probability of sampling time near nodes that failed to expand
