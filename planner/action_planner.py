@@ -54,6 +54,7 @@ from .blend_search import (
 )
 from .collision import CollisionChecker
 from .inverse_blending import DEFAULT_K, inverse_blend
+from .memo import IdentityCache
 from .moving_check import link_positions, moving_joints, moving_kernel_args
 from .robot import Robot
 
@@ -170,24 +171,22 @@ class ActionPlan:
 _CHUNK = 100  # expansions per compiled call (the time limit is checked between calls)
 
 
-_LAYOUT_CACHE: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
-_REF_ARC_CACHE: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]] = {}
+_LAYOUTS: IdentityCache[tuple[np.ndarray, np.ndarray, np.ndarray]] = IdentityCache()
+_REF_ARCS: IdentityCache[np.ndarray] = IdentityCache(1024)
+_SHOULDERS: IdentityCache[tuple[np.ndarray, float]] = IdentityCache()
 
 
 def _motion_layout(motions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The examples frame-major (T, E, n_q), the indices of the joints that vary across them, and every joint's
-    value where it does not (cached per motions array: a database is loaded once and planned with many times)."""
-    hit = _LAYOUT_CACHE.get(id(motions))
-    if hit is not None and hit[0] is motions:
-        return hit[1], hit[2], hit[3]
-    spread = np.ptp(motions, axis=(0, 1))
-    varying = np.nonzero(spread > 0.0)[0].astype(np.int64)
-    const = np.ascontiguousarray(np.where(spread > 0.0, 0.0, motions[0, 0]))
-    by_frame = np.ascontiguousarray(motions.transpose(1, 0, 2))
-    if len(_LAYOUT_CACHE) > 64:
-        _LAYOUT_CACHE.clear()
-    _LAYOUT_CACHE[id(motions)] = (motions, by_frame, varying, const)
-    return by_frame, varying, const
+    value where it does not (kept per motions array: a database is loaded once and planned with many times)."""
+
+    def build() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        spread = np.ptp(motions, axis=(0, 1))
+        varying = np.nonzero(spread > 0.0)[0].astype(np.int64)
+        const = np.ascontiguousarray(np.where(spread > 0.0, 0.0, motions[0, 0]))
+        return np.ascontiguousarray(motions.transpose(1, 0, 2)), varying, const
+
+    return _LAYOUTS.get((motions,), None, build)
 
 
 class _Search:
@@ -220,6 +219,7 @@ class _Search:
         self.arrays: list[tuple[np.ndarray, ...]] = []
         self.sizes = np.zeros(2, dtype=np.int64)
         self.n_seeds = (0, 0)
+        self.window = (0.0, 0.0)  # frames from M(w_g)'s first to its last colliding sample (set by seed)
 
     # -- postures and checks -------------------------------------------------------------------
     def postures(self, w: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -321,7 +321,7 @@ class _Search:
                 A[j] = True
             self.arrays.append((W, T, P, C, F, A))
         self.sizes = np.array([len(idx1), len(idx2)], dtype=np.int64)
-        self.window = (first_invalid * self.step, last_invalid * self.step)  # frames where M(w_g) collides
+        self.window = (first_invalid * self.step, last_invalid * self.step)
         self.n_seeds = (len(idx1), len(idx2))
 
     def run(self) -> list[tuple[np.ndarray, float]] | None:
@@ -425,16 +425,12 @@ def _retime(robot: Robot, db: ActionDatabase, q: np.ndarray, weights: np.ndarray
     """
     duration = float(weights @ db.durations_s)
     ref = int(np.argmin(np.abs(db.durations_s - duration)))
-    key = (id(db.motions), ref, eef)
-    hit = _REF_ARC_CACHE.get(key)
-    if hit is not None and hit[0] is db.motions:
-        ref_s = hit[1]
-    else:  # the example's hand arc length, once per database and example
+
+    def arc_length() -> np.ndarray:  # the example's hand arc length, once per database and example
         ref_path = robot.tree.fk_batch(db.motions[ref, : db.stroke_frame + 1])[:, eef, :3, 3]
-        ref_s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(ref_path, axis=0), axis=1))])
-        if len(_REF_ARC_CACHE) > 1024:
-            _REF_ARC_CACHE.clear()
-        _REF_ARC_CACHE[key] = (db.motions, ref_s)
+        return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(ref_path, axis=0), axis=1))])
+
+    ref_s = _REF_ARCS.get((db.motions, robot), (ref, eef), arc_length)
     if sol_path is None:
         sol_path = robot.tree.fk_batch(q)[:, eef, :3, 3]
     sol_s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(sol_path, axis=0), axis=1))])
@@ -469,23 +465,16 @@ def _gaze(robot: Robot, q: np.ndarray, target_in_root: np.ndarray) -> np.ndarray
     return out
 
 
-_SHOULDER_CACHE: dict[tuple[int, int], tuple[Robot, ActionDatabase, np.ndarray, float]] = {}
-
-
 def _shoulder_and_reach(robot: Robot, db: ActionDatabase) -> tuple[np.ndarray, float]:
     """Where the acting arm's shoulder axes meet, and the examples' median reach from there (kept per pair)."""
-    key = (id(robot), id(db))
-    hit = _SHOULDER_CACHE.get(key)
-    if hit is not None and hit[0] is robot and hit[1] is db:
-        return hit[2], hit[3]
-    arm = robot.arm(db.arm)
-    centre = robot.tree.tree_joint_names.index(arm.joint_names[1]) + 1  # where the shoulder axes meet
-    shoulder = robot.tree.fk(robot.home())[centre, :3, 3].copy()
-    reach = float(np.median(np.linalg.norm(db.reached_m - shoulder, axis=1)))
-    if len(_SHOULDER_CACHE) > 64:
-        _SHOULDER_CACHE.clear()
-    _SHOULDER_CACHE[key] = (robot, db, shoulder, reach)
-    return shoulder, reach
+
+    def build() -> tuple[np.ndarray, float]:
+        arm = robot.arm(db.arm)
+        centre = robot.tree.tree_joint_names.index(arm.joint_names[1]) + 1  # where the shoulder axes meet
+        shoulder = robot.tree.fk(robot.home())[centre, :3, 3].copy()
+        return shoulder, float(np.median(np.linalg.norm(db.reached_m - shoulder, axis=1)))
+
+    return _SHOULDERS.get((robot, db), None, build)
 
 
 def pointing_goal(robot: Robot, db: ActionDatabase, target: np.ndarray) -> np.ndarray:

@@ -29,6 +29,7 @@ from numba import njit
 from .collision import CollisionChecker, _clearance_of_poses
 from .geometry import point_segment_distance
 from .kinematics import JOINT_PRISMATIC, _fk_joints_into
+from .memo import IdentityCache
 from .robot import Robot
 
 __all__ = ["moving_kernel_args", "collides_moving", "moving_joints", "link_positions"]
@@ -54,14 +55,15 @@ class _MovingStructure:
     static_pairs: np.ndarray  # pairs of static capsules
 
 
-_STRUCTURES: dict[tuple[int, bytes, bytes], tuple[object, _MovingStructure]] = {}
+_STRUCTURES: IdentityCache[_MovingStructure] = IdentityCache()
 
 
 def _structure(robot: Robot, pairs: np.ndarray, moving_q: np.ndarray) -> _MovingStructure:
-    key = (id(robot), np.asarray(moving_q, dtype=np.int64).tobytes(), pairs.tobytes())
-    hit = _STRUCTURES.get(key)
-    if hit is not None and hit[0] is robot:
-        return hit[1]
+    key = (np.asarray(moving_q, dtype=np.int64).tobytes(), pairs.tobytes())
+    return _STRUCTURES.get((robot,), key, lambda: _build_structure(robot, pairs, moving_q))
+
+
+def _build_structure(robot: Robot, pairs: np.ndarray, moving_q: np.ndarray) -> _MovingStructure:
     tree, caps = robot.tree, robot.capsules
     moving_set = {int(i) for i in moving_q}
     link_moves = np.zeros(tree.n_links, dtype=bool)
@@ -80,14 +82,10 @@ def _structure(robot: Robot, pairs: np.ndarray, moving_q: np.ndarray) -> _Moving
     extent = np.maximum(np.linalg.norm(caps.a_in_link, axis=1), np.linalg.norm(caps.b_in_link, axis=1))
     cap_reach = np.where(cap_moves, reach[caps.link] + extent + caps.radius_m, math.inf)
     any_moving = cap_moves[pairs].any(axis=1) if len(pairs) else np.zeros(0, dtype=bool)
-    out = _MovingStructure(np.nonzero(link_moves[1:])[0].astype(np.int64), cap_moves,
-                           np.where(cap_moves, anchor[caps.link], 0), cap_reach,
-                           np.ascontiguousarray(pairs[any_moving]).reshape(-1, 2),
-                           np.ascontiguousarray(pairs[~any_moving]).reshape(-1, 2))
-    if len(_STRUCTURES) > 64:
-        _STRUCTURES.clear()
-    _STRUCTURES[key] = (robot, out)
-    return out
+    return _MovingStructure(np.nonzero(link_moves[1:])[0].astype(np.int64), cap_moves,
+                            np.where(cap_moves, anchor[caps.link], 0), cap_reach,
+                            np.ascontiguousarray(pairs[any_moving]).reshape(-1, 2),
+                            np.ascontiguousarray(pairs[~any_moving]).reshape(-1, 2))
 
 
 @njit(cache=True)

@@ -239,3 +239,22 @@ def test_the_planner_stops_early_where_every_example_is_blocked(setup) -> None: 
                                params=PlannerParams(stop_when_blocked=False))
         assert not searched.success and searched.stats.expansions == PlannerParams().n_max
     assert stopped >= 2
+
+
+def test_identity_cache_builds_once_per_owner_and_key() -> None:
+    from planner.memo import IdentityCache
+
+    cache: IdentityCache[int] = IdentityCache(limit=2)
+    calls: list[str] = []
+    a, b = np.zeros(3), np.zeros(3)  # equal values, different objects
+
+    def build(tag: str) -> int:
+        calls.append(tag)
+        return len(calls)
+
+    assert cache.get((a,), 1, lambda: build("a1")) == 1
+    assert cache.get((a,), 1, lambda: build("again")) == 1  # kept
+    assert cache.get((b,), 1, lambda: build("b1")) == 2  # another object, even with equal contents
+    assert cache.get((a,), 2, lambda: build("a2")) == 3  # another extra key; the cache was full, so it emptied
+    assert cache.get((a,), 1, lambda: build("a1 again")) == 4
+    assert calls == ["a1", "b1", "a2", "a1 again"]
