@@ -22,6 +22,8 @@ import json
 import re
 import sys
 import time
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -35,7 +37,7 @@ import numpy as np  # noqa: E402
 import planner  # noqa: E402
 from blendwalk.databases import load_action_database  # noqa: E402
 from blendwalk.progress import progress_bar  # noqa: E402
-from planner.action_planner import PlannerParams, plan_action  # noqa: E402
+from planner.action_planner import ActionPlan, PlannerParams, plan_action  # noqa: E402
 from planner.metrics import motion_quality  # noqa: E402
 
 UPPER_BODY = ["r_upper_arm", "r_forearm", "r_hand", "l_upper_arm", "l_forearm", "l_hand", "head"]
@@ -65,10 +67,66 @@ def random_rotation(rng: np.random.Generator) -> np.ndarray:
                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
+
+@dataclass(frozen=True)
+class Problem:
+    """One trial: the target, its inverse blending, the checker with the obstacle crossing M(w_g) (None when no
+    placement was found), and whether inverse blending alone would have sufficed with an obstacle at random."""
+
+    target: np.ndarray
+    ib: planner.InverseBlendResult
+    checker: planner.CollisionChecker | None
+    ib_alone: bool
+
+
+def draw_problems(robot: planner.Robot, db: planner.ActionDatabase, shapes: list[tuple[np.ndarray, np.ndarray]],
+                  grids: list[planner.SdfGrid], seed: int) -> Iterator[Problem]:
+    """The bench's trials, drawn from ``seed`` one after the other (the same sequence for every caller)."""
+    rng = np.random.default_rng(seed)
+    q_a = robot.home()
+    eef = robot.arm(db.arm).end_effector_link
+    while True:
+        near = db.nearest(db.reached_m[rng.integers(db.n_examples)], 4)
+        w = np.zeros(db.n_examples)
+        w[near] = rng.dirichlet(np.ones(len(near)))
+        target = robot.tree.fk(w @ db.stroke_postures)[eef, :3, 3]
+        ib = planner.inverse_blend(db, robot, target)
+        motion = db.blend(ib.weights)[: db.stroke_frame + 1]
+        hand_path = robot.tree.fk_batch(motion)[:, eef, :3, 3]
+        # obstacle at random (does inverse blending alone succeed?)
+        k = int(rng.integers(len(shapes)))
+        pose = np.eye(4)
+        pose[:3, :3] = random_rotation(rng)
+        pose[:3, 3] = rng.uniform([-0.05, -0.35, 0.0], [0.35, 0.2, 0.5])
+        obstacle = planner.MeshObstacle("obstacle", pose, *shapes[k])
+        chk = planner.CollisionChecker(robot, planner.ObstacleSet.from_obstacles([obstacle], {0: grids[k]}),
+                                       links=UPPER_BODY)
+        ib_alone = not chk.collides_batch(motion).any()
+        # obstacle crossing the blended motion, q_a and q_g free
+        checker = None
+        for _ in range(PLACEMENT_ATTEMPTS):
+            k = int(rng.integers(len(shapes)))
+            frame = int(rng.integers(int(0.25 * len(motion)), int(0.8 * len(motion))))
+            pose = np.eye(4)
+            pose[:3, :3] = random_rotation(rng)
+            pose[:3, 3] = hand_path[frame] + rng.normal(scale=0.02, size=3)
+            obstacle = planner.MeshObstacle("obstacle", pose, *shapes[k])
+            chk = planner.CollisionChecker(robot, planner.ObstacleSet.from_obstacles([obstacle], {0: grids[k]}),
+                                           links=UPPER_BODY)
+            hits = chk.collides_batch(motion)
+            if hits.any() and not hits[0] and not hits[-1] and not chk.collides(q_a):
+                checker = chk
+                break
+        yield Problem(target, ib, checker, ib_alone)
+
+
 def rrt_connect(robot: planner.Robot, checker: planner.CollisionChecker, q_a: np.ndarray, q_g: np.ndarray,
                 arm_idx: list[int], budget_s: float) -> tuple[np.ndarray | None, float]:
     from ompl import base as ob
     from ompl import geometric as og
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LOG_WARN)  # (its per-call progress lines would bury the table)
 
     n = len(arm_idx)
     space = ob.RealVectorStateSpace(n)
@@ -112,6 +170,25 @@ def resample_path(points: np.ndarray, n: int) -> np.ndarray:
     return np.stack([np.interp(u, s, points[:, i]) for i in range(points.shape[1])], axis=1)
 
 
+def run_ours(robot: planner.Robot, db: planner.ActionDatabase, checker: planner.CollisionChecker, target: np.ndarray,
+             q_a: np.ndarray, params: PlannerParams, trial: int, dt: float) -> tuple[dict[str, float], ActionPlan]:
+    t0 = time.perf_counter()
+    plan = plan_action(robot, db, checker, target, q_a=q_a, params=params, seed=trial)
+    ms = (time.perf_counter() - t0) * 1e3
+    row: dict[str, float] = {"solved": float(plan.success), "ms": ms, "fallback": float(plan.fallback),
+                             "ms_ib": plan.stats.ms_inverse_blending, "ms_initial": plan.stats.ms_initial_check,
+                             "ms_search": plan.stats.ms_search, "ms_output": plan.stats.ms_output,
+                             "ms_fallback": plan.stats.ms_fallback,
+                             "expansions": plan.stats.expansions, "node_checks": plan.stats.node_checks,
+                             "edge_samples": plan.stats.edge_samples, "connections": plan.stats.connections_tried}
+    if plan.success:
+        reach = plan.q[: plan.stroke_index + 1]
+        mq = motion_quality(robot, db, reach, dt, plan.hand_goal_m)
+        row.update(precision_mm=mq.precision_mm, example_distance=mq.example_distance_mean, ldlj=mq.ldlj,
+                   corr=mq.velocity_profile_corr)
+    return row, plan
+
+
 def summarise(rows: list[dict[str, float]], trials: int) -> dict[str, float]:
     solved = [r for r in rows if r["solved"]]
     failed = [r for r in rows if not r["solved"]]
@@ -120,14 +197,14 @@ def summarise(rows: list[dict[str, float]], trials: int) -> dict[str, float]:
         vals = [r[key] for r in rs if np.isfinite(r.get(key, np.nan))]
         return float(np.mean(vals)) if vals else float("nan")
 
-    phases = {f"mean_{k}": mean(k, rows) for k in ("ms_ib", "ms_initial", "ms_search", "ms_output", "expansions",
-                                                       "node_checks", "edge_samples", "connections")
+    phases = {f"mean_{k}": mean(k, rows) for k in ("ms_ib", "ms_initial", "ms_search", "ms_output", "ms_fallback",
+                                                       "expansions", "node_checks", "edge_samples", "connections")
               if any(k in r for r in rows)}
     return {**{"solved_rate": len(solved) / max(trials, 1), "mean_solved_ms": mean("ms", solved),
             "median_solved_ms": float(np.median([r["ms"] for r in solved])) if solved else float("nan"),
             "mean_failed_ms": mean("ms", failed), "precision_mm": mean("precision_mm", solved),
             "example_distance_mean": mean("example_distance", solved), "ldlj_mean": mean("ldlj", solved),
-            "velocity_profile_corr": mean("corr", solved)}, **phases}
+            "velocity_profile_corr": mean("corr", solved), "fallback_rate": mean("fallback", rows)}, **phases}
 
 
 def main() -> int:
@@ -137,6 +214,7 @@ def main() -> int:
     ap.add_argument("--json", type=Path, required=True)
     ap.add_argument("--budget-ms", type=float, default=50.0, help="time budget per planning call (both planners)")
     ap.add_argument("--no-rrt", action="store_true", help="skip the OMPL baseline")
+    ap.add_argument("--no-fallback", action="store_true", help="skip ours with the joint-space fallback")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     ap.add_argument("--n-max", type=int, default=500, help="N_max, the expansion limit (default 500, the paper's)")
     args = ap.parse_args()
@@ -150,7 +228,6 @@ def main() -> int:
     probes = [planner.MeshObstacle(f"m{i}", np.eye(4), v, f) for i, (v, f) in enumerate(shapes)]
     grids = [p.bake() for p in probes]
     triangles = sum(len(f) for _, f in shapes)
-    rng = np.random.default_rng(args.seed)
     q_a = robot.home()
     params = PlannerParams(time_limit_s=args.budget_ms / 1e3, n_max=args.n_max)
     budget_s = args.budget_ms / 1e3
@@ -162,63 +239,29 @@ def main() -> int:
     plan_action(robot, db, planner.CollisionChecker(robot, [warm], links=UPPER_BODY), warm_target, seed=0,
                 params=PlannerParams(n_max=20))
     bar = progress_bar("trials", args.quiet)
-    ours_rows, rrt_rows = [], []
+    ours_rows, rrt_rows, fallback_rows = [], [], []
+    fallback_params = replace(params, joint_fallback=True)
     reasons: dict[str, int] = {}
     ib_alone = 0
     placed = 0
+    problems = draw_problems(robot, db, shapes, grids, args.seed)
     for trial in range(args.trials):
-        near = db.nearest(db.reached_m[rng.integers(db.n_examples)], 4)
-        w = np.zeros(db.n_examples)
-        w[near] = rng.dirichlet(np.ones(len(near)))
-        target = robot.tree.fk(w @ db.stroke_postures)[eef, :3, 3]
-        ib = planner.inverse_blend(db, robot, target)
-        motion = db.blend(ib.weights)[: db.stroke_frame + 1]
-        hand_path = robot.tree.fk_batch(motion)[:, eef, :3, 3]
-        # obstacle at random (does inverse blending alone succeed?)
-        k = int(rng.integers(len(shapes)))
-        pose = np.eye(4)
-        pose[:3, :3] = random_rotation(rng)
-        pose[:3, 3] = rng.uniform([-0.05, -0.35, 0.0], [0.35, 0.2, 0.5])
-        obstacle = planner.MeshObstacle("obstacle", pose, *shapes[k])
-        chk = planner.CollisionChecker(robot, planner.ObstacleSet.from_obstacles([obstacle], {0: grids[k]}),
-                                       links=UPPER_BODY)
-        if not chk.collides_batch(motion).any():
-            ib_alone += 1
-        # obstacle crossing the blended motion, q_a and q_g free
-        checker = None
-        for _ in range(PLACEMENT_ATTEMPTS):
-            k = int(rng.integers(len(shapes)))
-            frame = int(rng.integers(int(0.25 * len(motion)), int(0.8 * len(motion))))
-            pose = np.eye(4)
-            pose[:3, :3] = random_rotation(rng)
-            pose[:3, 3] = hand_path[frame] + rng.normal(scale=0.02, size=3)
-            obstacle = planner.MeshObstacle("obstacle", pose, *shapes[k])
-            chk = planner.CollisionChecker(robot, planner.ObstacleSet.from_obstacles([obstacle], {0: grids[k]}),
-                                           links=UPPER_BODY)
-            hits = chk.collides_batch(motion)
-            if hits.any() and not hits[0] and not hits[-1] and not chk.collides(q_a):
-                checker = chk
-                break
+        problem = next(problems)
+        ib_alone += problem.ib_alone
+        checker, target, ib = problem.checker, problem.target, problem.ib
         if checker is None:
+            bar(trial + 1, args.trials)
             continue
         placed += 1
-        t0 = time.perf_counter()
-        plan = plan_action(robot, db, checker, target, q_a=q_a, params=params, seed=trial)
-        ms = (time.perf_counter() - t0) * 1e3
-        row: dict[str, float] = {"solved": float(plan.success), "ms": ms,
-                                 "ms_ib": plan.stats.ms_inverse_blending, "ms_initial": plan.stats.ms_initial_check,
-                                 "ms_search": plan.stats.ms_search, "ms_output": plan.stats.ms_output,
-                                 "expansions": plan.stats.expansions, "node_checks": plan.stats.node_checks,
-                                 "edge_samples": plan.stats.edge_samples, "connections": plan.stats.connections_tried}
-        if plan.success:
-            reach = plan.q[: plan.stroke_index + 1]
-            mq = motion_quality(robot, db, reach, dt, plan.hand_goal_m)
-            row.update(precision_mm=mq.precision_mm, example_distance=mq.example_distance_mean, ldlj=mq.ldlj,
-                       corr=mq.velocity_profile_corr)
+        row, plan = run_ours(robot, db, checker, target, q_a, params, trial, dt)
         ours_rows.append(row)
         if not plan.success:
             why = re.sub(r"[0-9.]+ s\b", "# s", plan.reason.split(" after ")[0].split(" (")[0])
             reasons[why] = reasons.get(why, 0) + 1
+        if not args.no_fallback:
+            # with the fallback on, a call whose blending search succeeds is the very same call: its row is reused
+            rep_row = row if plan.success else run_ours(robot, db, checker, target, q_a, fallback_params, trial, dt)[0]
+            fallback_rows.append(rep_row)
         if not args.no_rrt:
             q_g = ib.weights @ db.stroke_postures
             q_start = q_a.copy()
@@ -238,18 +281,22 @@ def main() -> int:
     out = {"trials": placed, "trials_drawn": args.trials, "seed": args.seed, "budget_ms": args.budget_ms,
            "triangles": triangles, "inverse_blending_alone_rate": ib_alone / max(args.trials, 1),
            "ours": summarise(ours_rows, placed), "ours_failure_reasons": reasons,
-           "rrtconnect": summarise(rrt_rows, placed) if rrt_rows else {}}
+           "rrtconnect": summarise(rrt_rows, placed) if rrt_rows else {},
+           "ours_fallback": summarise(fallback_rows, placed) if fallback_rows else {},
+           "ours_fallback_only": summarise([r for r in fallback_rows if r.get("fallback")],
+                                                  sum(1 for r in fallback_rows if r.get("fallback")))
+           if fallback_rows else {}}
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(out, indent=2))
     print(f"action planner: {placed} trials (seed {args.seed}), one mesh obstacle of {triangles} triangles in all, "
           f"budget {args.budget_ms:g} ms; inverse blending alone with a random obstacle: "
           f"{out['inverse_blending_alone_rate']:.1%}")
-    keys = list(out["ours"])
-    print(f"{'metric':<24}{'ours':>14}{'rrtconnect':>14}")
-    for key in keys:
-        a = out["ours"][key]
-        b = out["rrtconnect"].get(key, "") if out["rrtconnect"] else ""
-        print(f"{key:<24}{a:>14.3f}{b:>14.3f}" if isinstance(b, float) else f"{key:<24}{a:>14.3f}")
+    columns = [c for c in ("ours", "rrtconnect", "ours_fallback", "ours_fallback_only") if out[c]]
+    names = {"ours_fallback": "ours+fallback", "ours_fallback_only": "fallback only"}
+    print(f"{'metric':<24}" + "".join(f"{names.get(c, c):>16}" for c in columns))
+    for key in out["ours"]:
+        cells = [out[c].get(key) for c in columns]
+        print(f"{key:<24}" + "".join(f"{v:>16.3f}" if isinstance(v, float) else f"{'':>16}" for v in cells))
     print(f"wrote {args.json}")
     return 0
 

@@ -296,7 +296,8 @@ def _plan_summary(scene: Any, robot_name: str, placed: Any) -> dict[str, Any]:
             "reason": plan.reason, "placement": [placed.placement.x_m, placed.placement.y_m, placed.placement.yaw_rad],
             "placements_tried": placed.tried, "residual_mm": plan.residual_m * 1e3,
             "initial_colliding_samples": int(plan.initial_collisions.sum()), "expansions": plan.stats.expansions,
-            "ms": plan.stats.ms_total, "duration_s": float(wb.t_s[-1]) if wb.success else 0.0,
+            "joint_fallback": plan.fallback, "fallback_reason": plan.fallback_reason, "ms": plan.stats.ms_total,
+            "duration_s": float(wb.t_s[-1]) if wb.success else 0.0,
             "walk": {"steps": max(len(wb.footsteps) - 2, 0), "handover_s": wb.handover_t_s,
                      "graph_expansions": int(wb.stats.get("expansions", 0)),
                      "zmp_margin_min_mm": _zmp_margin_mm(placed), "upper_body_only": wb.upper_body_only},
@@ -340,6 +341,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
               f"{summary['residual_mm']:.2f} mm, {plan.stats.expansions} action expansions, "
               f"{summary['placements_tried']} placements tried, {summary['whole_body_ms']:.0f} ms; "
               f"plan: {summary['plan_file']}")
+        if plan.fallback:
+            print(f"note: no motion in the blending space ({plan.fallback_reason}); the colliding part was planned in "
+                  f"joint space instead, so it looks less like the examples")
     else:
         print(f"{scene.name}: planning failed: {plan.reason}", file=sys.stderr)
     return 0 if plan.success else 1

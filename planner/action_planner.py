@@ -32,6 +32,11 @@ database:
    checked).
 7. **Extensions** — the end effector's velocity profile re-timed toward the example
    most similar in duration; gaze: the head's pan and tilt track the target.
+8. **Joint-space fallback** (not in the paper; off unless ``joint_fallback``) — when the
+   search fails (blocked, or no connection within N_max), M(w_g) is kept outside its
+   colliding window and the window is planned in joint space by RRT-Connect
+   (planner.joint_rrt); the plan says ``fallback`` and why. On the bench about 10 % of
+   the problems have no path in the blending space at all (bench/blend_space_ceiling.py).
 """
 
 from __future__ import annotations
@@ -54,6 +59,7 @@ from .blend_search import (
 )
 from .collision import CollisionChecker
 from .inverse_blending import DEFAULT_K, inverse_blend
+from .joint_rrt import joint_path, resample_by_arc_length
 from .memo import IdentityCache
 from .moving_check import link_positions, moving_joints, moving_kernel_args
 from .robot import Robot
@@ -112,6 +118,10 @@ class PlannerParams:
     retime: bool = True
     gaze: bool = True
     time_limit_s: float = float("inf")  # wall-clock budget of the search (on top of N_max)
+    # last resort when the blending search fails (blocked, or no connection within N_max): keep M(w_g) outside its
+    # colliding window and plan the window in joint space (planner.joint_rrt); the plan says ``fallback``
+    joint_fallback: bool = False
+    fallback_iterations: int = 1000  # RRT-Connect iterations per attempt (two attempts: the window, then the reach)
 
 
 @dataclass
@@ -137,10 +147,13 @@ class PlanStats:
     ms_initial_check: float = 0.0
     ms_search: float = 0.0
     ms_output: float = 0.0
+    ms_fallback: float = 0.0  # the joint-space fallback (when the blending search failed and joint_fallback is on)
+    fallback_iterations: int = 0
+    fallback_segments: int = 0  # straight joint-space segments checked by the fallback
 
     @property
     def ms_total(self) -> float:
-        return self.ms_inverse_blending + self.ms_initial_check + self.ms_search + self.ms_output
+        return self.ms_inverse_blending + self.ms_initial_check + self.ms_search + self.ms_fallback + self.ms_output
 
 
 @dataclass
@@ -161,6 +174,16 @@ class ActionPlan:
     used_examples: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     sample_weights: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # weights of every planned sample
     hand_goal_m: np.ndarray = field(default_factory=lambda: np.zeros(3))  # where the end effector goes at t_g
+    # the blending search failed (fallback_reason says why) and the colliding window of M(w_g) was re-planned in joint
+    # space: the motion is the blend outside the window only (sample_weights there are w_g's)
+    fallback: bool = False
+    fallback_reason: str = ""
+
+    @property
+    def fallback_applies(self) -> bool:
+        """A failure of the blending search itself (blocked, or no connection): the joint-space fallback's case."""
+        return not self.success and self.tree_source is not None and not self.fallback and (
+            self.reason.startswith(("every one of", "no connection", "time limit")))
 
     @property
     def trees(self) -> tuple[list[Node], list[Node]]:
@@ -477,6 +500,31 @@ def _shoulder_and_reach(robot: Robot, db: ActionDatabase) -> tuple[np.ndarray, f
     return _SHOULDERS.get((robot, db), None, build)
 
 
+def _joint_fallback(search: _Search, robot: Robot, initial: np.ndarray, T: np.ndarray, bad: np.ndarray,
+                   iterations: int, seed: int, stats: PlanStats) -> np.ndarray | None:
+    """M(w_g) (``initial``, at frames T) with its colliding window re-planned in joint space: first between the
+    free postures t_delta before and after the window, then, failing that, over the whole reach (q_a to q_g).
+    The path is spread evenly by joint-space arc length over the window's samples."""
+    n = len(T)
+    margin = int(round(search.t_delta / search.step))
+    cA, cB = search.kernels()
+    q_ref = search.reference_posture()
+    tree = robot.tree
+    attempts = [(max(int(bad[0]) - margin, 0), min(int(bad[-1]) + margin, n - 1)), (0, n - 1)]
+    for attempt, (i, j) in enumerate(dict.fromkeys(attempts)):
+        # near the stroke of a contact action the hand may touch the target's obstacle: the contact checker there
+        c = cB if (search.contact_checker is not None and T[j] >= search.t_contact) else cA
+        path, counters = joint_path(c, search.moving, tree.lower, tree.upper, q_ref, initial[i], initial[j],
+                                    seed=seed * 31 + attempt, max_iterations=iterations)
+        stats.fallback_iterations += int(counters[0])
+        stats.fallback_segments += int(counters[2])
+        if path is not None:
+            out = initial.copy()
+            out[i:j + 1] = resample_by_arc_length(path, j - i + 1)
+            return out
+    return None
+
+
 def pointing_goal(robot: Robot, db: ActionDatabase, target: np.ndarray) -> np.ndarray:
     """Where the fingertip goes to point at ``target``: on the ray from the shoulder, at the examples' reach."""
     shoulder, reach = _shoulder_and_reach(robot, db)
@@ -534,6 +582,8 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     initial = search.postures(np.tile(ib.weights, (n_samples, 1)), T)
     collisions = search.collides(initial, T)
     stats.ms_initial_check = (time.perf_counter() - t1) * 1e3
+    fallback_reason = ""
+    fallback_q: np.ndarray | None = None
     if not collisions.any():
         chain = [(ib.weights, 0.0), (ib.weights, t_goal)]
     else:
@@ -543,25 +593,39 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
             return failure("the start posture collides", initial, collisions)
         bad = np.nonzero(collisions)[0]
         t2 = time.perf_counter()
+        why = ""
         if p.stop_when_blocked:
             i_blocked = search.blocked_time(T[bad])
             if i_blocked >= 0:
-                stats.ms_search = (time.perf_counter() - t2) * 1e3
-                return failure(f"every one of the {db.n_examples} examples collides on its own at "
-                               f"t = {T[bad][i_blocked] * frame_dt:.2f} s, so no blend of them is expected to pass the "
-                               f"obstacle there (a heuristic; stop_when_blocked=False searches anyway)",
-                               initial, collisions)
-        search.seed(int(bad[0]), int(bad[-1]), n_samples)
-        found = search.run()
+                why = (f"every one of the {db.n_examples} examples collides on its own at "
+                       f"t = {T[bad][i_blocked] * frame_dt:.2f} s, so no blend of them is expected to pass the "
+                       f"obstacle there (a heuristic; stop_when_blocked=False searches anyway)")
+        found = None
+        if not why:
+            search.seed(int(bad[0]), int(bad[-1]), n_samples)
+            found = search.run()
+            if found is None:
+                why = (f"time limit of {p.time_limit_s * 1e3:.0f} ms reached after {stats.expansions} expansions"
+                       if search.timed_out else f"no connection within N_max = {p.n_max} expansions")
         stats.ms_search = (time.perf_counter() - t2) * 1e3
         if found is None:
-            why = (f"time limit of {p.time_limit_s * 1e3:.0f} ms reached after {stats.expansions} expansions"
-                   if search.timed_out else f"no connection within N_max = {p.n_max} expansions")
-            return failure(why, initial, collisions, search)
-        chain = found
+            if not p.joint_fallback:
+                return failure(why, initial, collisions, search)
+            t_r = time.perf_counter()
+            fallback_q = _joint_fallback(search, robot, initial, T, bad, p.fallback_iterations, seed, stats)
+            stats.ms_fallback = (time.perf_counter() - t_r) * 1e3
+            if fallback_q is None:
+                return failure(f"{why}; the joint-space fallback found no path either", initial, collisions, search)
+            fallback_reason = why
+        else:
+            chain = found
     t3 = time.perf_counter()
-    W, Tc = search.chain_samples(np.array([w for w, _ in chain]), np.array([t for _, t in chain]))
-    planned = search.postures(W, Tc)
+    if fallback_q is not None:
+        chain = [(ib.weights, 0.0), (ib.weights, t_goal)]
+        W, Tc, planned = np.tile(ib.weights, (len(T), 1)), T, fallback_q
+    else:
+        W, Tc = search.chain_samples(np.array([w for w, _ in chain]), np.array([t for _, t in chain]))
+        planned = search.postures(W, Tc)
 
     def finish(motion: np.ndarray, use_gaze: bool) -> np.ndarray:
         if use_gaze:  # (the blend from q_a is part of every posture of the search, see _Search.postures)
@@ -593,4 +657,4 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     stats.ms_output = (time.perf_counter() - t3) * 1e3
     return ActionPlan(True, "", np.arange(len(q)) * dt, q, len(reach) - 1, [(w, t * frame_dt) for w, t in chain], stats,
                       ib.weights, ib.residual_m, initial, collisions, search, retimed, ib.used, W,
-                      hand_goal)
+                      hand_goal, bool(fallback_reason), fallback_reason)

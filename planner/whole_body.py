@@ -24,6 +24,7 @@ from .action_planner import ActionPlan, PlannerParams, plan_action
 from .collision import CollisionChecker
 from .floor_plan import build_floor_guide
 from .footsteps import Footstep, footsteps_along, step_limit_violations
+from .joint_rrt import joint_path
 from .locomotion import ReachRegion, SegmentPath, UnrollStats, WalkNode, unroll, walk_root_path
 from .motion_graph import MotionGraph
 from .obstacles import SphereObstacle
@@ -50,6 +51,9 @@ class WholeBodyParams:
     max_expansions: int = 20000
     floor_guide: bool = True  # cost-to-go from a 2D floor plan around the obstacles (paper Fig. 2)
     action: PlannerParams = field(default_factory=PlannerParams)
+    # when the action fails in the blending space at every placement tried, re-plan it at the first
+    # FALLBACK_PLACEMENTS of them with the joint-space fallback of the colliding window (ActionPlan.fallback)
+    joint_fallback: bool = True
 
 
 @dataclass
@@ -96,7 +100,11 @@ def warm_up_kernels(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
     eef = robot.arm(db.arm).end_effector_link
     path = robot.tree.fk_batch(db.motions[0, : db.stroke_frame + 1])[:, eef, :3, 3]
     ball = SphereObstacle("warm-up", make_transform(path[len(path) // 2]), 0.02)
-    plan_action(robot, db, CollisionChecker(robot, [ball]), db.reached_m[0], params=PlannerParams(n_max=5))
+    plan = plan_action(robot, db, CollisionChecker(robot, [ball]), db.reached_m[0], params=PlannerParams(n_max=5))
+    search = plan.tree_source
+    if search is not None:  # the joint-space fallback's kernel (a path from a posture to itself)
+        q_ref = search.reference_posture()
+        joint_path(search.kernels()[0], search.moving, robot.tree.lower, robot.tree.upper, q_ref, q_ref, q_ref)
     _WARM.add(key)
 
 
@@ -111,6 +119,7 @@ def _body_radius(robot: Robot, q: np.ndarray) -> float:
 
 
 APPROACH_M = 0.15
+FALLBACK_PLACEMENTS = 3  # placements re-planned with the joint-space fallback, when the blending space failed at all
 WALK_CHECK_STRIDE = 3  # walking samples checked (every third at 100 Hz)
 
 
@@ -147,12 +156,12 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
     action_params = replace(p.action, n_max=p.action_n_max)
     q_stand = robot.home()
 
-    def act_at(xyyaw: tuple[float, float, float]) -> tuple[ActionPlan, np.ndarray]:
+    def act_at(xyyaw: tuple[float, float, float], fallback: bool = False) -> tuple[ActionPlan, np.ndarray]:
         base = robot.base_pose(*xyyaw)
         target_in_root = transform_points(invert_transform(base), target[None])[0]
         t0 = time.perf_counter()
-        plan = plan_action(robot, db, upper_checker.at(base), target_in_root, q_a=q_stand, params=action_params,
-                           seed=seed)
+        plan = plan_action(robot, db, upper_checker.at(base), target_in_root, q_a=q_stand,
+                           params=replace(action_params, joint_fallback=True) if fallback else action_params, seed=seed)
         stats["ms_actions"] += (time.perf_counter() - t0) * 1e3
         stats["placements_tried"] += 1
         return plan, base
@@ -194,6 +203,8 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
 
     if not robot.legged or robot.steps is None:  # a robot on a stand acts from where it is
         plan, base = act_at(start)
+        if not plan.success and p.joint_fallback and plan.fallback_applies:
+            plan, base = act_at(start, fallback=True)
         if not plan.success:
             return failure(f"the action failed from the robot's placement: {plan.reason}", plan)
         return finish(plan, base, [], np.zeros((0, 4)), None, [])
@@ -223,12 +234,36 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
         return False
 
     last: ActionPlan | None = None
+    # placements where the action failed in the blending space (for the fallback): place, steps, root path, segments
+    fallback_places: list[tuple[tuple[float, float, float], list[Footstep], np.ndarray, list[int]]] = []
     # the start placement itself, when it is already within reach
     if region.contains(*start):
         plan, base = act_at(start)
         if plan.success:
             return finish(plan, base, [], np.zeros((0, 4)), None, [])
+        if plan.fallback_applies:
+            fallback_places.append((start, [], np.zeros((0, 4)), []))
         last = plan
+
+    def walk_there(plan: ActionPlan, base: np.ndarray, steps: list[Footstep], root_path: np.ndarray,
+                   segments: list[int]) -> tuple[WholeBodyPlan | None, ActionPlan]:
+        """The whole-body plan when the walk to the placement works; otherwise the action plan, failed, saying why."""
+        if not steps:
+            return finish(plan, base, [], root_path, None, []), plan
+        t0 = time.perf_counter()
+        walk = generate_walk(robot, steps, q_stand, arm_cycle=arm_cycle)
+        stats["ms_pattern"] += (time.perf_counter() - t0) * 1e3
+        # the legs, the sway of the pelvis and the feet beside the route: the walk itself is checked
+        if walk.ik_unreachable or walk.limit_violations:
+            why = (f"the legs cannot walk there ({walk.ik_unreachable} samples out of reach, "
+                   f"{walk.limit_violations} outside the joint limits)")
+        else:
+            hit = _walk_collision(body_checker, walk)
+            if hit is None:
+                return finish(plan, base, steps, root_path, walk, segments), plan
+            why = f"the walk there collides at t={hit:.2f} s"
+        stats["walks_rejected"] = stats.get("walks_rejected", 0) + 1
+        return None, replace(plan, success=False, reason=why)
     ustats = UnrollStats()
     t_search = time.perf_counter()
     guide = build_floor_guide(body_checker, q_stand, robot.base_height_m, region, (start[0], start[1])) \
@@ -252,26 +287,29 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
                      f"{math.degrees(place[2]):.0f} deg after {len(steps) - 2} steps")
         plan, base = act_at(place)
         stats["expansions"] = ustats.expansions
+        segments = [n.segment for n in node.chain()]
         if plan.success:
-            t0 = time.perf_counter()
-            walk = generate_walk(robot, steps, q_stand, arm_cycle=arm_cycle)
-            stats["ms_pattern"] += (time.perf_counter() - t0) * 1e3
-            # the legs, the sway of the pelvis and the feet beside the route: the walk itself is checked
-            if walk.ik_unreachable or walk.limit_violations:
-                why = (f"the legs cannot walk there ({walk.ik_unreachable} samples out of reach, "
-                       f"{walk.limit_violations} outside the joint limits)")
-            else:
-                hit = _walk_collision(body_checker, walk)
-                if hit is None:
-                    return finish(plan, base, steps, root_path, walk, [n.segment for n in node.chain()])
-                why = f"the walk there collides at t={hit:.2f} s"
-            stats["walks_rejected"] = stats.get("walks_rejected", 0) + 1
-            plan = replace(plan, success=False, reason=why)
+            done, plan = walk_there(plan, base, steps, root_path, segments)
+            if done is not None:
+                return done
+        elif plan.fallback_applies and len(fallback_places) < FALLBACK_PLACEMENTS:
+            fallback_places.append((place, steps, root_path, segments))
         last = plan
         if time.perf_counter() > deadline_at:
             break
         t_search = time.perf_counter()
     stats["expansions"] = ustats.expansions
+    if p.joint_fallback and time.perf_counter() <= deadline_at:
+        for place, steps, root_path, segments in fallback_places:  # in the order they were found (the nearest first)
+            plan, base = act_at(place, fallback=True)
+            if plan.success:
+                done, plan = walk_there(plan, base, steps, root_path, segments)
+                if done is not None:
+                    stats["fallback"] = 1
+                    return done
+            last = plan
+            if time.perf_counter() > deadline_at:
+                break
     if time.perf_counter() > deadline_at:
         return failure(f"time limit of {p.time_limit_s:.1f} s reached after {ustats.expansions} walk expansions and "
                        f"{int(stats['placements_tried'])} placements tried", last)

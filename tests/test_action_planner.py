@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -258,3 +260,96 @@ def test_identity_cache_builds_once_per_owner_and_key() -> None:
     assert cache.get((a,), 2, lambda: build("a2")) == 3  # another extra key; the cache was full, so it emptied
     assert cache.get((a,), 1, lambda: build("a1 again")) == 4
     assert calls == ["a1", "b1", "a2", "a1 again"]
+
+
+def _blocked_problems(robot: planner.Robot, db: planner.ActionDatabase, n: int):  # type: ignore[no-untyped-def]
+    """Problems (checker, target) where the blending search stops early: every example is blocked somewhere."""
+    eef = robot.arm("right").end_effector_link
+    rng = np.random.default_rng(3)
+    out = []
+    for _ in range(60):
+        target = db.reached_m[rng.integers(db.n_examples)] + rng.normal(scale=0.01, size=3)
+        w = planner.inverse_blend(db, robot, target).weights
+        path = robot.tree.fk_batch(db.blend(w)[: db.stroke_frame + 1])[:, eef, :3, 3]
+        centre = path[rng.integers(len(path) // 3, 2 * len(path) // 3)] + rng.normal(scale=0.01, size=3)
+        ball = planner.SphereObstacle("ball", planner.make_transform(centre), float(rng.uniform(0.03, 0.07)))
+        checker = planner.CollisionChecker(robot, [ball], links=UPPER_BODY)
+        if "collides on its own" in plan_action(robot, db, checker, target, q_a=robot.home(), seed=1).reason:
+            out.append((checker, target))
+            if len(out) == n:
+                break
+    return out
+
+
+def test_the_joint_space_fallback_takes_over_where_the_blending_space_is_blocked(setup) -> None:  # type: ignore[no-untyped-def]
+    robot, dbs = setup
+    db = dbs["point"]
+    q_a = robot.home()
+    problems = _blocked_problems(robot, db, 2)
+    assert len(problems) == 2
+    for checker, target in problems:
+        plan = plan_action(robot, db, checker, target, q_a=q_a, seed=1, params=PlannerParams(joint_fallback=True))
+        assert plan.fallback and "collides on its own" in plan.fallback_reason
+        _assert_valid_plan(robot, plan, checker, q_a, pointing_goal(robot, db, target), ACTION_TOLERANCE_M["point"])
+        assert plan.stats.fallback_iterations > 0 and plan.stats.ms_fallback > 0
+        # outside the window (t_delta before the first colliding sample of M(w_g)) the motion is the blend's,
+        # up to the output passes (re-timing, smoothing, gaze) that every plan gets
+        search = plan.tree_source
+        assert search is not None
+        first_bad = int(np.argmax(plan.initial_collisions))
+        keep = first_bad - int(round(search.t_delta / search.step))
+        if keep > 0:
+            arm = list(robot.arm("right").q_indices)
+            plain = plan_action(robot, db, checker, target, q_a=q_a, seed=1,
+                                params=PlannerParams(joint_fallback=True, retime=False, gaze=False))
+            assert plain.fallback
+            np.testing.assert_allclose(plain.q[:keep, arm], plan.initial_motion[:keep, arm], atol=0.05)
+        again = plan_action(robot, db, checker, target, q_a=q_a, seed=1, params=PlannerParams(joint_fallback=True))
+        assert np.array_equal(again.q, plan.q)  # deterministic under the seed
+
+
+def test_the_fallback_cannot_reach_an_enclosed_target_either(setup) -> None:  # type: ignore[no-untyped-def]
+    robot, dbs = setup
+    db = dbs["point"]
+    goal = db.reached_m[10]
+    walls = []
+    for axis in range(3):  # a closed box around the goal
+        for sign in (-1, 1):
+            size = np.full(3, 0.08)
+            size[axis] = 0.005
+            centre = goal.copy()
+            centre[axis] += sign * 0.04
+            walls.append(planner.BoxObstacle(f"w{axis}{sign}", planner.make_transform(centre), size))
+    checker = planner.CollisionChecker(robot, walls, links=UPPER_BODY)
+    plan = plan_action(robot, db, checker, goal, seed=0, params=PlannerParams(n_max=60, joint_fallback=True))
+    assert not plan.success and not plan.fallback and plan.reason
+
+
+def test_joint_path_is_free_and_joins_its_ends(setup) -> None:  # type: ignore[no-untyped-def]
+    from planner.action_planner import PlanStats, _Search
+    from planner.joint_rrt import CHECK_STEP_RAD, joint_path, resample_by_arc_length
+
+    robot, dbs = setup
+    db = dbs["point"]
+    checker, target = _blocked_problems(robot, db, 1)[0]
+    ib = planner.inverse_blend(db, robot, pointing_goal(robot, db, target))
+    search = _Search(db, checker, PlannerParams(), PlanStats(), float(db.stroke_frame), ib.used, ib.weights,
+                     start_offset=robot.home() - ib.weights @ db.motions[:, 0])
+    T = np.array([0.0, float(db.stroke_frame)])
+    q_start, q_goal = search.postures(np.tile(ib.weights, (2, 1)), T)
+    cA, _ = search.kernels()
+    path, counters = joint_path(cA, search.moving, robot.tree.lower, robot.tree.upper, search.reference_posture(),
+                                q_start, q_goal, seed=2)
+    assert path is not None and counters[0] > 0
+    np.testing.assert_allclose(path[0], q_start)
+    np.testing.assert_allclose(path[-1], q_goal)
+    still = np.setdiff1d(np.arange(robot.tree.n_q), search.moving)
+    assert np.array_equal(path[:, still], np.tile(search.reference_posture()[still], (len(path), 1)))
+    assert np.all(path >= robot.tree.lower - 1e-12) and np.all(path <= robot.tree.upper + 1e-12)
+    # every segment at the check resolution, under the exact checker
+    dense = [np.linspace(a, b, max(int(np.ceil(np.abs(b - a).max() / CHECK_STEP_RAD)), 1) + 1)
+             for a, b in itertools.pairwise(path)]
+    assert not checker.exact_collides(np.concatenate(dense)).any()
+    # spreading the path over samples keeps its ends and its order
+    spread = resample_by_arc_length(path, 50)
+    assert len(spread) == 50 and np.allclose(spread[0], path[0]) and np.allclose(spread[-1], path[-1])

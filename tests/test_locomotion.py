@@ -216,3 +216,30 @@ def test_planning_on_a_cold_compile_cache_is_not_cut_short_by_compiling(tmp_path
                            "--quiet"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "press planned after" in proc.stdout
+
+
+def test_where_the_blending_space_is_blocked_the_whole_body_planner_falls_back_to_joint_space() -> None:
+    robot = planner.load_robot(ROBOTS / "bw_upper.toml")
+    db = load_action_database(robot, "point", "right")
+    eef = robot.arm("right").end_effector_link
+    base = robot.base_pose(0.0, 0.0, 0.0)
+    rng = np.random.default_rng(5)
+    for _ in range(80):  # a ball on the hand's way that no blend of the examples passes
+        target = db.reached_m[rng.integers(db.n_examples)] + rng.normal(scale=0.01, size=3)
+        w = planner.inverse_blend(db, robot, target).weights
+        path = robot.tree.fk_batch(db.blend(w)[: db.stroke_frame + 1])[:, eef, :3, 3]
+        centre = path[rng.integers(len(path) // 3, 2 * len(path) // 3)] + rng.normal(scale=0.01, size=3)
+        ball = planner.SphereObstacle("ball", base @ planner.make_transform(centre), float(rng.uniform(0.03, 0.07)))
+        body = planner.CollisionChecker(robot, [ball], self_collision=False)
+        upper = planner.CollisionChecker(robot, body.obstacle_set, links=upper_body_links(robot))
+        target_w = planner.transform_points(base, target[None])[0]
+        plain = plan_whole_body(robot, db, body, upper, target_w, (0.0, 0.0, 0.0), None, None, None,
+                                params=WholeBodyParams(joint_fallback=False))
+        if plain.success or "collides on its own" not in plain.reason:
+            continue
+        wb = plan_whole_body(robot, db, body, upper, target_w, (0.0, 0.0, 0.0), None, None, None)
+        assert wb.success and wb.action is not None and wb.action.fallback, wb.reason
+        assert not upper.at(base).exact_collides(wb.q).any()
+        break
+    else:
+        pytest.fail("no blocked problem found")
