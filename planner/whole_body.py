@@ -51,8 +51,8 @@ class WholeBodyParams:
     max_expansions: int = 20000
     floor_guide: bool = True  # cost-to-go from a 2D floor plan around the obstacles (paper Fig. 2)
     action: PlannerParams = field(default_factory=PlannerParams)
-    # when the action fails in the blending space at every placement tried, re-plan it at the first
-    # FALLBACK_PLACEMENTS of them with the joint-space fallback of the colliding window (ActionPlan.fallback)
+    # when the action fails in the blending space at every placement tried (or half the time limit is spent),
+    # re-plan it at the first FALLBACK_PLACEMENTS of them with the joint-space fallback (ActionPlan.fallback)
     joint_fallback: bool = True
 
 
@@ -120,6 +120,7 @@ def _body_radius(robot: Robot, q: np.ndarray) -> float:
 
 APPROACH_M = 0.15
 FALLBACK_PLACEMENTS = 3  # placements re-planned with the joint-space fallback, when the blending space failed at all
+FALLBACK_AFTER_SHARE = 0.5  # ... or once this share of the time limit is spent
 WALK_CHECK_STRIDE = 3  # walking samples checked (every third at 100 Hz)
 
 
@@ -264,6 +265,22 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
             why = f"the walk there collides at t={hit:.2f} s"
         stats["walks_rejected"] = stats.get("walks_rejected", 0) + 1
         return None, replace(plan, success=False, reason=why)
+    fallback_at = t_begin + FALLBACK_AFTER_SHARE * p.time_limit_s
+
+    def try_fallbacks(last: ActionPlan | None) -> tuple[WholeBodyPlan | None, ActionPlan | None]:
+        """The action with the joint-space fallback at the placements where the blending search failed (each once,
+        the nearest first); the whole-body plan of the first that works, and the last action plan."""
+        while p.joint_fallback and fallback_places and time.perf_counter() <= deadline_at:
+            place, steps, root_path, segments = fallback_places.pop(0)
+            plan, base = act_at(place, fallback=True)
+            if plan.success:
+                done, plan = walk_there(plan, base, steps, root_path, segments)
+                if done is not None:
+                    stats["joint_fallback"] = 1
+                    return done, plan
+            last = plan
+        return None, last
+
     ustats = UnrollStats()
     t_search = time.perf_counter()
     guide = build_floor_guide(body_checker, q_stand, robot.base_height_m, region, (start[0], start[1])) \
@@ -297,19 +314,16 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
         last = plan
         if time.perf_counter() > deadline_at:
             break
+        if time.perf_counter() > fallback_at:  # half the time is gone: the placements found so far, in joint space
+            fallback_at = math.inf
+            done, last = try_fallbacks(last)
+            if done is not None:
+                return done
         t_search = time.perf_counter()
     stats["expansions"] = ustats.expansions
-    if p.joint_fallback and time.perf_counter() <= deadline_at:
-        for place, steps, root_path, segments in fallback_places:  # in the order they were found (the nearest first)
-            plan, base = act_at(place, fallback=True)
-            if plan.success:
-                done, plan = walk_there(plan, base, steps, root_path, segments)
-                if done is not None:
-                    stats["fallback"] = 1
-                    return done
-            last = plan
-            if time.perf_counter() > deadline_at:
-                break
+    done, last = try_fallbacks(last)
+    if done is not None:
+        return done
     if time.perf_counter() > deadline_at:
         return failure(f"time limit of {p.time_limit_s:.1f} s reached after {ustats.expansions} walk expansions and "
                        f"{int(stats['placements_tried'])} placements tried", last)
