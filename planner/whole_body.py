@@ -96,16 +96,34 @@ def warm_up_kernels(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
     body_checker.first_collision_at(q, base[None])
     body_checker.collides_at_each(q, base[None])
     body_checker.collides_batch(q[None])
-    # the action planner's search: a ball on the hand path of an example, so that the compiled loop runs
+    _tiny_plan(robot, db)
+    _WARM.add(key)
+
+
+def _tiny_plan(robot: Robot, db: ActionDatabase) -> ActionPlan:
+    """A plan with a ball on the hand path of an example, so that the compiled search loop runs."""
     eef = robot.arm(db.arm).end_effector_link
     path = robot.tree.fk_batch(db.motions[0, : db.stroke_frame + 1])[:, eef, :3, 3]
     ball = SphereObstacle("warm-up", make_transform(path[len(path) // 2]), 0.02)
-    plan = plan_action(robot, db, CollisionChecker(robot, [ball]), db.reached_m[0], params=PlannerParams(n_max=5))
-    search = plan.tree_source
-    if search is not None:  # the joint-space fallback's kernel (a path from a posture to itself)
+    return plan_action(robot, db, CollisionChecker(robot, [ball]), db.reached_m[0], params=PlannerParams(n_max=5))
+
+
+_WARM_FALLBACK: set[tuple[str, str, str]] = set()
+
+
+def warm_up_fallback(robot: Robot, db: ActionDatabase) -> float:
+    """Compile (or load) the joint-space fallback's kernel, only when a plan first needs it (most never do, and
+    it takes seconds on a fresh machine); the seconds it took, 0 when it was ready."""
+    key = (robot.name, db.action, db.arm)
+    if key in _WARM_FALLBACK:
+        return 0.0
+    t0 = time.perf_counter()
+    search = _tiny_plan(robot, db).tree_source
+    if search is not None:  # a path from a posture to itself
         q_ref = search.reference_posture()
         joint_path(search.kernels()[0], search.moving, robot.tree.lower, robot.tree.upper, q_ref, q_ref, q_ref)
-    _WARM.add(key)
+    _WARM_FALLBACK.add(key)
+    return time.perf_counter() - t0
 
 
 def _body_radius(robot: Robot, q: np.ndarray) -> float:
@@ -205,6 +223,7 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
     if not robot.legged or robot.steps is None:  # a robot on a stand acts from where it is
         plan, base = act_at(start)
         if not plan.success and p.joint_fallback and plan.fallback_applies:
+            warm_up_fallback(robot, db)
             plan, base = act_at(start, fallback=True)
         if not plan.success:
             return failure(f"the action failed from the robot's placement: {plan.reason}", plan)
@@ -270,6 +289,9 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
     def try_fallbacks(last: ActionPlan | None) -> tuple[WholeBodyPlan | None, ActionPlan | None]:
         """The action with the joint-space fallback at the placements where the blending search failed (each once,
         the nearest first); the whole-body plan of the first that works, and the last action plan."""
+        nonlocal deadline_at
+        if p.joint_fallback and fallback_places:
+            deadline_at += warm_up_fallback(robot, db)  # compiling is not planning (see warm_up_kernels)
         while p.joint_fallback and fallback_places and time.perf_counter() <= deadline_at:
             place, steps, root_path, segments = fallback_places.pop(0)
             plan, base = act_at(place, fallback=True)
