@@ -240,7 +240,7 @@ def cmd_action(args: argparse.Namespace) -> int:
 
     from .render import render_plan_problem, render_scene
 
-    _, scene, cfg, placed = _plan_scene(args.scene, args.robot, args.seed)
+    _, scene, cfg, placed = _plan_scene(args.scene, args.robot, args.seed, joint_fallback=not args.no_joint_fallback)
     robot = cfg.robot
     plan = placed.plan
     summary = _plan_summary(scene, robot.name, placed)
@@ -269,8 +269,10 @@ def cmd_action(args: argparse.Namespace) -> int:
     return 0 if plan.success else 1
 
 
-def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = False):  # type: ignore[no-untyped-def]
+def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = False,  # type: ignore[no-untyped-def]
+                joint_fallback: bool = True):
     import planner
+    from planner.whole_body import WholeBodyParams
 
     from .action import plan_scene_action
     from .config import load_robot_config, shipped_scene
@@ -285,7 +287,8 @@ def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = 
         from .progress import progress_bar
 
         cached_graph(progress=progress_bar("motion graph", quiet))
-    placed = plan_scene_action(scene, cfg.robot, seed=seed, progress=progress)
+    placed = plan_scene_action(scene, cfg.robot, seed=seed, progress=progress,
+                               params=WholeBodyParams(joint_fallback=joint_fallback))
     return scene_path, scene, cfg, placed
 
 
@@ -322,7 +325,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from .config import CONFIG_DIR
     from .planfile import plan_file_of, save_plan
 
-    scene_path, scene, cfg, placed = _plan_scene(args.scene, args.robot, args.seed, args.quiet or args.json)
+    scene_path, scene, cfg, placed = _plan_scene(args.scene, args.robot, args.seed, args.quiet or args.json,
+                                                 not args.no_joint_fallback)
     plan = placed.plan
     summary = _plan_summary(scene, cfg.robot.name, placed)
     if plan.success:
@@ -626,6 +630,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="planner seed (default 0)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--no-joint-fallback", action="store_true",
+                   help="only motions from the blending space: fail where it has no path, instead of planning the "
+                        "colliding part in joint space (less humanlike; the summary says when that happened)")
     p.set_defaults(func=cmd_plan)
 
     p = sub.add_parser("dry-run", help="stream a plan (or a scene, planned first) to the simulated bus, with a log",
@@ -714,6 +721,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", help="robot TOML or shipped name (default: the scene's)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the planner (default 0)")
     p.add_argument("--png", help="write the picture of the search here")
+    p.add_argument("--no-joint-fallback", action="store_true",
+                   help="only motions from the blending space: fail where it has no path, instead of planning the "
+                        "colliding part in joint space (less humanlike; the summary says when that happened)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=cmd_action)
 

@@ -214,8 +214,9 @@ def render_plan_problem(path: Path, robot: planner.Robot, base: np.ndarray, scen
         ax2.plot(*hand.T, color=_PATH_COLOR, lw=2.5, label="solution (hand)")
         robot_at(ax2, reach[-1], _ROBOT_COLOR)
     ax2.scatter(*hand_goal, color="k", marker="*", s=120, label="hand goal")
-    ax2.set_title(("solution: " if plan.success else f"failed ({plan.reason}): ")
-                  + f"{plan.stats.expansions} expansions, T1 blue, T2 orange (wrists; seeds thick)")
+    head = ("solution (blending search failed; joint-space fallback): " if plan.fallback
+            else "solution: " if plan.success else f"failed ({plan.reason}): ")
+    ax2.set_title(head + f"{plan.stats.expansions} expansions, T1 blue, T2 orange (wrists; seeds thick)")
     ax2.legend(loc="upper left", fontsize=8)
     pts = [target[None], hand_goal[None]] + ([initial_hand] if initial_hand is not None else [])
     allp = np.concatenate(pts)

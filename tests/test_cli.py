@@ -39,6 +39,7 @@ def test_plan_then_dry_run_then_review(tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
     assert summary["success"] and Path(summary["plan_file"]).is_file()
+    assert summary["joint_fallback"] is False  # the blending space had a motion: no joint-space fallback
     log = tmp_path / "run.mcap"
     proc = run("dry-run", str(plan), "--log", str(log))
     assert proc.returncode == 0 and "completed" in proc.stdout and "0 limit violations" in proc.stdout, proc.stdout
@@ -69,7 +70,7 @@ def _serve(robot: str, *extra: str) -> tuple[subprocess.Popen[str], str]:
 
 def test_execute_on_the_pty_simulator_and_its_refusals(tmp_path: Path) -> None:
     plan = tmp_path / "p.npz"
-    assert run("plan", "point_over", "--out", str(plan)).returncode == 0
+    assert run("plan", "point_over", "--out", str(plan), "--no-joint-fallback").returncode == 0
     server, device = _serve("bw_humanoid")
     try:
         refused = run("execute", str(plan), "--port", device)  # no terminal, no --yes
