@@ -86,6 +86,22 @@ def _extend(X, P, n, x, step, q, joints, c, poses, scratch, check_step, x_new): 
     return (_REACHED if reached else _ADVANCED), n + 1
 
 
+
+@njit(cache=True)
+def _grow_and_connect(Xa, Pa, na, Xb, Pb, nb, x_rand, step, q, joints, c, poses, scratch, check_step, x_new, x_con,
+                      counters):  # pragma: no cover - compiled
+    """Grow tree a toward x_rand, then tree b toward a's new node until it gets there or is blocked:
+    (the trees met, na, nb)."""
+    status, na2 = _extend(Xa, Pa, na, x_rand, step, q, joints, c, poses, scratch, check_step, x_new)
+    counters[2] += 1
+    if status == _TRAPPED:
+        return False, na, nb
+    status = _ADVANCED
+    while status == _ADVANCED:
+        status, nb = _extend(Xb, Pb, nb, Xa[na2 - 1], step, q, joints, c, poses, scratch, check_step, x_con)
+        counters[2] += 1
+    return status == _REACHED, na2, nb
+
 @njit(cache=True)
 def _root_path(X, P, i):  # pragma: no cover - compiled
     m = 0
@@ -138,33 +154,14 @@ def rrt_connect(x_start, x_goal, lower, upper, q_ref, joints, c, step, check_ste
         for k in range(nj):
             x_rand[k] = lower[k] + (upper[k] - lower[k]) * np.random.random()
         if from_start:
-            status, ns2 = _extend(Xs, Ps, ns, x_rand, step, q, joints, c, poses, scratch, check_step, x_new)
-            counters[2] += 1
-            if status != _TRAPPED:
-                ns = ns2
-                status = _ADVANCED
-                while status == _ADVANCED:  # connect the other tree to the new node
-                    status, ng2 = _extend(Xg, Pg, ng, Xs[ns - 1], step, q, joints, c, poses, scratch, check_step,
-                                          x_con)
-                    counters[2] += 1
-                    ng = ng2
-                if status == _REACHED:
-                    found_s, found_g = ns - 1, ng - 1
-                    break
+            reached, ns, ng = _grow_and_connect(Xs, Ps, ns, Xg, Pg, ng, x_rand, step, q, joints, c, poses, scratch,
+                                                check_step, x_new, x_con, counters)
         else:
-            status, ng2 = _extend(Xg, Pg, ng, x_rand, step, q, joints, c, poses, scratch, check_step, x_new)
-            counters[2] += 1
-            if status != _TRAPPED:
-                ng = ng2
-                status = _ADVANCED
-                while status == _ADVANCED:
-                    status, ns2 = _extend(Xs, Ps, ns, Xg[ng - 1], step, q, joints, c, poses, scratch, check_step,
-                                          x_con)
-                    counters[2] += 1
-                    ns = ns2
-                if status == _REACHED:
-                    found_s, found_g = ns - 1, ng - 1
-                    break
+            reached, ng, ns = _grow_and_connect(Xg, Pg, ng, Xs, Ps, ns, x_rand, step, q, joints, c, poses, scratch,
+                                                check_step, x_new, x_con, counters)
+        if reached:  # the last node of each tree is the meeting point
+            found_s, found_g = ns - 1, ng - 1
+            break
         from_start = not from_start
     counters[1] = ns + ng
     if found_s < 0:

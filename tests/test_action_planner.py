@@ -220,16 +220,8 @@ def test_a_frame_at_which_every_example_collides_stops_the_search(setup) -> None
 def test_the_planner_stops_early_where_every_example_is_blocked(setup) -> None:  # type: ignore[no-untyped-def]
     robot, dbs = setup
     db = dbs["point"]
-    eef = robot.arm("right").end_effector_link
-    rng = np.random.default_rng(3)
     stopped = 0
-    for _ in range(60):
-        target = db.reached_m[rng.integers(db.n_examples)] + rng.normal(scale=0.01, size=3)
-        w = planner.inverse_blend(db, robot, target).weights
-        path = robot.tree.fk_batch(db.blend(w)[: db.stroke_frame + 1])[:, eef, :3, 3]
-        centre = path[rng.integers(len(path) // 3, 2 * len(path) // 3)] + rng.normal(scale=0.01, size=3)
-        ball = planner.SphereObstacle("ball", planner.make_transform(centre), float(rng.uniform(0.03, 0.07)))
-        checker = planner.CollisionChecker(robot, [ball], links=UPPER_BODY)
+    for checker, target in _balls_on_the_hand_path(robot, db, 60):
         plan = plan_action(robot, db, checker, target, q_a=robot.home(), seed=1)
         if "collides on its own" not in plan.reason:
             continue
@@ -262,18 +254,23 @@ def test_identity_cache_builds_once_per_owner_and_key() -> None:
     assert calls == ["a1", "b1", "a2", "a1 again"]
 
 
-def _blocked_problems(robot: planner.Robot, db: planner.ActionDatabase, n: int):  # type: ignore[no-untyped-def]
-    """Problems (checker, target) where the blending search stops early: every example is blocked somewhere."""
+def _balls_on_the_hand_path(robot: planner.Robot, db: planner.ActionDatabase, n: int):  # type: ignore[no-untyped-def]
+    """n problems (checker, target): a ball on the way of the hand of the blend that reaches a random target."""
     eef = robot.arm("right").end_effector_link
     rng = np.random.default_rng(3)
-    out = []
-    for _ in range(60):
+    for _ in range(n):
         target = db.reached_m[rng.integers(db.n_examples)] + rng.normal(scale=0.01, size=3)
         w = planner.inverse_blend(db, robot, target).weights
         path = robot.tree.fk_batch(db.blend(w)[: db.stroke_frame + 1])[:, eef, :3, 3]
         centre = path[rng.integers(len(path) // 3, 2 * len(path) // 3)] + rng.normal(scale=0.01, size=3)
         ball = planner.SphereObstacle("ball", planner.make_transform(centre), float(rng.uniform(0.03, 0.07)))
-        checker = planner.CollisionChecker(robot, [ball], links=UPPER_BODY)
+        yield planner.CollisionChecker(robot, [ball], links=UPPER_BODY), target
+
+
+def _blocked_problems(robot: planner.Robot, db: planner.ActionDatabase, n: int):  # type: ignore[no-untyped-def]
+    """Problems (checker, target) where the blending search stops early: every example is blocked somewhere."""
+    out = []
+    for checker, target in _balls_on_the_hand_path(robot, db, 60):
         if "collides on its own" in plan_action(robot, db, checker, target, q_a=robot.home(), seed=1).reason:
             out.append((checker, target))
             if len(out) == n:
