@@ -9,11 +9,15 @@ from pathlib import Path
 import numpy as np
 
 import planner
+from planner.whole_body import warm_up_action_kernels, warm_up_collision_kernels
 
+from . import precompile
 from .action import plan_scene_action
 from .config import CONFIG_DIR, load_robot_config, shipped_scene
+from .databases import load_action_database
 from .dryrun import dry_run
 from .errors import UserError
+from .locomotion import walking_for
 from .log import TrajectoryLog, write_footsteps
 from .planfile import plan_file_of, save_plan
 from .render import render_plan_problem, render_scene, render_whole_body
@@ -34,6 +38,15 @@ def run_demo(out_dir: Path, say: Callable[[str], None]) -> dict[str, object]:
     say(f"scene {scene.name!r}: {len(scene.obstacles)} obstacles, {scene.triangle_count} triangles; "
         f"robot {robot.name!r}: {robot.tree.n_q} joints, {len(cfg.servo_map.servos)} servos, "
         f"{robot.total_mass_kg:.2f} kg")
+    arm = scene.target.arm or next(iter(robot.arms))
+    # a first run compiles the kernels (about 35 s here): the action planner's in a second process meanwhile
+    child = precompile.start(Path(cfg.robot.source or robot_toml_default()), scene.target.action, arm)
+    if child is not None:
+        say("first run: compiling the planner's kernels (numba caches them for the next runs)")
+        walking_for(robot)
+        warm_up_collision_kernels(robot, planner.CollisionChecker(robot, scene.obstacles, self_collision=False))
+        warm_up_action_kernels(robot, load_action_database(robot, scene.target.action, arm), search=False)
+        child.wait()
     placed = plan_scene_action(scene, robot, seed=0)
     if placed is None or not placed.plan.success:
         reason = "no free placement" if placed is None else placed.plan.reason

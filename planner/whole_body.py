@@ -91,21 +91,40 @@ def warm_up_kernels(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
     key = (robot.name, db.action, db.arm)
     if key in _WARM:
         return
+    warm_up_collision_kernels(robot, body_checker)
+    warm_up_action_kernels(robot, db)
+    _WARM.add(key)
+
+
+def warm_up_collision_kernels(robot: Robot, body_checker: CollisionChecker) -> None:
+    """The collision kernels of the walk and the placements (the first part of :func:`warm_up_kernels`)."""
     q = robot.home()
     base = robot.base_pose()
     body_checker.first_collision_at(q, base[None])
     body_checker.collides_at_each(q, base[None])
     body_checker.collides_batch(q[None])
-    _tiny_plan(robot, db)
-    _WARM.add(key)
 
 
-def _tiny_plan(robot: Robot, db: ActionDatabase) -> ActionPlan:
-    """A plan with a ball on the hand path of an example, so that the compiled search loop runs."""
+def warm_up_action_kernels(robot: Robot, db: ActionDatabase, search: bool = True, rest: bool = True) -> None:
+    """The action planner's kernels (the second part of :func:`warm_up_kernels`): its search loop (``search``) and
+    the rest (``rest``), which two processes can compile at the same time (blendwalk.precompile)."""
+    _tiny_plans(robot, db, search, rest)
+
+
+def _tiny_plans(robot: Robot, db: ActionDatabase, search: bool = True, rest: bool = True) -> ActionPlan | None:
+    """Tiny plans that run the compiled parts of the action planner: ``rest``, one whose blend is free (the output
+    passes) and one stopped where every example is blocked by a ball on an example's hand path; ``search``, the
+    same ball searched anyway (the search loop, the longest to compile), whose plan is returned."""
     eef = robot.arm(db.arm).end_effector_link
     path = robot.tree.fk_batch(db.motions[0, : db.stroke_frame + 1])[:, eef, :3, 3]
-    ball = SphereObstacle("warm-up", make_transform(path[len(path) // 2]), 0.02)
-    return plan_action(robot, db, CollisionChecker(robot, [ball]), db.reached_m[0], params=PlannerParams(n_max=5))
+    ball = CollisionChecker(robot, [SphereObstacle("warm-up", make_transform(path[len(path) // 2]), 0.02)])
+    if rest:
+        far = SphereObstacle("warm-up", make_transform(path[0] + np.array([0.0, 0.0, -10.0])), 0.02)
+        plan_action(robot, db, CollisionChecker(robot, [far]), db.reached_m[0], params=PlannerParams(n_max=5))
+        plan_action(robot, db, ball, db.reached_m[0], params=PlannerParams(n_max=5))
+    if not search:
+        return None
+    return plan_action(robot, db, ball, db.reached_m[0], params=PlannerParams(n_max=5, stop_when_blocked=False))
 
 
 _WARM_FALLBACK: set[tuple[str, str, str]] = set()
@@ -118,7 +137,8 @@ def warm_up_fallback(robot: Robot, db: ActionDatabase) -> float:
     if key in _WARM_FALLBACK:
         return 0.0
     t0 = time.perf_counter()
-    search = _tiny_plan(robot, db).tree_source
+    plan = _tiny_plans(robot, db, rest=False)
+    search = None if plan is None else plan.tree_source
     if search is not None:  # a path from a posture to itself
         q_ref = search.reference_posture()
         joint_path(search.kernels()[0], search.moving, robot.tree.lower, robot.tree.upper, q_ref, q_ref, q_ref)

@@ -243,3 +243,23 @@ def test_where_the_blending_space_is_blocked_the_whole_body_planner_falls_back_t
         break
     else:
         pytest.fail("no blocked problem found")
+
+
+def test_the_warm_up_runs_the_search_loop_and_the_precompile_child_exits_cleanly() -> None:
+    # a warm-up that never searched (its problem blocked for every example) left the search loop to compile
+    # inside the first plan's time limit
+    import subprocess
+    import sys
+
+    from blendwalk import precompile
+    from planner.whole_body import _tiny_plans
+
+    robot = planner.load_robot(ROBOTS / "bw_humanoid.toml")
+    db = load_action_database(robot, "press", "right")
+    plan = _tiny_plans(robot, db, rest=False)
+    assert plan is not None and plan.stats.expansions > 0
+    assert precompile.action_kernels_cached()  # compiled above, so ...
+    assert precompile.start(ROBOTS / "bw_humanoid.toml", "press", "right") is None  # ... nothing to start
+    child = subprocess.run([sys.executable, "-m", "blendwalk.precompile", str(ROBOTS / "bw_humanoid.toml"), "press",
+                            "right"], capture_output=True, text=True, timeout=300)
+    assert child.returncode == 0, child.stderr
