@@ -121,7 +121,7 @@ class PlannerParams:
     # last resort when the blending search fails (blocked, or no connection within N_max): keep M(w_g) outside its
     # colliding window and plan the window in joint space (planner.joint_rrt); the plan says ``fallback``
     joint_fallback: bool = False
-    fallback_iterations: int = 1000  # RRT-Connect iterations per attempt (two attempts: the window, then the reach)
+    fallback_max_iterations: int = 1000  # RRT-Connect iterations per attempt (two: the window, then the reach)
 
 
 @dataclass
@@ -178,12 +178,12 @@ class ActionPlan:
     # space: the motion is the blend outside the window only (sample_weights there are w_g's)
     fallback: bool = False
     fallback_reason: str = ""
+    search_failed: bool = False  # the blending search itself failed (blocked, or no connection), as ``reason`` says
 
     @property
     def fallback_applies(self) -> bool:
-        """A failure of the blending search itself (blocked, or no connection): the joint-space fallback's case."""
-        return not self.success and self.tree_source is not None and not self.fallback and (
-            self.reason.startswith(("every one of", "no connection", "time limit")))
+        """A failure of the blending search itself: the joint-space fallback's case."""
+        return not self.success and self.search_failed and not self.fallback
 
     @property
     def trees(self) -> tuple[list[Node], list[Node]]:
@@ -565,10 +565,10 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     empty = np.zeros((0, tree.n_q))
 
     def failure(reason: str, initial: np.ndarray = empty, collisions: np.ndarray | None = None,
-                search: _Search | None = None) -> ActionPlan:
+                search: _Search | None = None, search_failed: bool = False) -> ActionPlan:
         return ActionPlan(False, reason, np.zeros(0), empty, -1, [], stats, ib.weights, ib.residual_m, initial,
                           np.zeros(len(initial), bool) if collisions is None else collisions,
-                          search, used_examples=ib.used, hand_goal_m=hand_goal)
+                          search, used_examples=ib.used, hand_goal_m=hand_goal, search_failed=search_failed)
 
     if not ib.success:
         return failure(f"inverse blending: {ib.reason} (residual {ib.residual_m * 1000:.1f} mm)")
@@ -610,12 +610,13 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
         stats.ms_search = (time.perf_counter() - t2) * 1e3
         if found is None:
             if not p.joint_fallback:
-                return failure(why, initial, collisions, search)
+                return failure(why, initial, collisions, search, search_failed=True)
             t_r = time.perf_counter()
-            fallback_q = _joint_fallback(search, robot, initial, T, bad, p.fallback_iterations, seed, stats)
+            fallback_q = _joint_fallback(search, robot, initial, T, bad, p.fallback_max_iterations, seed, stats)
             stats.ms_fallback = (time.perf_counter() - t_r) * 1e3
             if fallback_q is None:
-                return failure(f"{why}; the joint-space fallback found no path either", initial, collisions, search)
+                return failure(f"{why}; the joint-space fallback found no path either", initial, collisions, search,
+                               search_failed=True)
             fallback_reason = why
         else:
             chain = found
