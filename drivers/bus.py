@@ -7,7 +7,8 @@ exactly the same code.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+import termios
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,6 +32,10 @@ __all__ = ["DynamixelBus", "ServoInfo", "DEFAULT_RETRIES"]
 
 DEFAULT_RETRIES = 2
 _RETRYABLE = (COMM_RX_TIMEOUT, COMM_RX_CORRUPT)
+# What a failing port raises below the SDK: pyserial's SerialException (an OSError), a plain OSError, and
+# termios.error, which is not an OSError (tcflush/tcsetattr on an unplugged USB adapter raise it).
+PORT_FAILURES: tuple[type[Exception], ...] = (OSError, termios.error)
+_OPEN_FAILURES: tuple[type[Exception], ...] = (OSError, termios.error, ValueError)  # pyserial: ValueError for bad settings
 _ALERT = 0x80
 WATCHDOG_UNIT_MS = 20
 RETURN_DELAY_UNIT_US = 2
@@ -79,6 +84,9 @@ class DynamixelBus:
         self.tables: dict[int, ControlTable] = {i: control_table(m) for i, m in (models or {}).items()}
         self.retry_count = 0
         self.alerts: set[int] = set()  # servos whose status packets carried the alert bit
+        # the first port failure, kept: later calls report it (the SDK would say "Port is in use!" because its
+        # busy flag stays set after an exception mid-exchange)
+        self.port_failure: PortError | None = None
         self._write_groups: dict[tuple[int, int], GroupSyncWrite] = {}
         self._read_groups: dict[tuple[int, int, tuple[int, ...]], GroupSyncRead] = {}
 
@@ -91,16 +99,21 @@ class DynamixelBus:
         try:
             if not self.port.setBaudRate(self.baud_rate):
                 raise BaudRateError(f"cannot set {self.baud_rate} baud on {name}")
-        except (OSError, ValueError) as exc:  # serial.SerialException is an OSError
+        except _OPEN_FAILURES as exc:
             text = str(exc)
             busy = "busy" in text.lower() or "lock" in text.lower()
             raise PortError(f"cannot open {name}: {'the port is busy' if busy else 'no such port or no access'}",
                             None, text) from None
+        self.port_failure = None
         return self
 
     def close(self) -> None:
+        """Close the port; a port that already failed is closed as far as it can be, without raising."""
         if self.port.is_open:
-            self.port.closePort()
+            try:
+                self.port.closePort()
+            except PORT_FAILURES:
+                self.port.is_open = False
 
     def __enter__(self) -> DynamixelBus:
         return self.open()
@@ -136,14 +149,23 @@ class DynamixelBus:
                 if bits:
                     raise HardwareFault(f"hardware error {HardwareError(bits)!r}", dxl_id, "", bits)
 
+    def _port_call(self, what: str, fn: Callable[..., Any], *args: Any, dxl_id: int | None = None) -> Any:
+        """Call something that touches the port. Any failure of the port itself becomes a :class:`PortError`
+        naming its true cause; it is kept, and every later call raises it again instead of touching the port."""
+        if self.port_failure is not None:
+            raise PortError(f"{what}: the port failed earlier", dxl_id, self.port_failure.sdk_result)
+        try:
+            return fn(*args)
+        except PORT_FAILURES as exc:
+            cause = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+            self.port_failure = PortError(f"{what}: the port failed", dxl_id, cause)
+            raise self.port_failure from None
+
     def _io(self, dxl_id: int, fn, *args):  # type: ignore[no-untyped-def]
         """Call an SDK TxRx function with bounded retries on a missed or corrupt status packet."""
         attempt = 0
         while True:
-            try:
-                out = fn(self.port, dxl_id, *args)
-            except OSError as exc:
-                raise PortError("the port failed", dxl_id, str(exc)) from None
+            out = self._port_call(getattr(fn, "__name__", "exchange"), fn, self.port, dxl_id, *args, dxl_id=dxl_id)
             result = out[-2] if isinstance(out, tuple) and len(out) == 3 else out[0]
             if result in _RETRYABLE and attempt < self.retries:
                 attempt += 1
@@ -154,8 +176,8 @@ class DynamixelBus:
     def _answers(self, dxl_id: int) -> bool:
         """One ping without retries: used to name the servo behind a failed group read."""
         try:
-            _, result, _ = self.packet.ping(self.port, dxl_id)
-        except OSError:
+            _, result, _ = self._port_call("ping", self.packet.ping, self.port, dxl_id, dxl_id=dxl_id)
+        except PortError:
             return False
         return bool(result == COMM_SUCCESS)
 
@@ -247,10 +269,7 @@ class DynamixelBus:
         for dxl_id, value in values.items():
             raw = int(value) & ((1 << (8 * e.size)) - 1)
             group.addParam(dxl_id, list(raw.to_bytes(e.size, "little")))
-        try:
-            result = group.txPacket()
-        except OSError as exc:
-            raise PortError("sync write failed: the port failed", None, str(exc)) from None
+        result = self._port_call(f"sync write of {item.value}", group.txPacket)
         if result != COMM_SUCCESS:
             raise CommError(f"sync write of {item.value} failed", None, self._text(result))
 
@@ -281,16 +300,13 @@ class DynamixelBus:
                     group.addParam(dxl_id)
             attempt = 0
             while True:
-                try:
-                    result = group.fastSyncRead() if fast else group.txRxPacket()
-                except OSError as exc:
-                    raise PortError("sync read failed: the port failed", None, str(exc)) from None
+                result = self._port_call("sync read", group.fastSyncRead if fast else group.txRxPacket)
                 if result == COMM_SUCCESS:
                     break
                 if result in _RETRYABLE and attempt < self.retries:
                     attempt += 1
                     self.retry_count += 1
-                    self.port.clearPort()
+                    self._port_call("sync read", self.port.clearPort)
                     continue
                 missing = [i for i in ids if not self._answers(i)]
                 raise CommError("sync read failed", missing[0] if missing else None, self._text(result))

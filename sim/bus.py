@@ -34,10 +34,15 @@ class PortVanished(OSError):
 
 @dataclass
 class Faults:
+    """Faults the bus injects. The ``*_at_s`` ones strike at a time, in seconds since the bus was made."""
+
     drop_status_rate: float = 0.0
     corrupt_status_rate: float = 0.0
     silent_ids: set[int] = field(default_factory=set)
     vanished: bool = False
+    silent_at_s: dict[int, float] = field(default_factory=dict)  # servo ID -> when it stops answering
+    overload_at_s: dict[int, float] = field(default_factory=dict)  # servo ID -> when it reports an overload
+    vanish_at_s: float | None = None  # when the port vanishes
 
 
 class SimBus:
@@ -57,7 +62,7 @@ class SimBus:
                 raise ValueError(f"{model} speaks protocol {table.protocol}, the bus is {protocol}")
             self.servos[dxl_id] = SimServo(dxl_id, table, motion)
         self._buffer = bytearray()
-        self._last_t = clock()
+        self._last_t = self.t0_s = clock()
         self._wire_busy_until = 0.0  # with wire timing: when the last byte on the wire ends
         self.lock = threading.Lock()
         self.received_packets = 0
@@ -109,13 +114,30 @@ class SimBus:
     def set_silent(self, dxl_id: int, silent: bool = True) -> None:
         (self.faults.silent_ids.add if silent else self.faults.silent_ids.discard)(dxl_id)
 
+    def _strike_scheduled(self, t: float) -> None:
+        """Apply the faults whose time has come (each once)."""
+        f, elapsed = self.faults, t - self.t0_s
+        for dxl_id, at in list(f.silent_at_s.items()):
+            if elapsed >= at:
+                f.silent_ids.add(dxl_id)
+                del f.silent_at_s[dxl_id]
+        for dxl_id, at in list(f.overload_at_s.items()):
+            if elapsed >= at and dxl_id in self.servos:
+                self.inject_hardware_error(dxl_id, HardwareError.OVERLOAD)
+                del f.overload_at_s[dxl_id]
+        if f.vanish_at_s is not None and elapsed >= f.vanish_at_s:
+            f.vanished, f.vanish_at_s = True, None
+
     # -- the wire -------------------------------------------------------------------------------
     def transact(self, data: bytes, now: float | None = None) -> list[tuple[float, bytes]]:
         """Feed host bytes; returns (ready_time, reply bytes) in wire order."""
-        if self.faults.vanished:
+        t = self.clock() if now is None else now
+        f = self.faults
+        if f.silent_at_s or f.overload_at_s or f.vanish_at_s is not None:
+            self._strike_scheduled(t)
+        if f.vanished:
             raise PortVanished("the simulated port vanished")
         with self.lock:
-            t = self.clock() if now is None else now
             self.advance(t)
             self._buffer.extend(data)
             out: list[tuple[float, bytes]] = []

@@ -7,6 +7,8 @@
 
 from __future__ import annotations
 
+import errno
+import termios
 from collections.abc import Callable
 
 import serial
@@ -85,6 +87,9 @@ class SimSerial:
         return len(self._rx)
 
     def reset_input_buffer(self) -> None:
+        if self.bus.faults.vanished:  # pyserial's tcflush on an unplugged USB adapter: termios.error, not OSError
+            self.is_open = False
+            raise termios.error(errno.EIO, "Input/output error")
         self._collect()
         self._rx.clear()
 
