@@ -5,11 +5,18 @@ Invariants, for every goal the streamer sends:
 * it lies within the servo's configured position limits [min_tick, max_tick];
 * it differs from the previous goal by at most ``max_ticks_per_s / rate_hz`` (the velocity limit).
 
-Non-finite or out-of-range input is clamped toward the limits at the limited speed, and
-counted in the report. The start ramps from the present pose to the first sample at
-``start_speed_share`` of the velocity limit. On Ctrl-C, on a fatal bus error or when a
-servo reports a hardware error the streamer stops safely: torque is held or released
-per ``on_exit``; the bus watchdog, armed for the run, stops the servos if the host dies.
+A trajectory is played only when it drives exactly the configured servos (each once) at
+finite, increasing times; anything else is refused before a packet is sent. Non-finite or
+out-of-range goals are clamped toward the limits at the limited speed, and counted in the
+report. The start ramps from the present pose to the first sample at ``start_speed_share``
+of the velocity limit.
+
+The safe stop: after a completed motion the torque is held or released per ``on_exit``; on
+Ctrl-C, a bus error, a hardware error or a crash, per ``on_fault`` (hold, by default: a
+standing robot released mid-motion falls). The policy is applied servo by servo, going on
+past a servo that does not answer; each servo's bus watchdog, armed for the run, is
+disarmed only once its policy is applied, so a servo the stop could not reach is stopped
+by its watchdog. The report names the servos the stop could not reach.
 """
 
 from __future__ import annotations
@@ -26,7 +33,7 @@ from .clock import Clock, MonotonicClock
 from .control_table import HardwareError, Item
 from .errors import BusError, DriverError, HardwareFault
 
-__all__ = ["ServoLimits", "StreamHooks", "StreamReport", "Streamer", "TrajectoryLike", "ON_EXIT"]
+__all__ = ["ServoLimits", "StreamHooks", "StreamReport", "Streamer", "TrajectoryLike", "ON_EXIT", "check_trajectory"]
 
 ON_EXIT = ("release", "hold")
 
@@ -74,16 +81,49 @@ class StreamReport:
     completed: bool = False
     stopped_reason: str = ""
     torque_on_exit: str = ""
+    stop_policy: str = ""  # the policy the stop applied: on_exit after a completed motion, on_fault otherwise
+    unreached: dict[int, str] = field(default_factory=dict)  # servo ID -> why the stop could not apply its policy
     periods_s: list[float] = field(default_factory=list)
+
+
+def check_trajectory(traj: TrajectoryLike, servo_ids: Sequence[int]) -> str:
+    """"" when ``traj`` drives exactly ``servo_ids`` (each once) at finite, strictly increasing times with one
+    row of goals per time; otherwise what is wrong, in words."""
+    ids = [int(i) for i in traj.ids]
+    dup = sorted({i for i in ids if ids.count(i) > 1})
+    if dup:
+        return f"servo(s) {dup} appear more than once in the trajectory"
+    unknown = sorted(set(ids) - set(servo_ids))
+    missing = sorted(set(servo_ids) - set(ids))
+    if unknown or missing:
+        return ("the trajectory's servos do not match the configured ones: "
+                + "; ".join(([f"not configured: {unknown}"] if unknown else [])
+                            + ([f"configured but not in the trajectory: {missing}"] if missing else [])))
+    times = np.asarray(traj.times_s, dtype=float)
+    goals = np.asarray(traj.goal_ticks)
+    if times.ndim != 1 or len(times) == 0:
+        return f"times_s must be a non-empty 1-D array, got shape {times.shape}"
+    if goals.shape != (len(times), len(ids)):
+        return f"goal_ticks must be (samples, servos) = ({len(times)}, {len(ids)}), got {goals.shape}"
+    bad = np.nonzero(~np.isfinite(times))[0]
+    if bad.size:
+        return f"times_s[{int(bad[0])}] is {times[bad[0]]}: times must be finite"
+    back = np.nonzero(np.diff(times) <= 0)[0]
+    if back.size:
+        k = int(back[0])
+        return f"times_s must increase: sample {k + 1} ({times[k + 1]} s) does not come after sample {k} ({times[k]} s)"
+    return ""
 
 
 class Streamer:
     def __init__(self, bus: DynamixelBus, limits: Sequence[ServoLimits], rate_hz: float = 100.0,
                  clock: Clock | None = None, read_every: int = 1, on_exit: str = "release", watchdog_ms: int = 200,
                  start_speed_share: float = 0.25, error_check_every: int = 10, hooks: StreamHooks | None = None,
-                 state_items: Sequence[Item] = (Item.PRESENT_POSITION,), fast_read: bool = True) -> None:
-        if on_exit not in ON_EXIT:
-            raise DriverError(f"on_exit must be one of {', '.join(ON_EXIT)}, got {on_exit!r}")
+                 state_items: Sequence[Item] = (Item.PRESENT_POSITION,), fast_read: bool = True,
+                 on_fault: str = "hold") -> None:
+        for name, value in (("on_exit", on_exit), ("on_fault", on_fault)):
+            if value not in ON_EXIT:
+                raise DriverError(f"{name} must be one of {', '.join(ON_EXIT)}, got {value!r}")
         if not (rate_hz > 0 and math.isfinite(rate_hz)):
             raise DriverError(f"rate_hz must be a positive number, got {rate_hz}")
         self.bus = bus
@@ -93,6 +133,7 @@ class Streamer:
         self.clock = clock or MonotonicClock()
         self.read_every = max(0, read_every)
         self.on_exit = on_exit
+        self.on_fault = on_fault
         self.watchdog_ms = watchdog_ms
         self.start_speed_share = min(max(start_speed_share, 0.01), 1.0)
         self.error_check_every = max(0, error_check_every)
@@ -144,14 +185,14 @@ class Streamer:
                 raise HardwareFault(f"hardware error {HardwareError(bits)!r}", dxl_id, "", bits)
 
     def play(self, traj: TrajectoryLike) -> StreamReport:
+        """Play ``traj``; raises :class:`DriverError` before any packet when it does not match the configured
+        servos (see :func:`check_trajectory`)."""
+        problem = check_trajectory(traj, list(self.limits))
+        if problem:
+            raise DriverError(f"refusing to stream: {problem}")
         ids = tuple(int(i) for i in traj.ids)
-        unknown = [i for i in ids if i not in self.limits]
-        if unknown:
-            raise DriverError(f"no limits for servo(s) {unknown}; configured: {sorted(self.limits)}")
         times = np.asarray(traj.times_s, dtype=float)
         goals_in = np.asarray(traj.goal_ticks, dtype=float)
-        if goals_in.ndim != 2 or goals_in.shape != (len(times), len(ids)) or len(times) == 0:
-            raise DriverError(f"goal_ticks must be (samples, servos) = ({len(times)}, {len(ids)}), got {goals_in.shape}")
         report = StreamReport()
         present = self.bus.read_items(ids, (Item.PRESENT_POSITION,), fast=self.fast_read)
         previous = {i: int(present[i][Item.PRESENT_POSITION]) for i in ids}
@@ -180,8 +221,11 @@ class Streamer:
             report.stopped_reason = f"hardware error: {exc}"
         except BusError as exc:
             report.stopped_reason = f"bus error: {exc}"
+        except BaseException as exc:  # a crash is still stopped safely and logged as such, then re-raised
+            report.stopped_reason = f"crashed: {type(exc).__name__}: {exc}"
+            raise
         finally:
-            self._stop(ids, report)
+            self._stop(ids, previous, report)
         return report
 
     def _run(self, ids: tuple[int, ...], times: np.ndarray, goals_in: np.ndarray, previous: dict[int, int],
@@ -241,19 +285,46 @@ class Streamer:
             cycle_wait()
         self._event("trajectory_end", cycles=report.cycles)
 
-    def _stop(self, ids: tuple[int, ...], report: StreamReport) -> None:
+    def _stop_one(self, dxl_id: int, policy: str, last_goal: int) -> None:
+        """Apply the stop policy to one servo, then disarm its watchdog (left armed if the policy fails).
+        Hold re-sends the last goal, which the servo acknowledges; release turns its torque off."""
+        if policy == "release":
+            self.bus.write(dxl_id, Item.TORQUE_ENABLE, 0)
+        else:
+            self.bus.write(dxl_id, Item.GOAL_POSITION, last_goal)
+        if self.watchdog_ms > 0 and self.bus.table(dxl_id).has(Item.BUS_WATCHDOG):
+            self.bus.write(dxl_id, Item.BUS_WATCHDOG, 0)
+
+    def _stop(self, ids: tuple[int, ...], last_goals: Mapping[int, int], report: StreamReport) -> None:
         reason = report.stopped_reason or "completed"
-        try:
-            if self.watchdog_ms > 0:
-                self.bus.set_watchdog(ids, 0)
-            if self.on_exit == "release":
-                self.bus.torque(ids, False)
-                report.torque_on_exit = "released"
-            else:
-                report.torque_on_exit = "held"
-        except BusError as exc:
-            report.torque_on_exit = "unknown (the bus failed; the watchdog stops the servos)"
-            self._event("stop_failed", error=str(exc))
-        self._event("stop", reason=reason, torque=report.torque_on_exit, cycles=report.cycles,
-                    missed_cycles=report.missed_cycles, clamped_goals=report.clamped_goals,
-                    limited_steps=report.limited_steps)
+        policy = self.on_exit if report.completed else self.on_fault
+        report.stop_policy = policy
+        for dxl_id in ids:
+            try:
+                self._stop_one(dxl_id, policy, last_goals[dxl_id])
+            except BusError as exc:
+                report.unreached[dxl_id] = str(exc)
+        done = "released" if policy == "release" else "held"
+        watched = [i for i in report.unreached if self.watchdog_ms > 0 and self.bus.table(i).has(Item.BUS_WATCHDOG)]
+        fallback = (f"; the bus watchdog ({self.watchdog_ms} ms) stops servo(s) {watched}, holding where they are"
+                    if watched else "")
+        unwatched = [i for i in report.unreached if i not in watched]
+        if unwatched:
+            fallback += f"; servo(s) {unwatched} have no watchdog armed: check them"
+        faulted = sorted(i for i in self.bus.alerts if i in ids and i not in report.unreached)
+        if policy == "hold" and faulted:
+            fallback += f"; servo(s) {faulted} report a hardware error: their firmware keeps their torque off"
+        if not report.unreached:
+            report.torque_on_exit = done + fallback
+        elif len(report.unreached) == len(ids):
+            report.torque_on_exit = f"unknown: no servo could be reached{fallback}"
+        else:
+            reached = len(ids) - len(report.unreached)
+            report.torque_on_exit = (f"{done} on {reached} of {len(ids)} servos; not reached: "
+                                     f"{sorted(report.unreached)}{fallback}")
+        if report.unreached:
+            self._event("stop_failed", unreached={str(k): v for k, v in report.unreached.items()},
+                        torque=report.torque_on_exit)
+        self._event("stop", reason=reason, completed=report.completed, policy=policy, torque=report.torque_on_exit,
+                    unreached=sorted(report.unreached), cycles=report.cycles, missed_cycles=report.missed_cycles,
+                    clamped_goals=report.clamped_goals, limited_steps=report.limited_steps)
