@@ -357,12 +357,13 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
     from .config import load_robot_config
     from .dryrun import dry_run
     from .log import TrajectoryLog, write_footsteps
-    from .planfile import footstep_rows, load_plan
+    from .planfile import footstep_rows, load_plan, require_plan_fits
 
     source = Path(args.source)
     if source.suffix == ".npz":
         pf = load_plan(source)
         cfg = load_robot_config(args.robot or pf.robot)
+        require_plan_fits(source, pf.joint_names, pf.times_s, cfg)
         times, q, names, label = pf.times_s, pf.q_rad, pf.joint_names, pf.summary.get("scene", source.stem)
         steps = pf.footsteps
     else:
@@ -430,10 +431,11 @@ def cmd_execute(args: argparse.Namespace) -> int:
     from .config import load_robot_config
     from .dryrun import stream_to_bus
     from .log import TrajectoryLog, write_footsteps
-    from .planfile import load_plan
+    from .planfile import load_plan, require_plan_fits
 
     pf = load_plan(Path(args.plan))
     cfg = load_robot_config(args.robot or pf.robot)
+    require_plan_fits(args.plan, pf.joint_names, pf.times_s, cfg)
     smap = cfg.servo_map
     port = args.port or smap.bus.port
     trajectory, scaling = to_servo_trajectory(pf.times_s, pf.q_rad, pf.joint_names, smap)
@@ -508,17 +510,17 @@ def cmd_render(args: argparse.Namespace) -> int:
     import planner
 
     from .config import load_robot_config
-    from .planfile import load_plan
+    from .planfile import load_plan, require_plan_fits
     from .render import render_animation, render_scene, render_whole_body
 
     pf = load_plan(Path(args.plan))
-    robot = load_robot_config(args.robot or pf.robot).robot
+    cfg = load_robot_config(args.robot or pf.robot)
+    robot = cfg.robot
+    require_plan_fits(args.plan, pf.joint_names, pf.times_s, cfg)
     scene = planner.load_scene(pf.scene)
     x, y, yaw = pf.summary.get("placement", [0.0, 0.0, 0.0])
     bases = pf.base_poses(robot.base_pose(float(x), float(y), float(yaw)))
-    q = pf.q_rad
-    if list(pf.joint_names) != list(robot.joint_names):
-        raise UserError(f"{args.plan}: the plan's joints do not match robot {robot.name!r}")
+    q = pf.q_in_order(robot.joint_names)
     out = Path(args.out) if args.out else Path(args.plan).with_suffix("")
     arm = scene.target.arm or next(iter(robot.arms))
     eef = robot.arm(arm).end_effector_link
@@ -571,7 +573,7 @@ def cmd_review(args: argparse.Namespace) -> int:
     log = Path(args.log)
     summary = review_log(log, Path(args.out) if args.out else log.parent)
     print(json.dumps(summary.as_dict(), indent=2) if args.json else format_summary(summary))
-    return 0 if summary.limit_violations == 0 else 1
+    return 0 if summary.ok else 1
 
 
 def build_parser() -> argparse.ArgumentParser:

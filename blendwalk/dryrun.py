@@ -74,6 +74,7 @@ def stream_to_bus(bus: DynamixelBus, trajectory: ServoTrajectory, servo_map: Ser
                                             "rad_per_tick": s.model.rad_per_tick}
                                            for s, lim in zip(servo_map.servos, servo_limits(servo_map), strict=True)]}})
     streamer = Streamer(bus, servo_limits(servo_map), rate_hz, clock=clock, on_exit=servo_map.bus.on_exit,
+                        on_fault=servo_map.bus.on_fault,
                         hooks=_hooks(log, clock.now() if clock is not None else 0.0),
                         state_items=(Item.PRESENT_POSITION, Item.PRESENT_VELOCITY, Item.PRESENT_CURRENT,
                                      Item.PRESENT_TEMPERATURE)

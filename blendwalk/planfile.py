@@ -10,9 +10,11 @@ from typing import Any
 
 import numpy as np
 
+from retarget import joint_mismatch, times_problem
+
 from .errors import UserError
 
-__all__ = ["PlanFile", "save_plan", "load_plan", "plan_file_of", "footstep_rows", "PLAN_SCHEMA"]
+__all__ = ["PlanFile", "save_plan", "load_plan", "plan_file_of", "footstep_rows", "PLAN_SCHEMA", "require_plan_fits"]
 
 PLAN_SCHEMA = 2  # 2: the whole body (root poses per sample, footsteps, the walk's root path, the hand-over time)
 _READABLE = (1, 2)
@@ -31,6 +33,10 @@ class PlanFile:
     footsteps: np.ndarray = field(default_factory=lambda: _EMPTY["footsteps"])  # (K, 5): side (0 left), x, y, yaw, t
     root_path: np.ndarray = field(default_factory=lambda: _EMPTY["root_path"])  # (n, 4): t, x, y, yaw of the walk
     handover_t_s: float = 0.0  # when the walk ends and the action starts
+
+    def q_in_order(self, joint_names: tuple[str, ...] | list[str]) -> np.ndarray:
+        """(N, len(joint_names)) joint angles in the order of ``joint_names`` (a robot's), by name."""
+        return self.q_rad[:, [self.joint_names.index(n) for n in joint_names]]
 
     def base_poses(self, fallback: np.ndarray) -> np.ndarray:
         """(N, 4, 4) root poses: the plan's own, or ``fallback`` (4x4) repeated for a plan made in place."""
@@ -65,10 +71,32 @@ def load_plan(path: Path) -> PlanFile:
                             handover_t_s=float(z["handover_t_s"]) if "handover_t_s" in z.files else 0.0)
     except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
         raise UserError(f"{path}: not a blendwalk plan file ({exc})") from None
-    if plan.q_rad.shape != (len(plan.times_s), len(plan.joint_names)) or not np.all(np.isfinite(plan.q_rad)):
-        raise UserError(f"{path}: inconsistent plan (q is {plan.q_rad.shape} for {len(plan.times_s)} samples and "
-                        f"{len(plan.joint_names)} joints, or holds NaN)")
+    problem = times_problem(plan.times_s)
+    if problem:
+        raise UserError(f"{path}: times_s: {problem}")
+    if plan.q_rad.shape != (len(plan.times_s), len(plan.joint_names)):
+        raise UserError(f"{path}: q_rad is {plan.q_rad.shape}; expected (samples, joints) = "
+                        f"({len(plan.times_s)}, {len(plan.joint_names)})")
+    if not np.issubdtype(plan.q_rad.dtype, np.floating) or not np.all(np.isfinite(plan.q_rad)):
+        raise UserError(f"{path}: q_rad must hold finite angles in radians (dtype {plan.q_rad.dtype})")
+    dup = sorted({n for n in plan.joint_names if plan.joint_names.count(n) > 1})
+    if dup:
+        raise UserError(f"{path}: joint_names: {', '.join(dup)} named more than once")
     return plan
+
+
+def require_plan_fits(source: str | Path, joint_names: tuple[str, ...] | list[str], times_s: np.ndarray,
+                      cfg: Any) -> None:
+    """Raise :class:`UserError` naming the file when a plan cannot be streamed to the robot of ``cfg`` (a
+    :class:`blendwalk.config.RobotConfig`): its joints must be exactly the robot's servo joints, each once, and its
+    times finite and increasing. Called before a single packet is sent."""
+    mismatch = joint_mismatch(joint_names, cfg.servo_map)
+    if mismatch:
+        raise UserError(f"{source}: the plan does not match robot {cfg.robot.name!r} ({cfg.servo_map.source}): "
+                        f"{mismatch}; pass the robot it was planned for (--robot), or plan it for this one")
+    problem = times_problem(times_s)
+    if problem:
+        raise UserError(f"{source}: times_s: {problem}")
 
 
 def plan_file_of(robot_path: str, scene_path: str, joint_names: tuple[str, ...], placed: Any,

@@ -325,9 +325,10 @@ def render_whole_body(path: Path, robot: planner.Robot, scene: planner.Scene, pl
     act = np.nonzero(plan.times_s >= plan.handover_t_s - 1e-9)[0]
     arm = scene.target.arm or next(iter(robot.arms))
     eef = robot.arm(arm).end_effector_link
-    hand = np.stack([robot.tree.fk(plan.q_rad[k], bases[k])[eef, :3, 3] for k in act])
+    q = plan.q_in_order(robot.joint_names)
+    hand = np.stack([robot.tree.fk(q[k], bases[k])[eef, :3, 3] for k in act])
     ks = int(np.argmin(np.linalg.norm(hand - target, axis=1)))
-    a, b, r = _robot_segments(robot, plan.q_rad[act[ks]], bases[act[ks]])
+    a, b, r = _robot_segments(robot, q[act[ks]], bases[act[ks]])
     for verts, faces in meshes:
         if faces.shape[0]:
             step = max(1, faces.shape[0] // 3000)

@@ -30,11 +30,18 @@ class ReviewSummary:
     limit_violations: int = 0
     missed_cycles: int = 0
     stop_reason: str = ""
+    run_completed: bool = False  # the stream reached the end of the trajectory (the stop event says so)
+    torque_at_stop: str = ""
     errors: list[str] = field(default_factory=list)
     pictures: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
+
+    @property
+    def ok(self) -> bool:
+        """The run completed, the log is whole, and nothing in it is wrong."""
+        return self.complete and self.run_completed and self.limit_violations == 0 and not self.errors
 
 
 def _is_error(event: dict[str, Any]) -> bool:
@@ -45,6 +52,24 @@ def _is_error(event: dict[str, Any]) -> bool:
 def _series(states: list[dict[str, Any]], servo: str, item: str) -> np.ndarray:
     """One state item of one servo over the log (NaN where a read lacks it)."""
     return np.array([st["servos"].get(servo, {}).get(item, np.nan) for st in states], dtype=float)
+
+
+def _mismatches(plans: list[dict[str, Any]], servos: list[dict[str, Any]], cmds: list[dict[str, Any]]) -> list[str]:
+    """What in the log does not match its own servo map: the plan's joints, the servo IDs commanded."""
+    out = []
+    mapped = [str(s["joint"]) for s in servos]
+    for plan in plans[:1]:
+        names = [str(n) for n in plan.get("joint_names", [])]
+        unknown = [n for n in names if n not in mapped]
+        missing = [j for j in mapped if j not in names]
+        if unknown or missing or len(set(names)) != len(names):
+            out.append(f"the plan's joints do not match the servo map: no servo for {unknown or 'none'}, "
+                       f"no column for {missing or 'none'}" + (", names repeated" if len(set(names)) != len(names) else ""))
+    ids = {str(s["id"]) for s in servos}
+    stray = sorted({k for c in cmds for k in c.get("goals", {}) if k not in ids})
+    if stray:
+        out.append(f"commands to servo IDs the servo map does not have: {', '.join(stray)}")
+    return out
 
 
 def review_log(path: Path, out_dir: Path | None = None) -> ReviewSummary:
@@ -63,11 +88,15 @@ def review_log(path: Path, out_dir: Path | None = None) -> ReviewSummary:
                             float(cmds[-1]["t_s"] - cmds[0]["t_s"]) if cmds else 0.0)
     stops = [e for e in events if e.get("kind") == "stop"]
     if stops:
-        summary.stop_reason = str(stops[-1]["data"].get("reason", ""))
-        summary.missed_cycles = int(stops[-1]["data"].get("missed_cycles", 0))
+        last = stops[-1]["data"]
+        summary.stop_reason = str(last.get("reason", ""))
+        summary.missed_cycles = int(last.get("missed_cycles", 0))
+        summary.torque_at_stop = str(last.get("torque", ""))
+        summary.run_completed = bool(last.get("completed", summary.stop_reason == "completed"))
     else:
         summary.stop_reason = "no stop event: the run was interrupted before it ended"
     summary.errors = [f"{e['t_s']:.3f} s {e['kind']}: {e['data']}" for e in events if _is_error(e)]
+    summary.errors += _mismatches(data.get("/plan", []), servos, cmds)
     t_cmd = np.array([c["t_s"] for c in cmds])
     t_state = np.array([s["t_s"] for s in states])
     per_servo = {}
@@ -145,7 +174,8 @@ def _plots(out_dir: Path, stem: str, t_cmd: np.ndarray, t_state: np.ndarray, per
 def format_summary(s: ReviewSummary) -> str:
     lines = [f"log {s.log} ({'complete' if s.complete else 'INCOMPLETE: the run was cut short'}): {s.commands} "
              f"commands, {s.states} state reads over {s.duration_s:.2f} s",
-             f"stop: {s.stop_reason}; missed cycles: {s.missed_cycles}; limit violations: {s.limit_violations}",
+             f"stop: {s.stop_reason}" + (f" (torque {s.torque_at_stop})" if s.torque_at_stop else "")
+             + f"; missed cycles: {s.missed_cycles}; limit violations: {s.limit_violations}",
              f"{'joint':<16}{'max tracking error [deg]':>26}{'max temperature [C]':>22}"]
     lines += [f"{j:<16}{e:>26.2f}{s.max_temperature_c.get(j, float('nan')):>22.1f}"
               for j, e in s.max_tracking_error_deg.items()]

@@ -6,7 +6,11 @@ It lives in the robot TOML next to the ``[robot]`` section::
     port = "/dev/ttyUSB0"
     baud_rate = 1000000
     protocol = 2.0
-    on_exit = "release"          # or "hold"
+    on_exit = "hold"             # torque after a completed motion: "hold" (default) or "release"
+    on_fault = "hold"            # torque on Ctrl-C or a fault mid-motion: "hold" (default) or "release"
+
+A standing robot whose torque is released falls, so both default to "hold"; a robot on a
+stand may say "release". Every movable URDF joint needs a servo: a plan moves them all.
 
     [servos.l_el]
     id = 8
@@ -41,7 +45,8 @@ class BusConfig:
     port: str
     baud_rate: int
     protocol: float
-    on_exit: str
+    on_exit: str  # after a completed motion
+    on_fault: str = "hold"  # on Ctrl-C, a bus or hardware error, a crash
 
 
 @dataclass(frozen=True)
@@ -90,13 +95,15 @@ def load_servo_map(path: str | Path, joint_limits: Mapping[str, tuple[float, flo
     """
     p = Path(path)
     root = Fields(load_toml(p), p)
+    root.reject_unknown(["robot", "bus", "servos"])  # a robot TOML: a misspelt [servo.x] must not pass unseen
     bf = root.table("bus")
-    bf.reject_unknown(["port", "baud_rate", "protocol", "on_exit"])
+    bf.reject_unknown(["port", "baud_rate", "protocol", "on_exit", "on_fault"])
     protocol = bf.number("protocol")
     if protocol not in PROTOCOLS:
         raise bf.error("protocol", "1.0 or 2.0", protocol)
     bus = BusConfig(bf.string("port"), bf.integer("baud_rate", minimum=1), protocol,
-                    bf.string("on_exit", "release", choices=ON_EXIT_CHOICES))
+                    bf.string("on_exit", "hold", choices=ON_EXIT_CHOICES),
+                    bf.string("on_fault", "hold", choices=ON_EXIT_CHOICES))
     sf = root.table("servos")
     if not sf.keys():
         raise sf.error("<any>", "at least one [servos.<joint>] table", "none")
@@ -136,6 +143,11 @@ def load_servo_map(path: str | Path, joint_limits: Mapping[str, tuple[float, flo
                 raise f.error("min_position_rad" if lo < ulo - 1e-9 else "max_position_rad",
                               f"limits within the URDF's [{ulo:.3f}, {uhi:.3f}] rad", f"[{lo}, {hi}]")
         servos.append(spec)
+    if joint_limits is not None:
+        unserved = [j for j in joint_limits if j not in sf.keys()]
+        if unserved:
+            raise sf.error(unserved[0], "a [servos.<joint>] table for every movable URDF joint (missing: "
+                           + ", ".join(unserved) + ")", "none")
     return ServoMap(bus, tuple(servos), p)
 
 

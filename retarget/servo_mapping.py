@@ -1,9 +1,10 @@
 """Joint trajectories (radians) to servo trajectories (ticks) within the servo map's limits.
 
-A trajectory that would exceed a joint's velocity or acceleration limit is re-timed
-(uniformly slowed down, which keeps its path and its shape); one that leaves a
-joint's position limits is refused, naming the joint and the time: nothing is
-clipped silently.
+A trajectory must drive exactly the servo map's joints (each once) at finite, strictly
+increasing times; anything else is refused, naming what differs. One that would exceed a
+joint's velocity or acceleration limit is re-timed (uniformly slowed down, which keeps its
+path and its shape); one that leaves a joint's position limits is refused, naming the
+joint and the time: nothing is clipped silently.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 from .errors import RetargetError
 from .servo_map import ServoMap
 
-__all__ = ["ServoTrajectory", "TimeScaling", "to_servo_trajectory", "time_scale"]
+__all__ = ["ServoTrajectory", "TimeScaling", "to_servo_trajectory", "time_scale", "joint_mismatch", "times_problem"]
 
 _LIMIT_SLACK_RAD = 1e-9
 
@@ -45,12 +46,47 @@ class TimeScaling:
     limiting_joint: str
 
 
+def joint_mismatch(joint_names: Sequence[str], servo_map: ServoMap) -> str:
+    """"" when ``joint_names`` are exactly the servo map's joints, each once (in any order); otherwise what
+    differs, in words: duplicated names, names no servo drives, servos the names leave out."""
+    names = list(joint_names)
+    dup = sorted({n for n in names if names.count(n) > 1})
+    mapped = [s.joint for s in servo_map.servos]
+    unknown = [n for n in dict.fromkeys(names) if n not in mapped]
+    missing = [j for j in mapped if j not in names]
+    parts = ([f"named more than once: {', '.join(dup)}"] if dup else []) \
+        + ([f"no servo drives: {', '.join(unknown)}"] if unknown else []) \
+        + ([f"servos with no column: {', '.join(missing)}"] if missing else [])
+    return "; ".join(parts)
+
+
+def times_problem(times_s: np.ndarray, n_samples: int | None = None) -> str:
+    """"" when ``times_s`` is a 1-D array of at least two finite, strictly increasing times (``n_samples`` of
+    them when given); otherwise what is wrong, naming the first bad sample."""
+    t = np.asarray(times_s)
+    if t.ndim != 1 or not np.issubdtype(t.dtype, np.number) or np.issubdtype(t.dtype, np.complexfloating):
+        return f"times must be a 1-D array of numbers (got shape {t.shape}, dtype {t.dtype})"
+    if n_samples is not None and len(t) != n_samples:
+        return f"{len(t)} times for {n_samples} samples"
+    if len(t) < 2:
+        return f"at least two samples are needed (got {len(t)})"
+    bad = np.nonzero(~np.isfinite(t))[0]
+    if bad.size:
+        return f"time {int(bad[0])} is {t[bad[0]]}: times must be finite"
+    back = np.nonzero(np.diff(t.astype(float)) <= 0)[0]
+    if back.size:
+        k = int(back[0])
+        return f"times must increase: sample {k + 1} ({float(t[k + 1])} s) is not after sample {k} ({float(t[k])} s)"
+    return ""
+
+
 def time_scale(times_s: np.ndarray, q: np.ndarray, max_velocity: np.ndarray, max_acceleration: np.ndarray,
                joint_names: Sequence[str]) -> tuple[np.ndarray, TimeScaling]:
     """New sample times so that no joint exceeds its velocity or acceleration limit."""
+    problem = times_problem(times_s, q.shape[0])
+    if problem:
+        raise RetargetError(problem)
     t = np.asarray(times_s, dtype=float)
-    if t.ndim != 1 or len(t) != q.shape[0] or len(t) < 2 or np.any(np.diff(t) <= 0):
-        raise RetargetError("times must be increasing, one per sample (at least two)")
     dt = np.diff(t)
     v = np.diff(q, axis=0) / dt[:, None]
     rv = np.abs(v) / max_velocity
@@ -67,15 +103,21 @@ def time_scale(times_s: np.ndarray, q: np.ndarray, max_velocity: np.ndarray, max
 
 def to_servo_trajectory(times_s: np.ndarray, q: np.ndarray, joint_names: Sequence[str], servo_map: ServoMap,
                         ) -> tuple[ServoTrajectory, TimeScaling]:
-    """Map the joints that have servos to ticks, after re-timing to the servo map's limits."""
+    """Map every servo's joint to ticks, after re-timing to the servo map's limits. Refuses (RetargetError) a
+    trajectory whose joints are not exactly the servo map's, or whose times are not finite and increasing."""
     q = np.asarray(q, dtype=float)
     if q.ndim != 2 or q.shape[1] != len(joint_names):
         raise RetargetError(f"expected (samples, {len(joint_names)}) joint values, got {q.shape}")
+    mismatch = joint_mismatch(joint_names, servo_map)
+    if mismatch:
+        where = f" ({servo_map.source})" if servo_map.source else ""
+        raise RetargetError(f"the trajectory's joints do not match the servo map{where}: {mismatch}")
+    problem = times_problem(times_s, q.shape[0])
+    if problem:
+        raise RetargetError(f"the trajectory's times: {problem}")
     if not np.all(np.isfinite(q)):
         raise RetargetError("the trajectory holds NaN or infinite joint values")
-    specs = [s for s in servo_map.servos if s.joint in joint_names]
-    if not specs:
-        raise RetargetError("no joint of the trajectory has a servo in the servo map")
+    specs = list(servo_map.servos)
     cols = [list(joint_names).index(s.joint) for s in specs]
     qs = q[:, cols]
     for k, s in enumerate(specs):

@@ -1,11 +1,14 @@
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import planner
+import sim
+from drivers import DynamixelBus, ManualClock
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"
@@ -44,3 +47,16 @@ def probe_robot(radius_m: float = 0.02) -> planner.Robot:
     """A free-floating sphere (three prismatic joints) for collision tests with known geometry."""
     model = planner.parse_urdf_string(PROBE_URDF.format(radius=radius_m))
     return planner.Robot("probe", model, {}, None, {}, 0.0, None)
+
+
+_SIM_NAMES = itertools.count()
+
+
+def open_sim_bus(ids=(1, 2, 3), model: str = "XM430-W350", protocol: float = 2.0, clock=None,
+                 **kw):  # type: ignore[no-untyped-def]
+    """A simulated bus with servos ``ids`` of ``model`` on simulated time, and the driver's bus open on it."""
+    clock = clock or ManualClock()
+    simbus = sim.SimBus([(i, model) for i in ids], protocol, clock=clock, **kw)
+    url = sim.register(f"test{next(_SIM_NAMES)}", simbus)
+    bus = DynamixelBus(url, protocol, 1_000_000, models={i: model for i in ids}, retries=2).open()
+    return simbus, bus, clock

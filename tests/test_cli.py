@@ -78,7 +78,7 @@ def test_execute_on_the_pty_simulator_and_its_refusals(tmp_path: Path) -> None:
         log = tmp_path / "exec.mcap"
         proc = run("execute", str(plan), "--port", device, "--yes", "--log", str(log))
         assert proc.returncode == 0, proc.stdout + proc.stderr
-        assert "completed" in proc.stdout and "torque released" in proc.stdout
+        assert "completed" in proc.stdout and "torque held" in proc.stdout  # a standing robot holds
         review = run("review", str(log), "--json")
         assert review.returncode == 0 and json.loads(review.stdout)["limit_violations"] == 0
     finally:

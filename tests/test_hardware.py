@@ -19,7 +19,6 @@ from drivers import (
     DynamixelBus,
     HardwareError,
     Item,
-    ManualClock,
     PortError,
     ServoError,
     ServoLimits,
@@ -31,7 +30,7 @@ from retarget import load_servo_map
 from retarget.errors import RetargetError
 from retarget.servo_mapping import ServoTrajectory, to_servo_trajectory
 from sim import protocol as pr
-from tests.conftest import ROBOTS, ROOT
+from tests.conftest import ROBOTS, ROOT, open_sim_bus
 
 XM = "XM430-W350"
 
@@ -67,15 +66,7 @@ def test_stuffing_round_trip(data: bytes) -> None:
 
 # -- helpers ---------------------------------------------------------------------------------------
 
-_COUNTER = iter(range(10**6))
-
-
-def _bus(ids=(1, 2, 3), model: str = XM, protocol: float = 2.0, clock=None, **kw):  # type: ignore[no-untyped-def]
-    clock = clock or ManualClock()
-    simbus = sim.SimBus([(i, model) for i in ids], protocol, clock=clock, **kw)
-    url = sim.register(f"test{next(_COUNTER)}", simbus)
-    bus = DynamixelBus(url, protocol, 1_000_000, models={i: model for i in ids}, retries=2).open()
-    return simbus, bus, clock
+_bus = open_sim_bus
 
 
 # -- the bus over the simulator ------------------------------------------------------------------------
@@ -191,23 +182,25 @@ def test_standalone_sdk_script_against_the_pty_server() -> None:
 
 # -- servo mapping --------------------------------------------------------------------------------------
 
-def test_radians_to_ticks_and_time_scaling() -> None:
+def test_radians_to_ticks_and_time_scaling(humanoid) -> None:  # type: ignore[no-untyped-def]
     smap = load_servo_map(ROBOTS / "bw_humanoid.toml")
     spec = smap.by_joint("r_el")
     assert spec.rad_to_tick(0.0) == 2048 and spec.rad_to_tick(math.pi / 2) == 3072
     assert abs(spec.tick_to_rad(spec.rad_to_tick(1.234)) - 1.234) < spec.model.rad_per_tick
+    names = list(humanoid.joint_names)
+    el, pan = names.index("r_el"), names.index("head_pan")
     t = np.linspace(0.0, 0.5, 51)
-    q = np.zeros((51, 2))
-    q[:, 0] = 0.1 + 2.0 * (1 - np.cos(np.pi * t / 0.5)) / 2  # 2 rad in 0.5 s: too fast for 4 rad/s
-    traj, scaling = to_servo_trajectory(t, q, ["r_el", "head_pan"], smap)
+    q = np.repeat(humanoid.home()[None], 51, axis=0)
+    q[:, el] = 0.1 + 2.0 * (1 - np.cos(np.pi * t / 0.5)) / 2  # 2 rad in 0.5 s: too fast for 4 rad/s
+    traj, scaling = to_servo_trajectory(t, q, names, smap)
     assert scaling.stretch > 1.0 and scaling.limiting_joint == "r_el"
-    v = np.abs(np.diff(q[:, 0]) / np.diff(traj.times_s))
+    v = np.abs(np.diff(q[:, el]) / np.diff(traj.times_s))
     assert v.max() <= spec.max_velocity_rad_s + 1e-9
-    assert traj.ids == (smap.by_joint("r_el").id, smap.by_joint("head_pan").id)
+    assert traj.ids == smap.ids and traj.joints[traj.ids.index(spec.id)] == "r_el"
     bad = q.copy()
-    bad[20, 1] = 3.0  # beyond the head pan's limits
+    bad[20, pan] = 3.0  # beyond the head pan's limits
     with pytest.raises(RetargetError, match="'head_pan' leaves its servo limits .* at t=0.200 s"):
-        to_servo_trajectory(t, bad, ["r_el", "head_pan"], smap)
+        to_servo_trajectory(t, bad, names, smap)
 
 
 # -- the streamer ---------------------------------------------------------------------------------------------
@@ -241,8 +234,8 @@ def test_streamer_plays_and_releases_torque() -> None:
     _check_invariants(simbus, LIMITS, 100.0, {i: 2048 for i in (1, 2, 3)})
 
 
-@pytest.mark.parametrize("on_exit", ["release", "hold"])
-def test_torque_on_exit_and_on_an_exception(on_exit: str) -> None:
+@pytest.mark.parametrize("on_fault", ["release", "hold"])
+def test_torque_on_an_interruption_follows_the_fault_policy(on_fault: str) -> None:
     simbus, bus, clock = _bus()
     calls = {"n": 0}
 
@@ -251,13 +244,13 @@ def test_torque_on_exit_and_on_an_exception(on_exit: str) -> None:
         if calls["n"] == 10:
             raise KeyboardInterrupt
 
-    streamer = Streamer(bus, LIMITS, 100.0, clock=clock, on_exit=on_exit,
-                        hooks=StreamHooks(on_command=interrupt_after_ten))
+    streamer = Streamer(bus, LIMITS, 100.0, clock=clock, on_exit="hold" if on_fault == "release" else "release",
+                        on_fault=on_fault, hooks=StreamHooks(on_command=interrupt_after_ten))
     t = np.linspace(0, 1.0, 11)
     report = streamer.play(ServoTrajectory(t, (1, 2, 3), np.full((11, 3), 2500.0)))
     assert not report.completed and report.stopped_reason == "interrupted (Ctrl-C)"
     torque = [simbus.servos[i].read_item(Item.TORQUE_ENABLE) for i in (1, 2, 3)]
-    assert torque == ([0, 0, 0] if on_exit == "release" else [1, 1, 1])
+    assert torque == ([0, 0, 0] if on_fault == "release" else [1, 1, 1])
     assert all(simbus.servos[i].read_item(Item.BUS_WATCHDOG) == 0 for i in (1, 2, 3))
 
 

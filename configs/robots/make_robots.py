@@ -232,7 +232,11 @@ def robot_toml(name: str, urdf: str, description: str, arms: dict[str, list[str]
         out += ["[robot.steps]", "max_length_m = 0.08", "max_width_m = 0.12", "min_width_m = 0.07",
                 "max_turn_rad = 0.35", "period_s = 0.7", "double_support_ratio = 0.2", "foot_lift_m = 0.03", ""]
     out += ["[bus]", 'port = "/dev/ttyUSB0"', f"baud_rate = {baud}", "protocol = 2.0",
-            'on_exit = "release"   # what the streamer does with torque at the end: "release" or "hold"', ""]
+            # a standing robot falls when its torque is released: it holds, at the end and on a fault;
+            # one on a stand may let go
+            f'on_exit = "{"hold" if legs else "release"}"   # torque after a completed motion: "release" or "hold"',
+            f'on_fault = "{"hold" if legs else "release"}"  # torque on Ctrl-C or a fault mid-motion: "release" or "hold"',
+            ""]
     for joint, sid in ids.items():
         lo, hi = limits[joint]
         out.append(servo_block(joint, sid, model, lo, hi, 4.0, 20.0))
