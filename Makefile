@@ -9,14 +9,18 @@ TSTAMP := $(VENV)/.installed-test
 
 .PHONY: demo test lint bench clean system-deps
 
-# open3d needs Debian's libusb-1.0-0 at import time; install it when missing (root) or say how.
+# Debian packages the Python wheels load at run time: open3d needs libusb-1.0-0, MuJoCo's headless renderer (the
+# physics twin's videos) libosmesa6. Installed when missing (as root), or the command to run is printed.
+SYSTEM_LIBS := libusb-1.0.so.0:libusb-1.0-0 libOSMesa.so:libosmesa6
 system-deps:
-	@if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then \
+	@missing=""; for pair in $(SYSTEM_LIBS); do lib=$${pair%%:*}; pkg=$${pair##*:}; \
+	  ldconfig -p 2>/dev/null | grep -q "$$lib" || missing="$$missing $$pkg"; done; \
+	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = "0" ] && command -v apt-get >/dev/null; then \
-	    echo "installing libusb-1.0-0 (needed by open3d)"; \
-	    apt-get update -q >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -q libusb-1.0-0 >/dev/null; \
+	    echo "installing$$missing (needed by open3d and MuJoCo's renderer)"; \
+	    apt-get update -q >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -q $$missing >/dev/null; \
 	  else \
-	    echo "open3d needs libusb-1.0: run 'sudo apt-get install libusb-1.0-0' and retry" >&2; exit 1; \
+	    echo "blendwalk needs$$missing: run 'sudo apt-get install$$missing' and retry" >&2; exit 1; \
 	  fi; \
 	fi
 

@@ -8,6 +8,11 @@ import os
 for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_variable, "1")
 
+# MuJoCo (the physics twin) picks its OpenGL backend when it is first imported: without a display, the videos
+# render offscreen with OSMesa (Debian's libosmesa6), unless the environment chose another.
+if not os.environ.get("DISPLAY"):
+    os.environ.setdefault("MUJOCO_GL", "osmesa")
+
 __version__ = "0.1.0"
 
 __all__ = ["__version__"]

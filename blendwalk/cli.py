@@ -353,10 +353,23 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0 if plan.success else 1
 
 
+def _motion_of_plan_file(pf: Any, cfg: Any) -> Any:
+    import planner
+
+    from .physics import PlannedMotion
+
+    robot = cfg.robot
+    scene = planner.load_scene(pf.scene) if pf.scene and Path(pf.scene).is_file() else None
+    x, y, yaw = pf.summary.get("placement", [scene.start.x_m, scene.start.y_m, scene.start.yaw_rad] if scene
+                               else [0.0, 0.0, 0.0])
+    return PlannedMotion(robot, scene, pf.times_s, pf.q_in_order(robot.joint_names),
+                         pf.base_poses(robot.base_pose(float(x), float(y), float(yaw))), pf.handover_t_s)
+
+
 def cmd_dry_run(args: argparse.Namespace) -> int:
     from .config import load_robot_config
-    from .dryrun import dry_run
-    from .log import TrajectoryLog, write_footsteps
+    from .dryrun import dry_run_plan
+    from .physics import PlannedMotion, format_verdict
     from .planfile import footstep_rows, load_plan, require_plan_fits
 
     source = Path(args.source)
@@ -364,27 +377,33 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
         pf = load_plan(source)
         cfg = load_robot_config(args.robot or pf.robot)
         require_plan_fits(source, pf.joint_names, pf.times_s, cfg)
-        times, q, names, label = pf.times_s, pf.q_rad, pf.joint_names, pf.summary.get("scene", source.stem)
-        steps = pf.footsteps
+        motion = _motion_of_plan_file(pf, cfg)
+        label, steps, summary = pf.summary.get("scene", source.stem), pf.footsteps, dict(pf.summary)
     else:
         _, scene, cfg, placed = _plan_scene(args.source, args.robot, args.seed)
         if not placed.plan.success:
             raise UserError(f"planning {scene.name!r} failed: {placed.plan.reason}")
         wb = placed.whole_body
-        times, q, names, label = wb.t_s, wb.q, cfg.robot.joint_names, scene.name
-        steps = footstep_rows(wb.footsteps)
+        motion = PlannedMotion(cfg.robot, scene, wb.t_s, wb.q, wb.root_in_world, wb.handover_t_s)
+        label, steps, summary = scene.name, footstep_rows(wb.footsteps), {"scene": scene.name}
+    summary.update({"source": str(source), "robot": cfg.robot.name})
     log_path = Path(args.log) if args.log else Path("out") / f"{label}_dryrun.mcap"
-    with TrajectoryLog(log_path) as log:
-        log.write("/plan", {"summary": {"source": str(source), "robot": cfg.robot.name},
-                            "joint_names": list(names), "times_s": list(map(float, times)),
-                            "q_rad": [list(map(float, row)) for row in q]})
-        write_footsteps(log, steps)
-        result = dry_run(times, q, names, cfg.servo_map, log, rate_hz=args.rate)
+    result, verdict = dry_run_plan(cfg, motion, steps, log_path, summary, args.rate, physics=not args.no_physics)
     rep = result.report
     print(f"dry run of {label} on the simulated bus: {rep.cycles} cycles at {args.rate:g} Hz, "
           f"{'completed' if rep.completed else 'stopped: ' + rep.stopped_reason}, re-timed x{result.scaling.stretch:.2f}, "
           f"{result.limit_violations} limit violations, torque {rep.torque_on_exit}; log: {log_path.resolve()}")
-    return 0 if rep.completed and result.limit_violations == 0 else 1
+    if verdict is not None and result.twin is not None:
+        print(format_verdict(verdict))
+        if args.video:
+            from .video import render_twin_video
+
+            video, speed = render_twin_video(Path(args.video), result.twin, motion, steps)
+            print(f"video: {video.resolve()}" + (f" (played {speed:.1f}x faster than the run)" if speed > 1 else ""))
+    elif args.video:
+        raise UserError("--video shows the physics twin's run: leave out --no-physics")
+    body_ok = verdict is None or verdict.ok
+    return 0 if rep.completed and result.limit_violations == 0 and body_ok else 1
 
 
 def check_bus_matches(found: dict, servo_map) -> list[str]:  # type: ignore[no-untyped-def,type-arg]
@@ -639,16 +658,25 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("dry-run", help="stream a plan (or a scene, planned first) to the simulated bus, with a log",
                        description="The same driver code as 'execute', against the byte-level simulated bus built "
-                                   "from the robot's servo map, in simulated time; every command, state and event "
-                                   "goes to an MCAP log.",
+                                   "from the robot's servo map, in simulated time, with the robot's body behind it: "
+                                   "a physics twin (MuJoCo) in which each servo's firmware and motor drive the "
+                                   "robot on a floor among the scene's obstacles. It says whether the body fell, "
+                                   "where it stood at the hand-over, how far the hand was from the target at the "
+                                   "stroke, and every contact with the scene. Every command, state, event and the "
+                                   "body's link poses go to an MCAP log (open it in Foxglove). Exit code 1 when the "
+                                   "run stopped, broke a limit, fell or touched what it should not.",
                        epilog="examples:\n  blendwalk dry-run out/light_switch.npz --log out/run.mcap\n"
-                              "  blendwalk dry-run point_over",
+                              "  blendwalk dry-run point_over --video out/point_over.mp4\n"
+                              "  blendwalk dry-run out/plan.npz --no-physics     # the bus only, no body",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("source", help="a plan file (.npz) or a scene")
     p.add_argument("--robot", help="robot TOML or shipped name (default: the plan's or the scene's)")
     p.add_argument("--log", help="MCAP log to write (default out/<scene>_dryrun.mcap)")
     p.add_argument("--rate", type=float, default=100.0, help="streaming rate in Hz (default 100)")
     p.add_argument("--seed", type=int, default=0, help="planner seed when a scene is given (default 0)")
+    p.add_argument("--no-physics", action="store_true",
+                   help="servos only, no body: skip the physics twin (faster; says nothing about falls or contacts)")
+    p.add_argument("--video", metavar="PATH", help="render the body's run to a video (.mp4 or .gif)")
     p.set_defaults(func=cmd_dry_run)
 
     p = sub.add_parser("bench", help="run a benchmark (JSON out, a table printed)",

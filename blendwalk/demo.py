@@ -1,4 +1,5 @@
-"""``blendwalk demo``: plan the light-switch press, dry-run it on the simulated bus, log it, draw it."""
+"""``blendwalk demo``: plan the light-switch press, dry-run it on the simulated bus with the robot's body behind it
+(the physics twin), log it, draw it, and say what the body did."""
 
 from __future__ import annotations
 
@@ -15,12 +16,13 @@ from . import precompile
 from .action import plan_scene_action
 from .config import CONFIG_DIR, load_robot_config, shipped_scene
 from .databases import load_action_database
-from .dryrun import dry_run
+from .dryrun import dry_run_plan
 from .errors import UserError
 from .locomotion import walking_for
-from .log import TrajectoryLog, write_footsteps
+from .physics import PlannedMotion, format_verdict
 from .planfile import plan_file_of, save_plan
 from .render import render_plan_problem, render_scene, render_whole_body
+from .video import render_twin_video
 
 __all__ = ["run_demo"]
 
@@ -74,24 +76,27 @@ def run_demo(out_dir: Path, say: Callable[[str], None]) -> dict[str, object]:
     plan_path = save_plan(out_dir / "light_switch.npz", pf)
     walk_png = render_whole_body(out_dir / "light_switch_walk.png", robot, scene, pf)
     log_path = out_dir / "light_switch_dryrun.mcap"
-    with TrajectoryLog(log_path) as log:
-        log.write("/plan", {"summary": {"scene": scene.name, "robot": robot.name, "action": scene.target.action,
-                                        "placement": [placed.placement.x_m, placed.placement.y_m,
-                                                      placed.placement.yaw_rad],
-                                        "residual_mm": plan.residual_m * 1e3, "expansions": plan.stats.expansions},
-                            "joint_names": list(robot.joint_names), "times_s": wb.t_s.tolist(),
-                            "q_rad": wb.q.round(6).tolist()})
-        write_footsteps(log, pf.footsteps)
-        result = dry_run(wb.t_s, wb.q, robot.joint_names, cfg.servo_map, log, name="demo")
+    motion = PlannedMotion(robot, scene, wb.t_s, wb.q, wb.root_in_world, wb.handover_t_s)
+    result, verdict = dry_run_plan(cfg, motion, pf.footsteps, log_path, {
+        "scene": scene.name, "robot": robot.name, "action": scene.target.action,
+        "placement": [placed.placement.x_m, placed.placement.y_m, placed.placement.yaw_rad],
+        "residual_mm": plan.residual_m * 1e3, "expansions": plan.stats.expansions}, name="demo")
     rep = result.report
-    say(f"dry run on the simulated bus ({len(cfg.servo_map.servos)} servos, protocol {cfg.servo_map.bus.protocol}): "
+    say(f"dry run on the simulated bus ({len(cfg.servo_map.servos)} servos, protocol {cfg.servo_map.bus.protocol}) "
+        f"with the robot's body behind it (the physics twin): "
         f"{rep.cycles} cycles at 100 Hz, {'completed' if rep.completed else 'stopped: ' + rep.stopped_reason}, "
         f"re-timed x{result.scaling.stretch:.2f} for the servo limits, {result.limit_violations} limit violations, "
         f"torque {rep.torque_on_exit} at the end")
-    say(f"pictures: {walk_png}\n          {views}\n          {search}")
+    assert verdict is not None and result.twin is not None
+    say(format_verdict(verdict))
+    if not verdict.ok:
+        say("NOTE: a robot would not carry this plan out as planned (see above). Making plans executable is the "
+            "open issue 'Plans the robot can execute'; until it lands the demo still exits 0.")
+    video, _ = render_twin_video(out_dir / "light_switch_body.gif", result.twin, motion, pf.footsteps)
+    say(f"pictures: {walk_png}\n          {views}\n          {search}\n          {video}  (the body's run)")
     say(f"plan: {plan_path}  (blendwalk render {plan_path} draws it again, with an animation)")
     say(f"log: {log_path}")
     say(f"review it: blendwalk review {log_path}")
     return {"views": str(views), "search": str(search), "walk": str(walk_png), "log": str(log_path),
-            "plan": str(plan_path),
+            "plan": str(plan_path), "video": str(video), "verdict": verdict.as_dict(),
             "residual_m": plan.residual_m, "seconds": time.perf_counter() - t0, "violations": result.limit_violations}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -13,9 +14,12 @@ from drivers import Clock, DynamixelBus, Item, ManualClock, ServoLimits, Streame
 from retarget.servo_map import ServoMap
 from retarget.servo_mapping import ServoTrajectory, TimeScaling, to_servo_trajectory
 
-from .log import TrajectoryLog
+from .body_log import write_body
+from .config import RobotConfig
+from .log import TrajectoryLog, write_footsteps
+from .physics import BodyVerdict, PlannedMotion, build_twin, judge
 
-__all__ = ["servo_limits", "DryRunResult", "stream_to_bus", "dry_run"]
+__all__ = ["servo_limits", "DryRunResult", "stream_to_bus", "dry_run", "dry_run_plan", "plan_message"]
 
 DEFAULT_RATE_HZ = 100.0
 
@@ -35,6 +39,7 @@ class DryRunResult:
     trajectory: ServoTrajectory
     scaling: TimeScaling
     limit_violations: int  # goals the (simulated) servos received outside limits or above the velocity limit
+    twin: sim.PhysicsTwin | None = None  # the body behind the bus, with what it did (its trace)
 
 
 def _hooks(log: TrajectoryLog | None, t0: float) -> StreamHooks:
@@ -42,14 +47,15 @@ def _hooks(log: TrajectoryLog | None, t0: float) -> StreamHooks:
         return StreamHooks()
 
     def command(t: float, goals: Mapping[int, int]) -> None:
-        log.write("/joint_commands", {"t_s": t - t0, "goals": {str(k): int(v) for k, v in goals.items()}})
+        log.write("/joint_commands", {"t_s": t - t0, "goals": {str(k): int(v) for k, v in goals.items()}},
+                  log.stamp(t - t0))
 
     def state(t: float, servos: Mapping[int, Mapping[Item, int]]) -> None:
         log.write("/joint_states", {"t_s": t - t0, "servos": {str(k): {i.value: int(v) for i, v in row.items()}
-                                                              for k, row in servos.items()}})
+                                                              for k, row in servos.items()}}, log.stamp(t - t0))
 
     def event(t: float, kind: str, data: Mapping[str, Any]) -> None:
-        log.write("/events", {"t_s": t - t0, "kind": kind, "data": json_safe(data)})
+        log.write("/events", {"t_s": t - t0, "kind": kind, "data": json_safe(data)}, log.stamp(t - t0))
 
     return StreamHooks(command, state, event)
 
@@ -85,12 +91,13 @@ def stream_to_bus(bus: DynamixelBus, trajectory: ServoTrajectory, servo_map: Ser
 
 def dry_run(times_s: np.ndarray, q: np.ndarray, joint_names: Sequence[str], servo_map: ServoMap,
             log: TrajectoryLog | None = None, rate_hz: float = DEFAULT_RATE_HZ, name: str = "dryrun",
-            ) -> DryRunResult:
-    """Stream the trajectory to a simulated bus holding the servo map's servos, in simulated time."""
+            twin: sim.PhysicsTwin | None = None) -> DryRunResult:
+    """Stream the trajectory to a simulated bus holding the servo map's servos, in simulated time; with ``twin``
+    the servos drive its body (see :mod:`blendwalk.physics`)."""
     trajectory, scaling = to_servo_trajectory(times_s, q, joint_names, servo_map)
     clock = ManualClock()
     simbus = sim.SimBus([(s.id, s.model.name) for s in servo_map.servos], servo_map.bus.protocol,
-                        servo_map.bus.baud_rate, clock=clock)
+                        servo_map.bus.baud_rate, clock=clock, body=twin)
     url = sim.register(name, simbus)
     bus = DynamixelBus(url, servo_map.bus.protocol, servo_map.bus.baud_rate,
                        models={s.id: s.model.name for s in servo_map.servos}).open()
@@ -109,4 +116,30 @@ def dry_run(times_s: np.ndarray, q: np.ndarray, joint_names: Sequence[str], serv
         if dxl_id in last and abs(goal - last[dxl_id]) > max(1, int(lim.max_ticks_per_s / rate_hz)):
             violations += 1
         last[dxl_id] = goal
-    return DryRunResult(report, trajectory, scaling, violations)
+    return DryRunResult(report, trajectory, scaling, violations, twin)
+
+
+def plan_message(summary: Mapping[str, Any], motion: PlannedMotion) -> dict[str, Any]:
+    """The ``/plan`` message: the plan's summary, its joints, times and angles, root poses and hand-over time."""
+    return {"summary": json_safe(dict(summary)), "joint_names": list(motion.robot.joint_names),
+            "times_s": [float(t) for t in motion.times_s], "q_rad": [[float(v) for v in row] for row in motion.q_rad],
+            "root_in_world": [[round(float(v), 6) for v in T.ravel()] for T in motion.root_in_world],
+            "handover_t_s": float(motion.handover_t_s)}
+
+
+def dry_run_plan(cfg: RobotConfig, motion: PlannedMotion, footsteps: np.ndarray, log_path: Path,
+                 summary: Mapping[str, Any], rate_hz: float = DEFAULT_RATE_HZ, physics: bool = True,
+                 name: str = "dryrun") -> tuple[DryRunResult, BodyVerdict | None]:
+    """Dry-run a plan on the simulated bus — with the physics twin's body behind it unless ``physics`` is False —
+    into an MCAP log; returns the run and the body's verdict."""
+    twin = build_twin(cfg, motion) if physics else None
+    with TrajectoryLog(log_path) as log:
+        log.write("/plan", plan_message(summary, motion), log.stamp(0.0))
+        write_footsteps(log, footsteps)
+        result = dry_run(motion.times_s, motion.q_rad, motion.robot.joint_names, cfg.servo_map, log, rate_hz, name,
+                         twin)
+        verdict = None
+        if twin is not None:
+            verdict = judge(motion, twin, result.report.trajectory_start_s, result.scaling.stretch)
+            write_body(log, twin, motion, footsteps, verdict)
+    return result, verdict

@@ -1,8 +1,14 @@
 """Trajectory logs: MCAP files with JSON-schema channels, written as the run goes.
 
-Channels: ``/plan`` (the plan's summary and joint trajectory), ``/joint_commands``,
-``/joint_states``, ``/events`` (bus events and errors). Small chunks are flushed to disk
-as they fill, so an interrupted run leaves a readable log of what came before.
+Channels (JSON): ``/plan`` (the plan's summary and joint trajectory), ``/joint_commands``,
+``/joint_states``, ``/events`` (bus events and errors), ``/footsteps``, and from a dry run
+with the physics twin ``/body/contacts``, ``/body/track`` and ``/body/verdict``. In
+Foxglove's own schemas (protobuf), for its 3D panel: ``/tf`` (``foxglove.FrameTransforms``:
+every link of the simulated body in the world, named as the URDF names it, so the panel
+shows the robot moving with its URDF loaded) and ``/scene`` (``foxglove.SceneUpdate``:
+obstacles, target, footsteps). Messages are stamped with the run's own time (simulated time
+in a dry run) from the log's start. Small chunks are flushed to disk as they fill, so an
+interrupted run leaves a readable log of what came before.
 """
 
 from __future__ import annotations
@@ -13,12 +19,15 @@ from pathlib import Path
 from struct import error as struct_error
 from typing import IO, Any
 
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from mcap.exceptions import EndOfFile, McapError
 from mcap.records import Channel, Message
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
+from mcap_protobuf.schema import register_schema
 
-__all__ = ["TrajectoryLog", "read_log", "is_complete", "TOPICS", "write_footsteps"]
+__all__ = ["TrajectoryLog", "read_log", "is_complete", "TOPICS", "FOXGLOVE_TOPICS", "write_footsteps"]
 
 _CHUNK_BYTES = 16 * 1024
 TOPICS = {
@@ -31,7 +40,13 @@ TOPICS = {
                                                     "yaw_rad": {"type": "number"}}},
     "/events": {"type": "object", "properties": {"t_s": {"type": "number"}, "kind": {"type": "string"},
                                                  "data": {"type": "object"}}},
+    "/body/contacts": {"type": "object", "properties": {"t_s": {"type": "number"}, "link": {"type": "string"},
+                                                        "other": {"type": "string"}, "target": {"type": "boolean"}}},
+    "/body/track": {"type": "object", "properties": {"t_s": {"type": "array"}, "root_xy_yaw": {"type": "array"},
+                                                     "hand_m": {"type": "array"}}},
+    "/body/verdict": {"type": "object", "properties": {"fell": {"type": "boolean"}, "ok": {"type": "boolean"}}},
 }
+FOXGLOVE_TOPICS = ("/tf", "/scene")
 
 
 class TrajectoryLog:
@@ -45,16 +60,30 @@ class TrajectoryLog:
         self._writer.start(profile="", library="blendwalk")
         self._channels: dict[str, int] = {}
         for topic, schema in TOPICS.items():
-            sid = self._writer.register_schema(name=topic.strip("/"), encoding="jsonschema",
+            sid = self._writer.register_schema(name=topic.strip("/").replace("/", "_"), encoding="jsonschema",
                                                data=json.dumps(schema).encode())
             self._channels[topic] = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=sid)
+        for topic, cls in (("/tf", FrameTransforms), ("/scene", SceneUpdate)):
+            sid = register_schema(self._writer, cls)
+            self._channels[topic] = self._writer.register_channel(topic=topic, message_encoding="protobuf",
+                                                                  schema_id=sid)
+        self.start_ns = time.time_ns()
         self._closed = False
+
+    def stamp(self, t_s: float) -> int:
+        """The log time (ns) of a moment ``t_s`` seconds after the log's start."""
+        return self.start_ns + int(round(t_s * 1e9))
 
     def write(self, topic: str, message: dict[str, Any], t_ns: int | None = None) -> None:
         stamp = time.time_ns() if t_ns is None else t_ns
         self._writer.add_message(self._channels[topic], log_time=stamp, data=json.dumps(message).encode(),
                                  publish_time=stamp)
         self._stream.flush()
+
+    def write_foxglove(self, topic: str, message: Any, t_ns: int) -> None:
+        """A message in one of Foxglove's schemas (``/tf``, ``/scene``)."""
+        self._writer.add_message(self._channels[topic], log_time=t_ns, data=message.SerializeToString(),
+                                 publish_time=t_ns)
 
     def close(self) -> None:
         if not self._closed:
@@ -80,7 +109,10 @@ def read_log(path: str | Path) -> dict[str, list[dict[str, Any]]]:
                 if isinstance(record, Channel):
                     topics[record.id] = record.topic
                 elif isinstance(record, Message):
-                    out.setdefault(topics.get(record.channel_id, "?"), []).append(json.loads(record.data))
+                    topic = topics.get(record.channel_id, "?")
+                    if topic in FOXGLOVE_TOPICS:  # protobuf, for Foxglove: not needed by the review
+                        continue
+                    out.setdefault(topic, []).append(json.loads(record.data))
         except (EndOfFile, McapError, EOFError, ValueError, OSError, struct_error):
             pass  # a truncated tail: keep what was complete
     return out

@@ -54,6 +54,20 @@ class Item(enum.Enum):
     PRESENT_INPUT_VOLTAGE = "present_input_voltage"
     PRESENT_VOLTAGE = "present_voltage"
     PRESENT_TEMPERATURE = "present_temperature"
+    # the firmware's position controller (X series) and compliance (AX series)
+    PWM_LIMIT = "pwm_limit"
+    CURRENT_LIMIT = "current_limit"
+    POSITION_D_GAIN = "position_d_gain"
+    POSITION_I_GAIN = "position_i_gain"
+    POSITION_P_GAIN = "position_p_gain"
+    FEEDFORWARD_2ND_GAIN = "feedforward_2nd_gain"
+    FEEDFORWARD_1ST_GAIN = "feedforward_1st_gain"
+    PRESENT_PWM = "present_pwm"
+    CW_COMPLIANCE_MARGIN = "cw_compliance_margin"
+    CCW_COMPLIANCE_MARGIN = "ccw_compliance_margin"
+    CW_COMPLIANCE_SLOPE = "cw_compliance_slope"
+    CCW_COMPLIANCE_SLOPE = "ccw_compliance_slope"
+    PUNCH = "punch"
 
 
 class Access(enum.Enum):
@@ -134,10 +148,36 @@ _AX_12A = {
     Item.PRESENT_TEMPERATURE: Entry(43, 1, R, 30), Item.MOVING: Entry(46, 1, R),
 }
 
+def _x_series(p_gain: int, d_gain: int, pwm_limit: int = 885, **defaults: int) -> dict[Item, Entry]:
+    """The X-series table with a model's own initial values (e-manual, "Control Table" of each model)."""
+    table = dict(_X_SERIES)
+    table.update({
+        Item.PWM_LIMIT: Entry(36, 2, RW, pwm_limit), Item.POSITION_D_GAIN: Entry(80, 2, RW, d_gain),
+        Item.POSITION_I_GAIN: Entry(82, 2, RW, 0), Item.POSITION_P_GAIN: Entry(84, 2, RW, p_gain),
+        Item.FEEDFORWARD_2ND_GAIN: Entry(88, 2, RW, 0), Item.FEEDFORWARD_1ST_GAIN: Entry(90, 2, RW, 0),
+        Item.PRESENT_PWM: Entry(124, 2, R, 0, True),
+    })
+    for name, value in defaults.items():
+        item = Item(name)
+        e = table[item]
+        table[item] = Entry(e.address, e.size, e.access, value, e.signed)
+    return table
+
+
+# AX-12A compliance (e-manual): margins 1 tick, slopes 32 ticks, punch 32.
+_AX_12A.update({Item.CW_COMPLIANCE_MARGIN: Entry(26, 1, RW, 1), Item.CCW_COMPLIANCE_MARGIN: Entry(27, 1, RW, 1),
+                Item.CW_COMPLIANCE_SLOPE: Entry(28, 1, RW, 32), Item.CCW_COMPLIANCE_SLOPE: Entry(29, 1, RW, 32),
+                Item.PUNCH: Entry(48, 2, RW, 32)})
+
+# Initial values from each model's e-manual page: XM430-W350 P 800 D 0, velocity limit 350, current limit 1193;
+# XL430-W250 P 640 D 4000, velocity limit 265, temperature limit 72; XL330-M288 P 400 D 0, velocity limit 445,
+# temperature limit 70.
 CONTROL_TABLES: dict[str, ControlTable] = {
-    "XM430-W350": ControlTable("XM430-W350", 1020, 2.0, _X_SERIES, 147, 64),
-    "XL430-W250": ControlTable("XL430-W250", 1060, 2.0, _X_SERIES, 147, 64),
-    "XL330-M288": ControlTable("XL330-M288", 1200, 2.0, _X_SERIES, 147, 64),
+    "XM430-W350": ControlTable("XM430-W350", 1020, 2.0, _x_series(800, 0, velocity_limit=350), 147, 64),
+    "XL430-W250": ControlTable("XL430-W250", 1060, 2.0,
+                               _x_series(640, 4000, velocity_limit=265, temperature_limit=72), 147, 64),
+    "XL330-M288": ControlTable("XL330-M288", 1200, 2.0,
+                               _x_series(400, 0, velocity_limit=445, temperature_limit=70), 147, 64),
     "AX-12A": ControlTable("AX-12A", 12, 1.0, _AX_12A, 50, 24, position_resolution=1024, velocity_unit_rpm=0.111),
 }
 

@@ -78,6 +78,7 @@ class StreamReport:
     clamped_goals: int = 0
     limited_steps: int = 0
     start_cycles: int = 0
+    trajectory_start_s: float = float("nan")  # the clock's time at the trajectory's first sample
     completed: bool = False
     stopped_reason: str = ""
     torque_on_exit: str = ""
@@ -274,7 +275,7 @@ class Streamer:
             cycle_wait()
         self._event("trajectory_start")
         cycle_wait()
-        t_start = self.clock.now()
+        t_start = report.trajectory_start_s = self.clock.now()
         rel = times - times[0]
         while True:
             t = self.clock.now() - t_start

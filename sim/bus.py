@@ -14,13 +14,14 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from drivers.control_table import HardwareError, Item, control_table
 
 from . import protocol as pr
 from .servo import MotionModel, SimServo
 
-__all__ = ["SimBus", "Faults", "PortVanished"]
+__all__ = ["SimBus", "Faults", "PortVanished", "Body"]
 
 BITS_PER_BYTE = 10
 CONTROL_PERIOD_S = 0.001  # the servos' control loop
@@ -45,10 +46,19 @@ class Faults:
     vanish_at_s: float | None = None  # when the port vanishes
 
 
+class Body(Protocol):
+    """A physical body behind the servos (the physics twin): it runs their control loops and sets their present
+    values."""
+
+    def sync_servos(self, servos: Mapping[int, SimServo]) -> None: ...
+
+    def advance(self, servos: Mapping[int, SimServo], n_steps: int, dt_s: float) -> None: ...
+
+
 class SimBus:
     def __init__(self, servos: Iterable[tuple[int, str]], protocol: float = 2.0, baud_rate: int = 1_000_000,
                  clock: Callable[[], float] = time.monotonic, wire_timing: bool = False, seed: int = 0,
-                 motion: MotionModel | None = None) -> None:
+                 motion: MotionModel | None = None, body: Body | None = None) -> None:
         self.protocol = protocol
         self.baud_rate = baud_rate
         self.clock = clock
@@ -72,6 +82,9 @@ class SimBus:
         self.backdrive: Callable[[float], Mapping[int, float]] | None = None
         self._released_at: dict[int, float] = {}  # when each servo went from torque on to off
         self._held: set[int] = set()  # servos seen with torque on
+        self.body = body  # with a body, the servos' motion is physics, stepped at every control period
+        if body is not None:
+            body.sync_servos(self.servos)
 
     # -- simulated time ---------------------------------------------------------------------
     def advance(self, now: float | None = None) -> None:
@@ -80,12 +93,17 @@ class SimBus:
         n = int((t - self._last_t) / CONTROL_PERIOD_S)
         if n <= 0:
             return
-        # long gaps are integrated in coarser steps (at most MAX_STEPS per call) to stay cheap
-        steps = min(n, MAX_STEPS)
-        dt = n * CONTROL_PERIOD_S / steps
-        for _ in range(steps):
+        if self.body is not None:  # physics: every control period, however long the gap
             for s in self.servos.values():
-                s.step(dt)
+                s.watchdog_step(n * CONTROL_PERIOD_S)
+            self.body.advance(self.servos, n, CONTROL_PERIOD_S)
+        else:
+            # long gaps are integrated in coarser steps (at most MAX_STEPS per call) to stay cheap
+            steps = min(n, MAX_STEPS)
+            dt = n * CONTROL_PERIOD_S / steps
+            for _ in range(steps):
+                for s in self.servos.values():
+                    s.step(dt)
         self._last_t += n * CONTROL_PERIOD_S
         if self.backdrive is not None:
             self._apply_backdrive(self._last_t)

@@ -9,10 +9,26 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from drivers.control_table import ControlTable, HardwareError, Item
 
-__all__ = ["SimServo", "MotionModel"]
+__all__ = ["SimServo", "MotionModel", "FirmwareState"]
+
+
+class FirmwareState(NamedTuple):
+    """A servo's firmware inputs at one instant: torque, goal (ticks), the profile's velocity (ticks/s) and
+    acceleration (ticks/s²; inf where the profile is off), and the controller's four settings: X series P, I, D
+    gains and PWM limit; AX series compliance margin, slope, punch and torque limit."""
+
+    torque_on: bool
+    goal_ticks: float
+    profile_velocity_ticks_s: float
+    profile_acceleration_ticks_s2: float
+    gain_a: int
+    gain_b: int
+    gain_c: int
+    gain_d: int
 
 
 @dataclass
@@ -45,6 +61,7 @@ class SimServo:
         goal = table.entry(Item.GOAL_POSITION)
         self._goal_span = (goal.address, goal.address + goal.size)
         self._stale = True  # the control inputs of step() must be re-read from memory
+        self.settings_epoch = 0  # counts writes that may change the firmware's settings (not goal writes)
         self._inputs = (False, 0, 0.0, 0.0, 0.0)
         self._limits_cached = (0, 0)
         self._hardware_error = self._status_level = self._return_delay = 0
@@ -56,6 +73,7 @@ class SimServo:
         self.velocity = 0.0
         self.temperature = self.model.ambient_c
         self.watchdog_idle_s = 0.0
+        self.pwm_share = 0.0  # the duty the controller applies, in [-1, 1] (with a physics twin)
 
     # -- memory -----------------------------------------------------------------------------
     def factory_reset(self, keep_id: bool = False) -> None:
@@ -69,6 +87,7 @@ class SimServo:
 
     def _put(self, address: int, size: int, value: int) -> None:
         self._stale = True
+        self.settings_epoch += 1
         self.memory[address:address + size] = int(value & ((1 << (8 * size)) - 1)).to_bytes(size, "little")
 
     @property
@@ -99,6 +118,7 @@ class SimServo:
 
     def write_item(self, item: Item, value: int) -> None:
         self._stale = True
+        self.settings_epoch += 1
         address, size, _ = self._layout[item]
         self.memory[address:address + size] = int(value & ((1 << (8 * size)) - 1)).to_bytes(size, "little")
 
@@ -131,6 +151,7 @@ class SimServo:
         self.memory[address:address + len(data)] = data
         if not (self._goal_span[0] <= address and address + len(data) <= self._goal_span[1]):
             self._stale = True  # anything but a goal write may change step()'s inputs
+            self.settings_epoch += 1
         if self.table.has(Item.GOAL_POSITION):
             goal = self.table.entry(Item.GOAL_POSITION)
             if address <= goal.address < address + len(data):
@@ -208,19 +229,63 @@ class SimServo:
             self._read_inputs()
         return self._hardware_error, self._status_level, self._return_delay
 
+    def watchdog_step(self, dt: float) -> None:
+        """The bus watchdog: with torque on and no packet for longer than its setting, it trips and the servo
+        stops where it is (Goal Position := Present Position, later goal writes refused until it is cleared)."""
+        torque, wd = (self._read_inputs() if self._stale else self._inputs)[:2]
+        if wd and torque and 0 < wd < 0xFF:
+            self.watchdog_idle_s += dt
+            if self.watchdog_idle_s > wd * 0.020:
+                self.write_item(Item.BUS_WATCHDOG, 0xFF)
+                self.write_item(Item.GOAL_POSITION, int(round(self.position)))
+                self.profile_position = self.position
+                self.velocity = 0.0
+
+    def heat(self, dt: float, current_ma: float) -> None:
+        """The winding's temperature over ``dt`` at ``current_ma``; past the limit the servo stops (overheating)."""
+        m = self.model
+        torque, temperature_limit = self._inputs[0], self._inputs[4]
+        self.temperature += dt * (m.heating_c_per_a2_s * (current_ma / 1000.0) ** 2
+                                  - m.cooling_per_s * (self.temperature - m.ambient_c))
+        self._current_ma = current_ma
+        self._dirty = True
+        if torque and self.temperature > temperature_limit:
+            self.raise_hardware_error(HardwareError.OVERHEATING)
+
+    def firmware(self) -> FirmwareState:
+        """What the firmware's profile and controller use now, from the control table."""
+        torque, _, _, _, _ = self._read_inputs() if self._stale else self._inputs
+        t = self.table
+        pv = self._get(Item.PROFILE_VELOCITY) if t.has(Item.PROFILE_VELOCITY) else self._get(Item.MOVING_SPEED)
+        pa = self._get(Item.PROFILE_ACCELERATION) if t.has(Item.PROFILE_ACCELERATION) else 0
+        ticks_per_rev = t.position_resolution * (360.0 / 300.0 if t.position_resolution == 1024 else 1.0)
+        v = pv * t.velocity_unit_rpm * ticks_per_rev / 60.0 if pv > 0 else math.inf
+        a = pa * 214.577 * t.position_resolution / 3600.0 if pa > 0 else math.inf
+        if t.has(Item.POSITION_P_GAIN):
+            gains = (self._get(Item.POSITION_P_GAIN), self._get(Item.POSITION_I_GAIN), self._get(Item.POSITION_D_GAIN),
+                     self._get(Item.PWM_LIMIT))
+        else:  # AX series: compliance margin, slope, punch, torque limit (the CW side; CCW is taken equal)
+            gains = (self._get(Item.CW_COMPLIANCE_MARGIN), self._get(Item.CW_COMPLIANCE_SLOPE), self._get(Item.PUNCH),
+                     self._get(Item.TORQUE_LIMIT))
+        return FirmwareState(bool(torque), float(self._get(Item.GOAL_POSITION)), v, a, *gains)
+
+    def goal_ticks(self) -> float:
+        return float(self._get(Item.GOAL_POSITION))
+
+    def set_from_body(self, position_ticks: float, velocity_ticks_s: float, pwm_share: float) -> None:
+        """The output shaft's state as the physics twin computed it (the present values a read returns)."""
+        self.position = float(position_ticks)
+        self.velocity = float(velocity_ticks_s)
+        self.pwm_share = float(pwm_share)
+        self._dirty = True
+
     def step(self, dt: float) -> None:
         if dt <= 0:
             return
         m = self.model
         torque, wd, vmax, amax, temperature_limit = self._read_inputs() if self._stale else self._inputs
         if wd:
-            if torque and 0 < wd < 0xFF:
-                self.watchdog_idle_s += dt
-                if self.watchdog_idle_s > wd * 0.020:
-                    self.write_item(Item.BUS_WATCHDOG, 0xFF)  # tripped: the servo stops where it is
-                    self.write_item(Item.GOAL_POSITION, int(round(self.position)))
-                    self.profile_position = self.position
-                    self.velocity = 0.0
+            self.watchdog_step(dt)
         accel = 0.0
         if torque:
             goal = float(self._get(Item.GOAL_POSITION))
@@ -247,12 +312,7 @@ class SimServo:
             self.velocity = 0.0
             self.profile_position = self.position
         current = min((m.load_current_ma if torque else 0.0) + m.current_per_accel_ma * abs(accel), m.stall_current_ma)
-        self.temperature += dt * (m.heating_c_per_a2_s * (current / 1000.0) ** 2
-                                  - m.cooling_per_s * (self.temperature - m.ambient_c))
-        self._current_ma = current
-        self._dirty = True
-        if torque and self.temperature > temperature_limit:
-            self.raise_hardware_error(HardwareError.OVERHEATING)
+        self.heat(dt, current)
 
     def _velocity_limit_ticks_s(self) -> float:
         t = self.table
@@ -283,6 +343,8 @@ class SimServo:
         moving = abs(self.velocity) > 1.0 or abs(goal - self.position) > 2.0
         self._set_present(Item.MOVING, 1 if (moving and self._get(Item.TORQUE_ENABLE)) else 0)
         self._set_present(Item.PRESENT_TEMPERATURE, int(round(self.temperature)))
+        if t.has(Item.PRESENT_PWM):
+            self._set_present(Item.PRESENT_PWM, int(round(self.pwm_share * 885)))
         if t.has(Item.PRESENT_VELOCITY):
             self._set_present(Item.PRESENT_VELOCITY, v_units)
             self._set_present(Item.PRESENT_CURRENT, int(round(current_ma / t.current_unit_ma)))

@@ -16,7 +16,55 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 HERE = Path(__file__).resolve().parent
+
+# A link without a collision shape is a servo's body: the XM430's case, 28.5 x 34 x 46.5 mm (e-manual).
+SERVO_CASE_M = (0.0285, 0.034, 0.0465)
+
+
+@dataclass(frozen=True)
+class Shape:
+    """A collision shape: its URDF snippet, and what its inertia needs (solid, uniform density)."""
+
+    xml: str
+    kind: str  # "box" (dims: x, y, z), "cylinder" (radius, length along z), "sphere" (radius)
+    center: tuple[float, float, float]
+    dims: tuple[float, ...]
+
+    @property
+    def volume(self) -> float:
+        if self.kind == "box":
+            return float(np.prod(self.dims))
+        if self.kind == "cylinder":
+            return float(np.pi * self.dims[0] ** 2 * self.dims[1])
+        return float(4.0 / 3.0 * np.pi * self.dims[0] ** 3)
+
+    def inertia_about_center(self, mass: float) -> np.ndarray:
+        if self.kind == "box":
+            x, y, z = self.dims
+            return mass / 12.0 * np.diag([y * y + z * z, x * x + z * z, x * x + y * y])
+        if self.kind == "cylinder":
+            r, h = self.dims
+            side = mass * (3 * r * r + h * h) / 12.0
+            return np.diag([side, side, mass * r * r / 2.0])
+        return np.eye(3) * 0.4 * mass * self.dims[0] ** 2
+
+
+def link_inertia(mass: float, com: tuple[float, float, float], shapes: list[Shape]) -> np.ndarray:
+    """The inertia tensor about the link's centre of mass: its mass spread over its shapes by volume, each a
+    uniform solid, moved to the centre of mass by the parallel-axis theorem (a servo's case where it has none)."""
+    if mass <= 0.0:
+        return np.zeros((3, 3))
+    solids = shapes or [Shape("", "box", com, SERVO_CASE_M)]
+    total = sum(s.volume for s in solids)
+    inertia = np.zeros((3, 3))
+    for s in solids:
+        m = mass * s.volume / total
+        d = np.asarray(s.center) - np.asarray(com)
+        inertia += s.inertia_about_center(m) + m * (float(d @ d) * np.eye(3) - np.outer(d, d))
+    return inertia
 
 
 @dataclass
@@ -24,7 +72,7 @@ class Link:
     name: str
     mass: float
     com: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    shapes: list[str] = field(default_factory=list)  # collision XML snippets
+    shapes: list[Shape] = field(default_factory=list)
 
 
 @dataclass
@@ -41,21 +89,23 @@ class Joint:
     effort: float = 4.1
 
 
-def capsule_z(z0: float, z1: float, radius: float) -> str:
+def capsule_z(z0: float, z1: float, radius: float) -> Shape:
     """A cylinder along the link's z axis between z0 and z1 (read as a capsule)."""
     mid, length = 0.5 * (z0 + z1), abs(z1 - z0)
-    return (f'<collision><origin xyz="0 0 {mid:.4f}" rpy="0 0 0"/>'
-            f'<geometry><cylinder radius="{radius:.4f}" length="{length:.4f}"/></geometry></collision>')
+    return Shape(f'<collision><origin xyz="0 0 {mid:.4f}" rpy="0 0 0"/>'
+                 f'<geometry><cylinder radius="{radius:.4f}" length="{length:.4f}"/></geometry></collision>',
+                 "cylinder", (0.0, 0.0, mid), (radius, length))
 
 
-def box(center: tuple[float, float, float], size: tuple[float, float, float]) -> str:
-    return (f'<collision><origin xyz="{center[0]:.4f} {center[1]:.4f} {center[2]:.4f}" rpy="0 0 0"/>'
-            f'<geometry><box size="{size[0]:.4f} {size[1]:.4f} {size[2]:.4f}"/></geometry></collision>')
+def box(center: tuple[float, float, float], size: tuple[float, float, float]) -> Shape:
+    return Shape(f'<collision><origin xyz="{center[0]:.4f} {center[1]:.4f} {center[2]:.4f}" rpy="0 0 0"/>'
+                 f'<geometry><box size="{size[0]:.4f} {size[1]:.4f} {size[2]:.4f}"/></geometry></collision>',
+                 "box", center, size)
 
 
-def sphere(center: tuple[float, float, float], radius: float) -> str:
-    return (f'<collision><origin xyz="{center[0]:.4f} {center[1]:.4f} {center[2]:.4f}" rpy="0 0 0"/>'
-            f'<geometry><sphere radius="{radius:.4f}"/></geometry></collision>')
+def sphere(center: tuple[float, float, float], radius: float) -> Shape:
+    return Shape(f'<collision><origin xyz="{center[0]:.4f} {center[1]:.4f} {center[2]:.4f}" rpy="0 0 0"/>'
+                 f'<geometry><sphere radius="{radius:.4f}"/></geometry></collision>', "sphere", center, (radius,))
 
 
 class Builder:
@@ -75,11 +125,13 @@ class Builder:
         out = ['<?xml version="1.0"?>', f"<!-- {comment} -->", f'<robot name="{self.name}">']
         for lk in self.links:
             out.append(f'  <link name="{lk.name}">')
+            i = link_inertia(lk.mass, lk.com, lk.shapes)
             out.append(f'    <inertial><origin xyz="{lk.com[0]:.4f} {lk.com[1]:.4f} {lk.com[2]:.4f}"/>'
                        f'<mass value="{lk.mass:.4f}"/>'
-                       f'<inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>')
+                       f'<inertia ixx="{i[0, 0]:.4e}" ixy="{i[0, 1]:.4e}" ixz="{i[0, 2]:.4e}" iyy="{i[1, 1]:.4e}" '
+                       f'iyz="{i[1, 2]:.4e}" izz="{i[2, 2]:.4e}"/></inertial>')
             for s in lk.shapes:
-                out.append(f"    {s}")
+                out.append(f"    {s.xml}")
             out.append("  </link>")
         for j in self.joints:
             out.append(f'  <joint name="{j.name}" type="{j.type}">')

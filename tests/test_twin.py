@@ -1,0 +1,148 @@
+"""The physics twin: a body that stands, falls when it should, servos that move as their model says, a press
+that is felt, and the same result every time."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+import planner
+import sim
+from blendwalk.action import plan_scene_action
+from blendwalk.config import load_robot_config
+from blendwalk.dryrun import dry_run_plan
+from blendwalk.physics import PlannedMotion
+from drivers import Item, ManualClock
+from tests.conftest import SCENES
+
+CROUCH = {"hip_pitch": 0.35, "knee": 0.7, "ank_pitch": 0.35}  # a standing posture with the knees bent
+
+
+def _crouch(robot: planner.Robot) -> np.ndarray:
+    q = robot.home()
+    for side in ("l", "r"):
+        for joint, angle in CROUCH.items():
+            q[robot.joint_names.index(f"{side}_{joint}")] = angle
+    return q
+
+
+def _hold(robot: planner.Robot, q: np.ndarray, seconds: float) -> PlannedMotion:
+    t = np.linspace(0.0, seconds, int(seconds * 100) + 1)
+    root = sim.on_the_floor(robot, q, robot.base_pose())
+    return PlannedMotion(robot, None, t, np.repeat(q[None], len(t), axis=0), np.repeat(root[None], len(t), axis=0), 0.0)
+
+
+@pytest.fixture(scope="module")
+def humanoid_cfg():  # type: ignore[no-untyped-def]
+    return load_robot_config("bw_humanoid")
+
+
+def test_standing_holds_for_five_seconds(humanoid_cfg, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    motion = _hold(humanoid_cfg.robot, _crouch(humanoid_cfg.robot), 5.0)
+    result, verdict = dry_run_plan(humanoid_cfg, motion, np.zeros((0, 5)), tmp_path / "stand.mcap", {})
+    assert verdict is not None and result.report.completed
+    assert not verdict.fell and not verdict.unplanned_contacts, verdict
+    assert verdict.end_placement_error_m < 0.005 and verdict.end_heading_error_deg < 1.0
+    assert verdict.max_tracking_error_rad < math.radians(3.0)  # holding against gravity: a small sag
+    assert verdict.executed_s == pytest.approx(5.0, abs=2 * sim.RECORD_PERIOD_S)
+
+
+def test_a_motion_that_moves_the_centre_of_mass_out_of_the_feet_falls(humanoid_cfg, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    robot = humanoid_cfg.robot
+    q0 = _crouch(robot)
+    t = np.linspace(0.0, 3.0, 301)
+    q = np.repeat(q0[None], len(t), axis=0)
+    lean = np.clip(t / 1.0, 0.0, 1.0) * 0.9  # both ankles pitch 0.9 rad within a second: the body tips forward
+    for side in ("l", "r"):
+        q[:, robot.joint_names.index(f"{side}_ank_pitch")] = q0[robot.joint_names.index(f"{side}_ank_pitch")] - lean
+    root = sim.on_the_floor(robot, q0, robot.base_pose())
+    motion = PlannedMotion(robot, None, t, q, np.repeat(root[None], len(t), axis=0), 0.0)
+    _, verdict = dry_run_plan(humanoid_cfg, motion, np.zeros((0, 5)), tmp_path / "topple.mcap", {})
+    assert verdict is not None and verdict.fell and verdict.fell_at_s is not None
+    assert 0.0 < verdict.fell_at_s < 6.0
+    assert any(c["other"] == "floor" and c["link"] not in ("l_foot", "r_foot") for c in verdict.unplanned_contacts)
+
+
+ROTOR_URDF = """<?xml version="1.0"?>
+<robot name="rotor">
+  <link name="base"><inertial><mass value="1.0"/><inertia ixx="1e-3" ixy="0" ixz="0" iyy="1e-3" iyz="0" izz="1e-3"/>
+    </inertial></link>
+  <link name="arm"><inertial><origin xyz="0 0 0"/><mass value="0.1"/>
+    <inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="{izz}"/></inertial></link>
+  <joint name="spin" type="revolute"><parent link="base"/><child link="arm"/><origin xyz="0 0 0.5"/>
+    <axis xyz="0 0 1"/><limit lower="-3.0" upper="3.0" velocity="5" effort="4"/></joint>
+</robot>
+"""
+
+
+def test_a_servo_in_the_twin_tracks_a_step_with_its_documented_speed_and_rise_time(tmp_path: Path) -> None:
+    """An XM430-W350 on a vertical axis (no gravity load) given a 90° step: while its duty is saturated the
+    speed follows omega(t) = omega_ss (1 - exp(-t / tau)) with omega_ss = (tau_stall - friction) / b and
+    tau = J / b (b the back-EMF and viscous damping, J the armature and the load): the no-load speed less the
+    friction's share."""
+    izz = 2e-3
+    urdf = tmp_path / "rotor.urdf"
+    urdf.write_text(ROTOR_URDF.format(izz=izz))
+    robot = planner.Robot("rotor", planner.parse_urdf(urdf), {}, None, {}, 0.0, None)
+    spec = sim.motor_spec("XM430-W350")
+    body = sim.build_body(robot, {"spin": spec})
+    twin = sim.PhysicsTwin(body, [sim.TwinServo(1, "spin", "XM430-W350")], np.zeros(1), np.eye(4))
+    clock = ManualClock()
+    bus = sim.SimBus([(1, "XM430-W350")], clock=clock, body=twin)
+    servo = bus.servos[1]
+    servo.write_item(Item.TORQUE_ENABLE, 1)
+    servo.write_item(Item.GOAL_POSITION, 2048 + 1024)  # +90°
+    for _ in range(100):
+        clock.sleep_until(clock.now() + 0.01)
+        bus.advance()
+    tr = twin.trace.arrays()
+    t, q = tr["t_s"], tr["q_rad"][:, 0]
+    b = spec.back_emf_damping_nm_s_rad + spec.damping_nm_s_rad
+    omega_ss = (spec.stall_torque_nm - spec.frictionloss_nm) / b
+    tau = (spec.armature_kg_m2 + izz) / b
+
+    def angle(time_s: float) -> float:
+        return omega_ss * (time_s - tau * (1.0 - math.exp(-time_s / tau)))
+
+    goal = math.pi / 2
+    t10, t70 = (brentq(lambda x, a=a: angle(x) - a * goal, 1e-6, 2.0) for a in (0.1, 0.7))
+    measured = np.interp([0.1 * goal, 0.7 * goal], q, t)
+    assert abs((measured[1] - measured[0]) - (t70 - t10)) < 0.1 * (t70 - t10)
+    speed = np.gradient(q, t).max()
+    assert 0.93 * omega_ss < speed < 1.02 * omega_ss
+    assert omega_ss < spec.no_load_speed_rad_s
+    assert abs(q[-1] - goal) < math.radians(0.5)  # it settles on the goal
+    present = servo.read_item(Item.PRESENT_POSITION)
+    assert abs(present - 3072) <= 6  # and the servo reports where the body is
+
+
+def _stand_then_press(cfg) -> PlannedMotion:  # type: ignore[no-untyped-def]
+    scene = planner.load_scene(SCENES / "light_switch.toml")
+    placed = plan_scene_action(scene, cfg.robot, seed=0)
+    assert placed is not None and placed.plan.success
+    wb = placed.whole_body
+    act = wb.t_s >= wb.handover_t_s - 1e-9  # the action alone, from where the walk put the robot
+    t = wb.t_s[act] - wb.t_s[act][0]
+    return PlannedMotion(cfg.robot, scene, t, wb.q[act], wb.root_in_world[act], 0.0)
+
+
+def test_the_demos_press_touches_the_switch_when_the_robot_stands_at_its_placement(humanoid_cfg, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    motion = _stand_then_press(humanoid_cfg)
+    _, verdict = dry_run_plan(humanoid_cfg, motion, np.zeros((0, 5)), tmp_path / "press.mcap", {})
+    assert verdict is not None and not verdict.fell
+    touched = [c for c in verdict.target_contacts if c["other"] in ("switch_plate", "wall")]
+    assert touched and max(c["max_force_n"] for c in touched) > 0.05, verdict
+    assert verdict.hand_error_m is not None and verdict.hand_error_m < 0.02
+
+
+def test_a_dry_run_with_the_twin_is_deterministic(humanoid_cfg, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    robot = humanoid_cfg.robot
+    motion = _hold(robot, _crouch(robot), 1.0)
+    a = dry_run_plan(humanoid_cfg, motion, np.zeros((0, 5)), tmp_path / "a.mcap", {})[0].twin
+    b = dry_run_plan(humanoid_cfg, motion, np.zeros((0, 5)), tmp_path / "b.mcap", {})[0].twin
+    assert a is not None and b is not None
+    assert np.array_equal(a.trace.arrays()["body_pos"], b.trace.arrays()["body_pos"])
