@@ -157,12 +157,12 @@ def cmd_retarget(args: argparse.Namespace) -> int:
     return 0
 
 
-def sim_bus_for(servo_map, wire_timing: bool = False):  # type: ignore[no-untyped-def]
-    """A simulated bus holding the servos of a servo map, at their IDs and models."""
+def sim_bus_for(servo_map, wire_timing: bool = False, body=None):  # type: ignore[no-untyped-def]
+    """A simulated bus holding the servos of a servo map, at their IDs and models (driving ``body`` if given)."""
     import sim
 
     return sim.SimBus([(s.id, s.model.name) for s in servo_map.servos], servo_map.bus.protocol,
-                      servo_map.bus.baud_rate, wire_timing=wire_timing)
+                      servo_map.bus.baud_rate, wire_timing=wire_timing, body=body)
 
 
 def _backdrive_from(path: Path, cfg: Any) -> Callable[[float], dict[int, float]]:
@@ -194,13 +194,19 @@ def cmd_sim_serve(args: argparse.Namespace) -> int:
     from .config import load_robot_config
 
     cfg = load_robot_config(args.robot)
-    simbus = sim_bus_for(cfg.servo_map, args.wire_timing)
+    twin = None
+    if args.physics:
+        if args.backdrive:
+            raise UserError("--backdrive moves released servos by hand: it does not go with --physics")
+        twin = _serve_twin(cfg, args.scene)
+    simbus = sim_bus_for(cfg.servo_map, args.wire_timing, body=twin)
     if args.backdrive:
         simbus.backdrive = _backdrive_from(Path(args.backdrive), cfg)
     server = sim.PtyServer(simbus).start()
     ids = ", ".join(str(s.id) for s in cfg.servo_map.servos)
+    body = " with its body (physics twin, real time; held until the torque comes on)" if twin is not None else ""
     print(f"simulated {cfg.robot.name} bus ({len(cfg.servo_map.servos)} servos, IDs {ids}, protocol "
-          f"{cfg.servo_map.bus.protocol}, {cfg.servo_map.bus.baud_rate} baud) on:", flush=True)
+          f"{cfg.servo_map.bus.protocol}, {cfg.servo_map.bus.baud_rate} baud){body} on:", flush=True)
     print(server.device, flush=True)
     stop = {"now": False}
 
@@ -215,7 +221,42 @@ def cmd_sim_serve(args: argparse.Namespace) -> int:
         pass
     finally:
         server.stop()
+        if twin is not None:
+            print(_body_summary(twin), flush=True)
     return 0
+
+
+def _serve_twin(cfg: Any, scene_arg: str | None) -> Any:
+    """The robot's body standing in its rest posture at the scene's start (or the origin)."""
+    import planner
+    import sim
+
+    from .config import shipped_scene
+
+    scene = planner.load_scene(shipped_scene(scene_arg)) if scene_arg else None
+    robot = cfg.robot
+    q0 = robot.home()
+    start = scene.start if scene is not None else planner.Placement(0.0, 0.0, 0.0)
+    root = sim.on_the_floor(robot, q0, robot.base_pose(start.x_m, start.y_m, start.yaw_rad))
+    motors = {s.joint: sim.motor_spec(s.model.name) for s in cfg.servo_map.servos}
+    servos = [sim.TwinServo(s.id, s.joint, s.model.name, s.zero_offset_ticks, s.direction)
+              for s in cfg.servo_map.servos]
+    return sim.PhysicsTwin(sim.build_body(robot, motors, scene), servos, q0, root, held_until_torque=True)
+
+
+def _body_summary(twin: Any) -> str:
+    import math
+
+    from .physics import FALL_HEIGHT_SHARE, FALL_TILT_DEG
+
+    tr = twin.trace.arrays()
+    if len(tr["t_s"]) == 0:
+        return "the body never moved (no servo's torque came on)"
+    roots = tr["root_in_world"]
+    tilt = [math.degrees(math.acos(max(-1.0, min(1.0, float(T[2, 2]))))) for T in roots]
+    down = [k for k, T in enumerate(roots) if T[2, 3] < FALL_HEIGHT_SHARE * roots[0][2, 3] or tilt[k] > FALL_TILT_DEG]
+    fell = f"FELL {tr['t_s'][down[0]]:.2f} s after the torque came on" if down else "stood"
+    return f"the body {fell}; {len(twin.trace.contacts)} contact(s) with the scene besides the feet on the floor"
 
 
 def cmd_scan(args: argparse.Namespace) -> int:
@@ -448,7 +489,7 @@ def cmd_execute(args: argparse.Namespace) -> int:
     from retarget.servo_mapping import to_servo_trajectory
 
     from .config import load_robot_config
-    from .dryrun import stream_to_bus
+    from .dryrun import plan_message, stream_to_bus
     from .log import TrajectoryLog, write_footsteps
     from .planfile import load_plan, require_plan_fits
 
@@ -466,9 +507,7 @@ def cmd_execute(args: argparse.Namespace) -> int:
             return 1
         log_path = Path(args.log) if args.log else Path("out") / f"{Path(args.plan).stem}_execute.mcap"
         with TrajectoryLog(log_path) as log:
-            log.write("/plan", {"summary": pf.summary, "joint_names": list(pf.joint_names),
-                                "times_s": list(map(float, pf.times_s)),
-                                "q_rad": [list(map(float, row)) for row in pf.q_rad]})
+            log.write("/plan", plan_message(pf.summary, _motion_of_plan_file(pf, cfg)), log.stamp(0.0))
             write_footsteps(log, pf.footsteps)
             report = stream_to_bus(bus, trajectory, smap, log, MonotonicClock(), args.rate)
     print(f"executed on {port}: {report.cycles} cycles at {args.rate:g} Hz, "
@@ -772,12 +811,18 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Serve a simulated bus for a robot's servo map on a pseudo-terminal, so that any "
                                    "program (dynamixel-sdk, Dynamixel Wizard...) can open it.",
                        epilog="examples:\n  blendwalk sim serve --robot op3     # prints /dev/pts/N; Ctrl-C stops\n"
+                              "  blendwalk sim serve --physics --scene light_switch   # a body behind the bus\n"
                               "  blendwalk sim serve --backdrive out/taught.robot.npz   # for 'blendwalk record'",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     sim_sub = p.add_subparsers(dest="sim_command", metavar="SIM_COMMAND", required=True)
     q = sim_sub.add_parser("serve", help="serve the simulated bus on a pty until stopped")
     q.add_argument("--robot", default="bw_humanoid", help="robot TOML or shipped name (default bw_humanoid)")
     q.add_argument("--wire-timing", action="store_true", help="delay replies by their time on the wire")
+    q.add_argument("--physics", action="store_true",
+                   help="put the robot's body behind the bus (the physics twin, in real time): 'execute' against "
+                        "the pty then drives a body that can fall; the body is held until the torque comes on, "
+                        "and what it did is printed when the server stops")
+    q.add_argument("--scene", help="with --physics: the scene (obstacles, start placement) the body stands in")
     q.add_argument("--backdrive", metavar="CLIP.robot.npz",
                    help="a simulated person moves released (torque-off) servos along this recorded clip, from the "
                         "moment each is released: try 'blendwalk record' without a robot")

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+import planner
 import sim
 from drivers import Clock, DynamixelBus, Item, ManualClock, ServoLimits, Streamer, StreamHooks, StreamReport
 from retarget.servo_map import ServoMap
@@ -19,7 +20,7 @@ from .config import RobotConfig
 from .log import TrajectoryLog, write_footsteps
 from .physics import BodyVerdict, PlannedMotion, build_twin, judge
 
-__all__ = ["servo_limits", "DryRunResult", "stream_to_bus", "dry_run", "dry_run_plan", "plan_message"]
+__all__ = ["servo_limits", "DryRunResult", "stream_to_bus", "dry_run", "dry_run_plan", "plan_message", "limb_groups"]
 
 DEFAULT_RATE_HZ = 100.0
 
@@ -119,12 +120,36 @@ def dry_run(times_s: np.ndarray, q: np.ndarray, joint_names: Sequence[str], serv
     return DryRunResult(report, trajectory, scaling, violations, twin)
 
 
+def limb_groups(robot: planner.Robot) -> dict[str, list[str]]:
+    """The robot's joints by limb ("left arm", "right leg", "head", ...), for pictures that group them."""
+    groups = {f"{name} arm": list(a.joint_names) for name, a in robot.arms.items()}
+    groups.update({f"{name} leg": list(leg.joint_names) for name, leg in robot.legs.items()})
+    grouped = {j for js in groups.values() for j in js}
+    rest = [j for j in robot.joint_names if j not in grouped]
+    if rest:
+        groups["head and the rest" if robot.head is not None else "other"] = rest
+    return groups
+
+
 def plan_message(summary: Mapping[str, Any], motion: PlannedMotion) -> dict[str, Any]:
-    """The ``/plan`` message: the plan's summary, its joints, times and angles, root poses and hand-over time."""
-    return {"summary": json_safe(dict(summary)), "joint_names": list(motion.robot.joint_names),
+    """The ``/plan`` message: the plan's summary, its joints (and their limbs), times and angles, root poses,
+    hand-over time, and the planned root and hand paths at 20 Hz (for the review's planned-versus-simulated
+    picture)."""
+    robot = motion.robot
+    every = max(1, int(round(0.05 / max(float(np.median(np.diff(motion.times_s))), 1e-3)))) \
+        if len(motion.times_s) > 1 else 1
+    eef = robot.arm(motion.arm).end_effector_link
+    ks = range(0, len(motion.times_s), every)
+    hand = [robot.tree.fk(motion.q_rad[k], motion.root_in_world[k])[eef, :3, 3] for k in ks]
+    return {"summary": json_safe(dict(summary)), "joint_names": list(robot.joint_names), "limbs": limb_groups(robot),
             "times_s": [float(t) for t in motion.times_s], "q_rad": [[float(v) for v in row] for row in motion.q_rad],
             "root_in_world": [[round(float(v), 6) for v in T.ravel()] for T in motion.root_in_world],
-            "handover_t_s": float(motion.handover_t_s)}
+            "handover_t_s": float(motion.handover_t_s),
+            "target_m": None if motion.scene is None else [float(v) for v in motion.scene.target.position_in_world_m],
+            "planned_track": {"t_s": [round(float(motion.times_s[k]), 4) for k in ks],
+                              "root_xy": [[round(float(motion.root_in_world[k][0, 3]), 4),
+                                           round(float(motion.root_in_world[k][1, 3]), 4)] for k in ks],
+                              "hand_m": [[round(float(v), 4) for v in h] for h in hand]}}
 
 
 def dry_run_plan(cfg: RobotConfig, motion: PlannedMotion, footsteps: np.ndarray, log_path: Path,

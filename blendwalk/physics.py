@@ -25,7 +25,7 @@ from planner.action_planner import CONTACT_ACTIONS
 from .config import RobotConfig
 
 __all__ = ["PlannedMotion", "BodyVerdict", "build_twin", "judge", "FALL_HEIGHT_SHARE", "FALL_TILT_DEG",
-           "STROKE_WINDOW_S", "format_verdict"]
+           "STROKE_WINDOW_S", "format_verdict", "verdict_from_dict"]
 
 FALL_HEIGHT_SHARE = 0.6  # fell: the root below this share of its height at the start...
 FALL_TILT_DEG = 45.0  # ...or tilted more than this
@@ -131,7 +131,8 @@ def _stroke_index(motion: PlannedMotion) -> int | None:
         poses = robot.tree.fk(motion.q_rad[k], motion.root_in_world[k])
         tip = poses[arm.end_effector_link, :3, 3]
         if motion.scene.target.action == "point":
-            score = _angle_deg(tip - poses[arm.shoulder_link, :3, 3], target - poses[arm.shoulder_link, :3, 3])
+            shoulder = poses[robot.shoulder_centre_link(motion.arm), :3, 3]
+            score = _angle_deg(tip - shoulder, target - shoulder)
         else:
             score = float(np.linalg.norm(tip - target))
         if score < best:
@@ -212,7 +213,7 @@ def judge(motion: PlannedMotion, twin: sim.PhysicsTwin, trajectory_start_s: floa
             window = np.array([sample_at(t_s)])
         arm = robot.arm(motion.arm)
         tip_body = twin.body.body_of_link[robot.tree.link_names[arm.end_effector_link]]
-        shoulder_body = twin.body.body_of_link[robot.tree.link_names[arm.shoulder_link]]
+        shoulder_body = twin.body.body_of_link[robot.tree.link_names[robot.shoulder_centre_link(motion.arm)]]
         tips = tr["body_pos"][window, tip_body]
         if motion.scene.target.action == "point":
             shoulders = tr["body_pos"][window, shoulder_body]
@@ -278,3 +279,9 @@ def format_verdict(v: BodyVerdict) -> str:
     sat = ", ".join(f"{j} {share * 100:.0f} %" for j, share in v.saturation.items()) or "none"
     lines.append(f"  tracking error (worst): {worst}; at full torque: {sat}")
     return "\n".join(lines)
+
+
+def verdict_from_dict(data: dict[str, Any]) -> BodyVerdict:
+    """A verdict read back from a log (:meth:`BodyVerdict.as_dict`); fields it does not know are ignored."""
+    known = {f for f in BodyVerdict.__dataclass_fields__}
+    return BodyVerdict(**{k: v for k, v in data.items() if k in known})

@@ -34,14 +34,17 @@ class ReviewSummary:
     torque_at_stop: str = ""
     errors: list[str] = field(default_factory=list)
     pictures: list[str] = field(default_factory=list)
+    body: dict[str, Any] | None = None  # the physics twin's verdict (a dry run with the body), or None
 
     def as_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
 
     @property
     def ok(self) -> bool:
-        """The run completed, the log is whole, and nothing in it is wrong."""
-        return self.complete and self.run_completed and self.limit_violations == 0 and not self.errors
+        """The run completed, the log is whole, nothing in it is wrong, and the body (if any) stood and touched
+        nothing it should not."""
+        body_ok = self.body is None or bool(self.body.get("ok", False))
+        return self.complete and self.run_completed and self.limit_violations == 0 and not self.errors and body_ok
 
 
 def _is_error(event: dict[str, Any]) -> bool:
@@ -114,13 +117,30 @@ def review_log(path: Path, out_dir: Path | None = None) -> ReviewSummary:
         temp = _series(states, key, "present_temperature")
         summary.max_temperature_c[s["joint"]] = float(np.nanmax(temp)) if np.isfinite(temp).any() else float("nan")
         per_servo[s["joint"]] = (goal, meas, err, steps * rate, s, temp)
+    verdicts = data.get("/body/verdict", [])
+    summary.body = verdicts[-1] if verdicts else None
+    plan = data.get("/plan", [{}])[0] if data.get("/plan") else {}
     if out_dir is not None and cmds:
-        summary.pictures = _plots(out_dir, path.stem, t_cmd, t_state, per_servo, events)
+        summary.pictures = _plots(out_dir, path.stem, t_cmd, t_state, per_servo, events, plan.get("limbs", {}))
+        tracks = data.get("/body/track", [])
+        if tracks and plan.get("planned_track"):
+            summary.pictures.append(_planned_versus_simulated(out_dir, path.stem, plan, tracks[-1],
+                                                              data.get("/footsteps", []), summary.body or {}))
     return summary
 
 
+def _limbs_of(per_servo: dict[str, Any], limbs: dict[str, list[str]]) -> dict[str, list[str]]:
+    """Joints by limb as the log names them; joints no limb lists (or an old log without limbs) go to "other"."""
+    out = {name: [j for j in joints if j in per_servo] for name, joints in limbs.items()}
+    out = {k: v for k, v in out.items() if v}
+    rest = [j for j in per_servo if not any(j in v for v in out.values())]
+    if rest:
+        out["other"] = rest
+    return out
+
+
 def _plots(out_dir: Path, stem: str, t_cmd: np.ndarray, t_state: np.ndarray, per_servo: dict[str, Any],
-           events: list[dict[str, Any]]) -> list[str]:
+           events: list[dict[str, Any]], limbs: dict[str, list[str]]) -> list[str]:
     out_dir.mkdir(parents=True, exist_ok=True)
     n = len(per_servo)
     cols = 4
@@ -144,31 +164,89 @@ def _plots(out_dir: Path, stem: str, t_cmd: np.ndarray, t_state: np.ndarray, per
     p1 = out_dir / f"{stem}_positions.png"
     fig.savefig(p1, dpi=80)
     plt.close(fig)
-    fig, (a1, a2, a4, a3) = plt.subplots(4, 1, figsize=(12, 12), sharex=True)
-    for joint, (_goal, _meas, err, vel, s, temp) in per_servo.items():
-        if err.size:
-            a1.plot(t_state, np.degrees(err * s["rad_per_tick"]), lw=0.8, label=joint)
-        if vel.size:
-            a2.plot(t_cmd[1:], vel / s["max_ticks_per_s"], lw=0.8)
-        if np.isfinite(temp).any():
-            a4.plot(t_state, temp, lw=0.8)
-    a4.set_ylabel("temperature [deg C]")
-    a1.set_ylabel("tracking error [deg]")
-    a2.axhline(1.0, color="r", lw=1.0, label="velocity limit")
-    a2.set_ylabel("commanded speed / limit")
-    a2.legend(fontsize=8)
+    groups = _limbs_of(per_servo, limbs)
+    fig, axes = plt.subplots(len(groups) + 1, 3, figsize=(16, 2.6 * (len(groups) + 1)), squeeze=False)
+    for row, (limb, joints) in enumerate(groups.items()):
+        a_err, a_vel, a_temp = axes[row]
+        worst_err, worst_speed = ("", 0.0), ("", 0.0)
+        for joint in joints:
+            _goal, _meas, err, vel, s, temp = per_servo[joint]
+            deg = np.degrees(err * s["rad_per_tick"]) if err.size else np.zeros(0)
+            share = vel / s["max_ticks_per_s"] if vel.size else np.zeros(0)
+            if deg.size:
+                a_err.plot(t_state, deg, lw=0.9, label=joint)
+                if np.nanmax(deg) > worst_err[1]:
+                    worst_err = (joint, float(np.nanmax(deg)))
+            if share.size:
+                a_vel.plot(t_cmd[1:], share, lw=0.9, label=joint)
+                if np.nanmax(share) > worst_speed[1]:
+                    worst_speed = (joint, float(np.nanmax(share)))
+            if np.isfinite(temp).any():
+                a_temp.plot(t_state, temp, lw=0.9, label=joint)
+        a_err.set_title(f"{limb}: tracking error, worst {worst_err[0]} {worst_err[1]:.1f} deg", fontsize=9)
+        a_vel.set_title(f"{limb}: commanded speed / limit, highest {worst_speed[0]} {worst_speed[1]:.2f}", fontsize=9)
+        a_vel.axhline(1.0, color="r", lw=1.0)
+        a_temp.set_title(f"{limb}: temperature [deg C]", fontsize=9)
+        a_err.set_ylabel("deg")
+        for ax in (a_err, a_vel, a_temp):
+            ax.tick_params(labelsize=7)
+            if ax.lines:
+                ax.legend(fontsize=6, ncol=2, loc="upper right")
+    a3 = axes[-1, 0]
     kinds = sorted({e["kind"] for e in events})
     for e in events:
         a3.scatter([e["t_s"]], [kinds.index(e["kind"])], s=25, color="r" if _is_error(e) else "k")
     a3.set_yticks(range(len(kinds)))
     a3.set_yticklabels(kinds, fontsize=8)
     a3.set_xlabel("time [s]")
-    a3.set_title("bus events and errors")
+    a3.set_title("bus events and errors (red)", fontsize=9)
+    for ax in axes[-1, 1:]:
+        ax.axis("off")
     fig.tight_layout()
     p2 = out_dir / f"{stem}_tracking.png"
     fig.savefig(p2, dpi=80)
     plt.close(fig)
     return [str(p1.resolve()), str(p2.resolve())]
+
+
+def _planned_versus_simulated(out_dir: Path, stem: str, plan: dict[str, Any], track: dict[str, Any],
+                              footsteps: list[dict[str, Any]], body: dict[str, Any]) -> str:
+    """Top view (root paths, footsteps, target) and side view (hand paths) of the plan against the body."""
+    planned = plan["planned_track"]
+    p_root, p_hand = np.array(planned["root_xy"]), np.array(planned["hand_m"])
+    s_root, s_hand = np.array(track["root_xy_yaw"])[:, :2], np.array(track["hand_m"])
+    target = plan.get("target_m")
+    fig, (top, side) = plt.subplots(1, 2, figsize=(14, 6))
+    for f in footsteps:
+        top.plot([f["x_m"]], [f["y_m"]], marker="s", ms=6, ls="", alpha=0.6,
+                 color="#9467bd" if f["side"] == "left" else "#17becf")
+    top.plot(p_root[:, 0], p_root[:, 1], lw=1.8, label="planned root")
+    top.plot(s_root[:, 0], s_root[:, 1], lw=1.4, ls="--", label="simulated root (physics twin)")
+    top.plot(p_hand[:, 0], p_hand[:, 1], lw=1.0, color="tab:green", alpha=0.7, label="planned hand")
+    top.plot(s_hand[:, 0], s_hand[:, 1], lw=1.0, ls="--", color="tab:red", alpha=0.7, label="simulated hand")
+    side.plot(p_hand[:, 0], p_hand[:, 2], lw=1.5, color="tab:green", label="planned hand")
+    side.plot(s_hand[:, 0], s_hand[:, 2], lw=1.2, ls="--", color="tab:red", label="simulated hand")
+    if target is not None:
+        for ax, (i, j) in ((top, (0, 1)), (side, (0, 2))):
+            ax.plot([target[i]], [target[j]], marker="*", ms=14, color="k", ls="", label="target")
+    verdict = ("FELL at {:.2f} s".format(body["fell_at_s"]) if body.get("fell") else "stood") if body else ""
+    top.set_title(f"top view: {verdict}; placement error at the hand-over "
+                  + (f"{body['placement_error_m'] * 1000:.0f} mm" if body.get("placement_error_m") is not None
+                     else "n/a"), fontsize=10)
+    hand = body.get("hand_error_m")
+    side.set_title("side view (x-z): hand to target at the stroke "
+                   + (f"{hand * 1000:.1f} mm" if hand is not None else "n/a"), fontsize=10)
+    for ax, (xl, yl) in ((top, ("x [m]", "y [m]")), (side, ("x [m]", "z [m]"))):
+        ax.set_xlabel(xl)
+        ax.set_ylabel(yl)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    out = out_dir / f"{stem}_body.png"
+    fig.savefig(out, dpi=80)
+    plt.close(fig)
+    return str(out.resolve())
 
 
 def format_summary(s: ReviewSummary) -> str:
@@ -180,5 +258,9 @@ def format_summary(s: ReviewSummary) -> str:
     lines += [f"{j:<16}{e:>26.2f}{s.max_temperature_c.get(j, float('nan')):>22.1f}"
               for j, e in s.max_tracking_error_deg.items()]
     lines += [f"error: {e}" for e in s.errors]
+    if s.body is not None:
+        from .physics import verdict_from_dict, format_verdict
+
+        lines.append(format_verdict(verdict_from_dict(s.body)))
     lines += [f"picture: {p}" for p in s.pictures]
     return "\n".join(lines)

@@ -492,9 +492,7 @@ def _shoulder_and_reach(robot: Robot, db: ActionDatabase) -> tuple[np.ndarray, f
     """Where the acting arm's shoulder axes meet, and the examples' median reach from there (kept per pair)."""
 
     def build() -> tuple[np.ndarray, float]:
-        arm = robot.arm(db.arm)
-        centre = robot.tree.tree_joint_names.index(arm.joint_names[1]) + 1  # where the shoulder axes meet
-        shoulder = robot.tree.fk(robot.home())[centre, :3, 3].copy()
+        shoulder = robot.tree.fk(robot.home())[robot.shoulder_centre_link(db.arm), :3, 3].copy()
         return shoulder, float(np.median(np.linalg.norm(db.reached_m - shoulder, axis=1)))
 
     return _SHOULDERS.get((robot, db), None, build)

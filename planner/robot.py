@@ -101,6 +101,10 @@ class Robot:
         except KeyError:
             raise RobotModelError(f"unknown arm {name!r}; this robot has: {', '.join(self.arms)}") from None
 
+    def shoulder_centre_link(self, arm: str) -> int:
+        """The link where the arm's first two (shoulder) axes meet: the origin of a pointing ray."""
+        return self.tree.tree_joint_names.index(self.arm(arm).joint_names[1]) + 1
+
     def home(self) -> np.ndarray:
         """The rest configuration (zero pose clipped into limits)."""
         return self.tree.zero()

@@ -105,7 +105,9 @@ class PhysicsTwin:
     """A MuJoCo body driven by simulated servos; attach it to a SimBus with ``SimBus(..., body=twin)``."""
 
     def __init__(self, body: BodyModel, servos: Sequence[TwinServo], q0_rad: np.ndarray,
-                 root_in_world: np.ndarray) -> None:
+                 root_in_world: np.ndarray, held_until_torque: bool = False) -> None:
+        """``held_until_torque``: the body stays where it was put until a servo's torque first comes on (as a
+        person holds a robot at power-up); otherwise it falls limp from the start, as a robot does."""
         joints = {s.joint: s for s in servos}
         missing = [j for j in body.joint_names if j not in joints]
         if missing:
@@ -131,6 +133,7 @@ class PhysicsTwin:
         self.trace = TwinTrace(body.joint_names, tuple(self.model.body(b).name for b in range(self.model.nbody)))
         self.time_s = 0.0
         self.steps = 0
+        self.held = held_until_torque
         self._open: dict[tuple[str, str], ContactEvent] = {}
         self._feet_on_floor = np.zeros(len(body.foot_links), dtype=bool)
         n = len(ordered)
@@ -225,6 +228,11 @@ class PhysicsTwin:
             return
         self._read_firmware(servos)
         m, d = self.model, self.data
+        if self.held and not self._on.any():  # held by hand: time passes, the body does not move
+            self.time_s += n_steps * dt_s
+            self.steps += n_steps
+            return
+        self.held = False
         act = self.body.actuator_id
         profiled = np.isfinite(self._vmax) & self._on
         if not profiled.any():

@@ -75,10 +75,12 @@ def test_review_of_the_demo_log(tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr
     proc = subprocess.run([sys.executable, "-m", "blendwalk", "review", str(out / "light_switch_dryrun.mcap"),
                            "--json"], cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
     import json
 
     summary = json.loads(proc.stdout)
+    body = summary["body"]  # the physics twin's verdict is in the log, and the review judges by it
+    assert body is not None and body["engine"].startswith("mujoco")
+    assert proc.returncode == (0 if body["ok"] else 1), proc.stderr
     assert summary["complete"] and summary["limit_violations"] == 0 and summary["missed_cycles"] == 0
     assert summary["stop_reason"] == "completed" and len(summary["max_tracking_error_deg"]) == 22
     from blendwalk.log import read_log
@@ -88,6 +90,7 @@ def test_review_of_the_demo_log(tmp_path: Path) -> None:
     temps = summary["max_temperature_c"]
     assert len(temps) == 22 and all(25.0 <= t <= 80.0 for t in temps.values())  # read back, warmed by the work
     assert all(Path(p).is_file() for p in summary["pictures"])
+    assert any(p.endswith("_body.png") for p in summary["pictures"])  # planned against simulated
     missing = subprocess.run([sys.executable, "-m", "blendwalk", "review", str(tmp_path / "none.mcap")], cwd=ROOT,
                              capture_output=True, text=True, timeout=120)
     assert missing.returncode == 2 and "no such log file" in missing.stderr and "Traceback" not in missing.stderr
