@@ -37,8 +37,8 @@ import numpy as np  # noqa: E402
 import planner  # noqa: E402
 from blendwalk.databases import load_action_database  # noqa: E402
 from blendwalk.progress import progress_bar  # noqa: E402
-from planner.action_planner import ActionPlan, PlannerParams, plan_action  # noqa: E402
-from planner.metrics import motion_quality  # noqa: E402
+from planner.actions.action_planner import ActionPlan, PlannerParams, plan_action  # noqa: E402
+from planner.actions.metrics import motion_quality  # noqa: E402
 
 UPPER_BODY = ["r_upper_arm", "r_forearm", "r_hand", "l_upper_arm", "l_forearm", "l_hand", "head"]
 PLACEMENT_ATTEMPTS = 60

@@ -47,9 +47,9 @@ from scipy.spatial.distance import cdist  # noqa: E402
 import planner  # noqa: E402
 from blendwalk.databases import load_action_database  # noqa: E402
 from blendwalk.progress import progress_bar  # noqa: E402
-from planner.action_planner import PlannerParams, plan_action  # noqa: E402
-from planner.blend_search import _edge_free, _posture  # noqa: E402  (the planner's own posture and edge check)
-from planner.moving_check import collides_moving  # noqa: E402
+from planner.actions.action_planner import PlannerParams, plan_action  # noqa: E402
+from planner.actions.blend_search import _edge_free, _posture  # noqa: E402  (the planner's own posture and edge check)
+from planner.collision.moving_check import collides_moving  # noqa: E402
 
 DIRICHLET_NODES = 100
 MIX_SHARES = (0.25, 0.5, 0.75)
@@ -109,7 +109,7 @@ def dense_nodes(n_examples: int, w_goal: np.ndarray, rng: np.random.Generator) -
     return np.ascontiguousarray(nodes)
 
 
-def dense_search(plan: planner.action_planner.ActionPlan, l1: float, rng: np.random.Generator) -> bool:
+def dense_search(plan: planner.ActionPlan, l1: float, rng: np.random.Generator) -> bool:
     s = plan.tree_source
     assert s is not None
     S = dense_nodes(s.db.n_examples, s.w_goal, rng)
@@ -122,7 +122,7 @@ def dense_search(plan: planner.action_planner.ActionPlan, l1: float, rng: np.ran
     return bool(reach[-1, 0])
 
 
-def blocked_confirmed(plan: planner.action_planner.ActionPlan, n_blends: int, rng: np.random.Generator) -> bool:
+def blocked_confirmed(plan: planner.ActionPlan, n_blends: int, rng: np.random.Generator) -> bool:
     """At some colliding frame of M(w_g) where every example collides, none of n_blends random blends is free."""
     s = plan.tree_source
     assert s is not None

@@ -50,7 +50,7 @@ def main() -> int:
     ap.add_argument("--targets", type=int, default=1000)
     ap.add_argument("--json", type=Path, required=True)
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--k", type=int, default=planner.inverse_blending.DEFAULT_K)
+    ap.add_argument("--k", type=int, default=planner.actions.inverse_blending.DEFAULT_K)
     ap.add_argument("--baseline-targets", type=int, default=100, help="targets for the SLSQP baseline (slow)")
     args = ap.parse_args()
 

@@ -26,7 +26,7 @@ from blendwalk.databases import DEFAULT_SKELETON_MAP  # noqa: E402
 from blendwalk.locomotion import DEFAULT_THRESHOLD, walk_clip  # noqa: E402
 from blendwalk.progress import progress_bar  # noqa: E402
 from blendwalk.walking import WalkSpec, generate_walk  # noqa: E402
-from planner.motion_graph import build_motion_graph, naive_transition_count  # noqa: E402
+from planner.locomotion.motion_graph import build_motion_graph, naive_transition_count  # noqa: E402
 from retarget import load_skeleton_map, read_bvh  # noqa: E402
 
 NAIVE_CLIPS = 4

@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 import planner
-from planner.action_planner import ActionPlan, PlanStats
+from planner.actions.action_planner import ActionPlan, PlanStats
 from planner.whole_body import WholeBodyParams, WholeBodyPlan, plan_whole_body
 
 from .databases import load_action_database

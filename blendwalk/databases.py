@@ -15,7 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import planner
-from planner.action_db import DATABASE_SCHEMA, ActionDatabase, ExampleClip, build_action_database
+from planner.actions.action_db import DATABASE_SCHEMA, ActionDatabase, ExampleClip, build_action_database
 from retarget.bvh import read_bvh
 from retarget.human_to_robot import load_skeleton_map, retarget_arms
 

@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 
 import planner
-from planner.leg_ik import leg_geometry
-from planner.locomotion import SegmentPath, distinct_successors, segment_paths, transition_transforms
-from planner.motion_graph import MotionGraph, WalkClip, build_motion_graph
+from planner.locomotion.astar import SegmentPath, distinct_successors, segment_paths, transition_transforms
+from planner.locomotion.leg_ik import leg_geometry
+from planner.locomotion.motion_graph import MotionGraph, WalkClip, build_motion_graph
 from retarget.bvh import BvhMotion, read_bvh
 from retarget.human_to_robot import SkeletonMap, _to_z_up, load_skeleton_map
 
@@ -28,7 +28,7 @@ from .errors import UserError
 __all__ = ["walk_clip", "load_walk_clips", "walking_graph", "DEFAULT_THRESHOLD", "Walking", "walking_for",
            "GRAPH_SCHEMA"]
 
-GRAPH_SCHEMA = 2  # 2: transitions as arrays
+GRAPH_SCHEMA = 3  # 2: transitions as arrays; 3: the planner grouped in packages (pickled class paths)
 
 # Mean squared distance per point, in (leg length)^2, under which a transition is accepted.
 DEFAULT_THRESHOLD = 0.008
@@ -93,8 +93,11 @@ def cached_graph(folder: Path | None = None, skeleton_map: Path = DEFAULT_SKELET
     key = _graph_key(paths, skeleton_map, threshold)
     cached = None if cache_dir is None else cache_dir / f"walk-graph-{key[:16]}.pickle"
     if cached is not None and cached.is_file():
-        with cached.open("rb") as f:
-            graph = pickle.load(f)
+        try:
+            with cached.open("rb") as f:
+                graph = pickle.load(f)
+        except (pickle.UnpicklingError, ImportError, AttributeError, EOFError, TypeError):
+            graph = None  # written by another version of the code: rebuilt below
         if isinstance(graph, MotionGraph):
             return graph
     graph = build_motion_graph(load_walk_clips(root, skeleton_map), threshold, progress=progress)

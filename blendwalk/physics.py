@@ -20,7 +20,7 @@ import numpy as np
 
 import planner
 import sim
-from planner.action_planner import CONTACT_ACTIONS
+from planner.actions.action_planner import CONTACT_ACTIONS
 
 from .config import RobotConfig
 

@@ -25,7 +25,7 @@ WAIT_S = 180.0  # a child that takes longer than this is stopped (the caller the
 
 def action_kernels_cached() -> bool:
     """numba's cache holds the action planner's search loop (then the rest of its kernels are there too)."""
-    from planner.blend_search import search_kernel
+    from planner.actions.blend_search import search_kernel
 
     cache = getattr(search_kernel, "_cache", None)
     folder = getattr(cache, "cache_path", None)

@@ -259,7 +259,7 @@ def format_summary(s: ReviewSummary) -> str:
               for j, e in s.max_tracking_error_deg.items()]
     lines += [f"error: {e}" for e in s.errors]
     if s.body is not None:
-        from .physics import verdict_from_dict, format_verdict
+        from .physics import format_verdict, verdict_from_dict
 
         lines.append(format_verdict(verdict_from_dict(s.body)))
     lines += [f"picture: {p}" for p in s.pictures]

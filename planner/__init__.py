@@ -1,35 +1,80 @@
 """blendwalk planner: robot model, scenes, collision, action planning, locomotion and whole-body planning.
 
+Grouped as the paper is: ``model`` (the robot), ``collision`` (scenes and checks),
+``actions`` (Section IV: databases, inverse blending, the blending-space search),
+``locomotion`` (Section III: the motion graph, A*, footsteps, the walking pattern), and
+``whole_body`` (Fig. 3: walking to placements handed to the action planner).
+
 Works in SI units (m, rad, s) and returns arrays and value objects; it never talks
 to hardware and imports none of the other blendwalk packages.
 """
 
-from .action_db import ActionDatabase, ExampleClip, build_action_database
-from .action_planner import ActionPlan, PlannerParams, PlanStats, plan_action
-from .capsules import CapsuleSet
-from .collision import CollisionChecker, ObstacleSet
-from .errors import CollisionError, ConfigError, PlannerError, RobotModelError, SceneError
-from .footsteps import Footstep, footsteps_along, step_limit_violations
-from .inverse_blending import InverseBlendResult, inverse_blend
-from .kinematics import KinematicTree
-from .leg_ik import LegGeometry, leg_geometry, solve_leg, solve_leg_batch
-from .locomotion import ReachRegion, SegmentPath, WalkNode, segment_paths, transition_transforms, unroll
-from .obstacles import (
+from .actions import (
+    ActionDatabase,
+    ActionPlan,
+    ExampleClip,
+    InverseBlendResult,
+    PlannerParams,
+    PlanStats,
+    build_action_database,
+    inverse_blend,
+    plan_action,
+)
+from .collision import (
+    ACTIONS,
     BoxObstacle,
+    CollisionChecker,
     CylinderObstacle,
     MeshObstacle,
     Obstacle,
+    ObstacleSet,
+    Placement,
     PointCloudObstacle,
+    Scene,
     SdfGrid,
     SphereObstacle,
+    Target,
+    load_scene,
 )
-from .robot import ArmSpec, HeadSpec, LegSpec, Robot, StepLimits, load_robot
-from .scene import ACTIONS, Placement, Scene, Target, load_scene
-from .transforms import invert_transform, make_transform, rpy_to_matrix, transform_points
-from .urdf import UrdfModel, parse_urdf, parse_urdf_string
-from .walking_pattern import WalkingPattern, generate_walk, sole_rectangle, zmp_support_margins
+from .errors import CollisionError, ConfigError, PlannerError, RobotModelError, SceneError
+from .locomotion import (
+    Footstep,
+    LegGeometry,
+    PreviewController,
+    ReachRegion,
+    SegmentPath,
+    WalkingPattern,
+    WalkNode,
+    footsteps_along,
+    generate_walk,
+    leg_geometry,
+    segment_paths,
+    sole_rectangle,
+    solve_leg,
+    solve_leg_batch,
+    step_limit_violations,
+    transition_transforms,
+    unroll,
+    zmp_support_margins,
+)
+from .model import (
+    ArmSpec,
+    CapsuleSet,
+    HeadSpec,
+    KinematicTree,
+    LegSpec,
+    Robot,
+    StepLimits,
+    UrdfModel,
+    invert_transform,
+    load_robot,
+    make_transform,
+    parse_urdf,
+    parse_urdf_string,
+    rpy_to_matrix,
+    transform_points,
+)
 from .whole_body import WholeBodyParams, WholeBodyPlan, plan_whole_body
-from .zmp import PreviewController
 
 __all__ = [
     "ActionPlan", "PlanStats", "PlannerParams", "plan_action",

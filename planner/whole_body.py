@@ -19,18 +19,18 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .action_db import ActionDatabase
-from .action_planner import ActionPlan, PlannerParams, plan_action
-from .collision import CollisionChecker
-from .floor_plan import build_floor_guide
-from .footsteps import Footstep, footsteps_along, step_limit_violations
-from .joint_rrt import joint_path
-from .locomotion import ReachRegion, SegmentPath, UnrollStats, WalkNode, unroll, walk_root_path
-from .motion_graph import MotionGraph
-from .obstacles import SphereObstacle
-from .robot import Robot
-from .transforms import invert_transform, make_transform, planar_poses, transform_points
-from .walking_pattern import WalkingPattern, generate_walk
+from .actions.action_db import ActionDatabase
+from .actions.action_planner import ActionPlan, PlannerParams, plan_action
+from .actions.joint_rrt import joint_path
+from .collision.collision import CollisionChecker
+from .collision.obstacles import SphereObstacle
+from .locomotion.astar import ReachRegion, SegmentPath, UnrollStats, WalkNode, unroll, walk_root_path
+from .locomotion.floor_plan import build_floor_guide
+from .locomotion.footsteps import Footstep, footsteps_along, step_limit_violations
+from .locomotion.motion_graph import MotionGraph
+from .locomotion.walking_pattern import WalkingPattern, generate_walk
+from .model.robot import Robot
+from .model.transforms import invert_transform, make_transform, planar_poses, transform_points
 
 __all__ = ["WholeBodyParams", "WholeBodyPlan", "plan_whole_body", "REACH_DISTANCES_M", "OUTPUT_DT_S",
            "WHOLE_BODY_SCHEMA"]

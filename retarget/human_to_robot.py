@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from planner.config_fields import Fields, load_toml
-from planner.kinematics import _fk_into, point_jacobian_into
-from planner.robot import Robot
+from planner.model.config_fields import Fields, load_toml
+from planner.model.kinematics import _fk_into, point_jacobian_into
+from planner.model.robot import Robot
 
 from .bvh import BvhMotion
 from .errors import RetargetError

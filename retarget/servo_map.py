@@ -29,7 +29,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from planner.config_fields import Fields, load_toml
+from planner.model.config_fields import Fields, load_toml
 
 from .servo_models import SERVO_MODELS, ServoModel
 

@@ -9,8 +9,8 @@ import pytest
 
 import planner
 from blendwalk.databases import load_action_database
-from planner.action_planner import ACTION_TOLERANCE_M, PlannerParams, ease, plan_action, pointing_goal
-from planner.blend_search import sample_weight_time, seed_rng
+from planner.actions.action_planner import ACTION_TOLERANCE_M, PlannerParams, ease, plan_action, pointing_goal
+from planner.actions.blend_search import sample_weight_time, seed_rng
 from tests.conftest import ROBOTS, SCENES
 
 UPPER_BODY = ["r_upper_arm", "r_forearm", "r_hand", "l_upper_arm", "l_forearm", "l_hand", "head"]
@@ -182,7 +182,7 @@ def test_helpers() -> None:
 def test_output_smoothing_is_a_gaussian_with_its_ends_pinned(rng: np.random.Generator) -> None:
     from scipy.ndimage import gaussian_filter1d
 
-    from planner.action_planner import _convolve_nearest, _gaussian_weights, _smooth
+    from planner.actions.action_planner import _convolve_nearest, _gaussian_weights, _smooth
 
     for n in (4, 31, 97):
         q = rng.normal(size=(n, 5))
@@ -196,7 +196,7 @@ def test_output_smoothing_is_a_gaussian_with_its_ends_pinned(rng: np.random.Gene
 
 
 def test_a_frame_at_which_every_example_collides_stops_the_search(setup) -> None:  # type: ignore[no-untyped-def]
-    from planner.action_planner import PlanStats, _Search
+    from planner.actions.action_planner import PlanStats, _Search
 
     robot, dbs = setup
     db = dbs["point"]
@@ -236,7 +236,7 @@ def test_the_planner_stops_early_where_every_example_is_blocked(setup) -> None: 
 
 
 def test_identity_cache_builds_once_per_owner_and_key() -> None:
-    from planner.memo import IdentityCache
+    from planner.model.memo import IdentityCache
 
     cache: IdentityCache[int] = IdentityCache(limit=2)
     calls: list[str] = []
@@ -323,8 +323,8 @@ def test_the_fallback_cannot_reach_an_enclosed_target_either(setup) -> None:  # 
 
 
 def test_joint_path_is_free_and_joins_its_ends(setup) -> None:  # type: ignore[no-untyped-def]
-    from planner.action_planner import PlanStats, _Search
-    from planner.joint_rrt import CHECK_STEP_RAD, joint_path, resample_by_arc_length
+    from planner.actions.action_planner import PlanStats, _Search
+    from planner.actions.joint_rrt import CHECK_STEP_RAD, joint_path, resample_by_arc_length
 
     robot, dbs = setup
     db = dbs["point"]

@@ -145,8 +145,8 @@ def test_batched_equals_single_on_a_scene(humanoid: planner.Robot, rng: np.rando
 def test_checker_specialised_to_moving_joints_agrees_with_the_full_one(humanoid: planner.Robot,
                                                                         rng: np.random.Generator,
                                                                         contact: bool) -> None:
-    from planner.blend_search import collisions_along
-    from planner.moving_check import moving_kernel_args
+    from planner.actions.blend_search import collisions_along
+    from planner.collision.moving_check import moving_kernel_args
 
     tree = humanoid.tree
     torus = planner.MeshObstacle("torus", planner.make_transform(np.array([0.12, -0.12, 0.25])),

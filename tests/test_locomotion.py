@@ -12,12 +12,12 @@ from blendwalk.action import plan_scene_action, upper_body_links
 from blendwalk.databases import load_action_database
 from blendwalk.locomotion import walking_for
 from blendwalk.planfile import load_plan, plan_file_of, save_plan
-from planner.footsteps import footsteps_along, step_limit_violations
-from planner.leg_ik import leg_geometry, solve_leg, solve_leg_batch
-from planner.locomotion import ReachRegion, UnrollStats, unroll, walk_root_path
-from planner.walking_pattern import generate_walk, sole_rectangle, zmp_support_margins
+from planner.locomotion.astar import ReachRegion, UnrollStats, unroll, walk_root_path
+from planner.locomotion.footsteps import footsteps_along, step_limit_violations
+from planner.locomotion.leg_ik import leg_geometry, solve_leg, solve_leg_batch
+from planner.locomotion.walking_pattern import generate_walk, sole_rectangle, zmp_support_margins
+from planner.locomotion.zmp import PreviewController
 from planner.whole_body import WholeBodyParams, plan_whole_body
-from planner.zmp import PreviewController
 from tests.conftest import ROBOTS
 
 

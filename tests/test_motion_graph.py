@@ -11,7 +11,7 @@ from scipy.sparse.csgraph import connected_components
 from blendwalk.databases import DEFAULT_SKELETON_MAP
 from blendwalk.locomotion import DEFAULT_THRESHOLD, load_walk_clips, walk_clip, walking_graph
 from blendwalk.walking import generate_walk, walking_specs
-from planner.motion_graph import kovar_distance, segment_clip
+from planner.locomotion.motion_graph import kovar_distance, segment_clip
 from retarget import load_skeleton_map, read_bvh
 from tests.test_action_db import _shared_clips
 

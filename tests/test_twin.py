@@ -49,6 +49,22 @@ def test_standing_holds_for_five_seconds(humanoid_cfg, tmp_path: Path) -> None: 
     assert verdict.end_placement_error_m < 0.005 and verdict.end_heading_error_deg < 1.0
     assert verdict.max_tracking_error_rad < math.radians(3.0)  # holding against gravity: a small sag
     assert verdict.executed_s == pytest.approx(5.0, abs=2 * sim.RECORD_PERIOD_S)
+    _assert_foxglove_channels(tmp_path / "stand.mcap", humanoid_cfg.robot)
+
+
+def _assert_foxglove_channels(log: Path, robot: planner.Robot) -> None:
+    """The body's link poses and the scene are in Foxglove's own schemas, the frames named as the URDF's links."""
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    with log.open("rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        schemas = {c.topic: reader.get_summary().schemas[c.schema_id].name
+                   for c in reader.get_summary().channels.values()}
+        assert schemas["/tf"] == "foxglove.FrameTransforms" and schemas["/scene"] == "foxglove.SceneUpdate"
+        first = next(msg for _s, ch, _m, msg in reader.iter_decoded_messages(topics=["/tf"]))
+    frames = {t.child_frame_id for t in first.transforms}
+    assert set(robot.tree.link_names) <= frames and all(t.parent_frame_id == "world" for t in first.transforms)
 
 
 def test_a_motion_that_moves_the_centre_of_mass_out_of_the_feet_falls(humanoid_cfg, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from ..model.kinematics import _fk_into, point_jacobian_into
+from ..model.robot import Robot
 from .action_db import ActionDatabase
-from .kinematics import _fk_into, point_jacobian_into
-from .robot import Robot
 
 __all__ = ["InverseBlendResult", "inverse_blend", "DEFAULT_K", "DEFAULT_TOLERANCE_M"]
 

@@ -34,7 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .config_fields import Fields, load_toml
+from ..model.config_fields import Fields, load_toml
+from ..model.transforms import make_transform
 from .obstacles import (
     CLOUD_SUFFIXES,
     MESH_SUFFIXES,
@@ -48,7 +49,6 @@ from .obstacles import (
     load_mesh_file,
     load_point_cloud_file,
 )
-from .transforms import make_transform
 
 __all__ = ["ACTIONS", "Placement", "Scene", "Target", "load_scene"]
 

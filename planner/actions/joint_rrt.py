@@ -21,7 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .moving_check import collides_moving
+from ..collision.moving_check import collides_moving
 
 __all__ = ["joint_path", "resample_by_arc_length", "STEP_RAD", "CHECK_STEP_RAD", "MAX_NODES", "SHORTCUTS"]
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .robot import StepLimits
+from ..model.robot import StepLimits
 
 __all__ = ["Footstep", "footsteps_along", "step_limit_violations", "relative_step"]
 

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import ConfigError, RobotModelError
 from .capsules import CapsuleSet, adjacent_link_pairs, build_capsules
 from .config_fields import Fields, load_toml
-from .errors import ConfigError, RobotModelError
 from .geometry import segment_segment_distance
 from .kinematics import KinematicTree
 from .urdf import UrdfModel, parse_urdf
@@ -146,7 +146,7 @@ class Robot:
 
 def _mesh_bounds(model: UrdfModel) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Bounds of every mesh used as a collision shape (files relative to the URDF)."""
-    from .obstacles import load_mesh_file
+    from ..collision.obstacles import load_mesh_file
 
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     base = model.path.parent if model.path is not None else Path.cwd()

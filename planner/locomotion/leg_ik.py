@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import RobotModelError
-from .robot import Robot
+from ..errors import RobotModelError
+from ..model.robot import Robot
 
 __all__ = ["LegGeometry", "leg_geometry", "solve_leg", "solve_leg_batch"]
 

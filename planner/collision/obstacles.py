@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .errors import SceneError
-from .transforms import invert_transform, transform_points
+from ..errors import SceneError
+from ..model.transforms import invert_transform, transform_points
 
 __all__ = [
     "OBSTACLE_KINDS",

@@ -22,7 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .moving_check import collides_moving
+from ..collision.moving_check import collides_moving
 
 __all__ = ["search_kernel", "sample_weight_time", "seed_rng", "blend_postures", "collisions_along", "chain_sample_counts",
            "edge_sample_count", "first_blocked_time", "STATUS_FOUND", "STATUS_EXHAUSTED"]

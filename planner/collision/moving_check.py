@@ -26,11 +26,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from ..model.geometry import point_segment_distance
+from ..model.kinematics import JOINT_PRISMATIC, _fk_joints_into
+from ..model.memo import IdentityCache
+from ..model.robot import Robot
 from .collision import CollisionChecker, _clearance_of_poses
-from .geometry import point_segment_distance
-from .kinematics import JOINT_PRISMATIC, _fk_joints_into
-from .memo import IdentityCache
-from .robot import Robot
 
 __all__ = ["moving_kernel_args", "collides_moving", "moving_joints", "link_positions"]
 

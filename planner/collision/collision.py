@@ -26,11 +26,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .errors import CollisionError
-from .geometry import box_sdf, cylinder_sdf, segment_segment_distance, segment_segment_distance_xyz
-from .kinematics import _fk_into
+from ..errors import CollisionError
+from ..model.geometry import box_sdf, cylinder_sdf, segment_segment_distance, segment_segment_distance_xyz
+from ..model.kinematics import _fk_into
+from ..model.robot import Robot
 from .obstacles import BoxObstacle, CylinderObstacle, Obstacle, SdfGrid, SphereObstacle
-from .robot import Robot
 
 __all__ = ["CollisionChecker", "ObstacleSet"]
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigError
+from ..errors import ConfigError
 from .transforms import make_transform
 
 __all__ = ["JOINT_TYPES", "CollisionShape", "UrdfJoint", "UrdfLink", "UrdfModel", "parse_urdf", "parse_urdf_string"]

@@ -16,9 +16,9 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from .collision import CollisionChecker
-from .locomotion import ReachRegion
-from .transforms import planar_poses
+from ..collision.collision import CollisionChecker
+from ..model.transforms import planar_poses
+from .astar import ReachRegion
 
 __all__ = ["FloorGuide", "build_floor_guide"]
 

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import PlannerError
-from .robot import Robot
+from ..errors import PlannerError
+from ..model.robot import Robot
 
 __all__ = ["ExampleClip", "ActionDatabase", "build_action_database", "detect_stroke_frame", "DATABASE_SCHEMA"]
 

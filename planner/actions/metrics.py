@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..model.robot import Robot
 from .action_db import ActionDatabase
-from .robot import Robot
 
 __all__ = ["MotionQuality", "motion_quality", "ldlj", "sparc", "example_distance"]
 

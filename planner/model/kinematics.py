@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .errors import RobotModelError
+from ..errors import RobotModelError
 from .urdf import UrdfModel
 
 __all__ = ["JOINT_FIXED", "JOINT_PRISMATIC", "JOINT_REVOLUTE", "KinematicTree"]

@@ -47,6 +47,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from ..collision.collision import CollisionChecker
+from ..collision.moving_check import link_positions, moving_joints, moving_kernel_args
+from ..model.memo import IdentityCache
+from ..model.robot import Robot
 from .action_db import ActionDatabase
 from .blend_search import (
     STATUS_EXHAUSTED,
@@ -57,12 +61,8 @@ from .blend_search import (
     first_blocked_time,
     search_kernel,
 )
-from .collision import CollisionChecker
 from .inverse_blending import DEFAULT_K, inverse_blend
 from .joint_rrt import joint_path, resample_by_arc_length
-from .memo import IdentityCache
-from .moving_check import link_positions, moving_joints, moving_kernel_args
-from .robot import Robot
 
 __all__ = ["PlannerParams", "Node", "PlanStats", "ActionPlan", "plan_action", "ease", "ACTION_TOLERANCE_M",
            "pointing_goal", "contact_checker", "CONTACT_ACTIONS"]

@@ -1,0 +1,9 @@
+"""Upper-body actions (paper Section IV): the example database, inverse blending, the bidirectional search in
+(blend weights, time) space, its joint-space fallback, and the humanlikeness metrics."""
+
+from .action_db import ActionDatabase, ExampleClip, build_action_database
+from .action_planner import ActionPlan, PlannerParams, PlanStats, plan_action
+from .inverse_blending import InverseBlendResult, inverse_blend
+
+__all__ = ["ActionDatabase", "ActionPlan", "ExampleClip", "InverseBlendResult", "PlanStats", "PlannerParams",
+           "build_action_database", "inverse_blend", "plan_action"]
