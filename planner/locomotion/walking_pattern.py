@@ -16,11 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import PlannerError
+from ..errors import PlannerError
+from ..model.robot import Robot
+from ..model.transforms import planar_poses
 from .footsteps import Footstep
 from .leg_ik import leg_geometry, solve_leg_batch
-from .robot import Robot
-from .transforms import planar_poses
 from .zmp import DEFAULT_PREVIEW_S, PreviewController
 
 __all__ = ["WalkingPattern", "generate_walk", "sole_rectangle", "zmp_support_margins", "DT_S"]
@@ -143,9 +143,10 @@ def generate_walk(robot: Robot, steps: list[Footstep], q_upper: np.ndarray | Non
             continue
         swing, stance = steps[j], steps[j - 1]
         prev_swing = steps[j - 2]
-        phase_t = tk - (land_t[j] - period)
+        # (from the previous landing, never below 0: land_t[j] - period and land_t[j - 1] may differ by a rounding)
+        phase_t = max(tk - (land_t[j] - period), 0.0)
         stance_from = 0.5 * (steps[0].xy + steps[1].xy) if j == 2 else prev_swing.xy
-        if tk < land_t[j] - period:  # the initial hold
+        if j == 2 and tk < land_t[j] - period:  # the initial hold
             ref[k] = 0.5 * (steps[0].xy + steps[1].xy)
             fs_ = {steps[0].side: steps[0], steps[1].side: steps[1]}
             for s, fs in fs_.items():
