@@ -43,6 +43,7 @@ import sim  # noqa: E402
 from blendwalk.action import plan_scene_action  # noqa: E402
 from blendwalk.config import load_robot_config, shipped_scene  # noqa: E402
 from blendwalk.dryrun import dry_run_plan  # noqa: E402
+from blendwalk.limits import joint_drive  # noqa: E402
 from blendwalk.physics import BodyVerdict, PlannedMotion  # noqa: E402
 from blendwalk.planfile import footstep_rows  # noqa: E402
 from blendwalk.progress import progress_bar  # noqa: E402
@@ -74,7 +75,7 @@ def _hit(verdict: BodyVerdict) -> bool:
 
 def run_scene(scene: planner.Scene, robot_name: str, log: Path) -> tuple[dict[str, Any], BodyVerdict | None]:
     cfg = load_robot_config(robot_name)
-    placed = plan_scene_action(scene, cfg.robot, seed=0)
+    placed = plan_scene_action(scene, cfg.robot, seed=0, drive=joint_drive(cfg))
     if placed is None or not placed.plan.success:
         return _row(None, None, "no placement" if placed is None else placed.plan.reason), None
     wb = placed.whole_body
@@ -128,7 +129,7 @@ def main() -> int:
     out: dict[str, Any] = {"engine": f"mujoco {mujoco.__version__}", "seed": args.seed, "tolerance": TOLERANCE}
     cfg = load_robot_config("bw_humanoid")
     light = planner.load_scene(shipped_scene("light_switch"))
-    first = plan_scene_action(light, cfg.robot, seed=0)
+    first = plan_scene_action(light, cfg.robot, seed=0, drive=joint_drive(cfg))
     assert first is not None and first.plan.success
     q0 = first.whole_body.q[0]
     stand = _control(cfg, q0, 0.0, 5.0, args.logs / "stand.mcap")

@@ -14,10 +14,11 @@ import numpy as np
 
 import planner
 from planner.actions.action_planner import ActionPlan, PlanStats
+from planner.model.drive import JointDrive
 from planner.whole_body import WholeBodyParams, WholeBodyPlan, plan_whole_body
 
 from .databases import load_action_database
-from .locomotion import walking_for
+from .locomotion import gait_for, walking_for
 
 __all__ = ["PlacedPlan", "plan_scene_action", "upper_body_links"]
 
@@ -55,8 +56,13 @@ class PlacedPlan:
 
 
 def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0, params: WholeBodyParams | None = None,
-                      progress: Callable[[str], None] | None = None) -> PlacedPlan | None:
-    """Plan the scene's action, walking first when the robot has legs (``plan.success`` says whether it worked)."""
+                      progress: Callable[[str], None] | None = None,
+                      drive: JointDrive | None = None) -> PlacedPlan | None:
+    """Plan the scene's action, walking first when the robot has legs (``plan.success`` says whether it worked).
+    With ``drive`` (blendwalk.limits.joint_drive) the plan is timed within the servos' limits: the walk with the
+    fastest gait the joints can follow (unless ``params`` names one), the rest re-timed where it must be."""
+    if drive is not None and robot.legged and (params is None or params.gait is None):
+        params = replace(params or WholeBodyParams(), gait=gait_for(robot, drive))
     arm = scene.target.arm or next(iter(robot.arms))
     db = load_action_database(robot, scene.target.action, arm)
     target = scene.target.position_in_world_m
@@ -68,11 +74,11 @@ def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0,
                          walking.paths if walking else None, walking.transforms if walking else None,
                          params=params, seed=seed, progress=progress,
                          successors=walking.successors if walking else None,
-                         arm_cycle=walking.arm_cycle if walking else None)
+                         arm_cycle=walking.arm_cycle if walking else None, drive=drive)
     if wb.action is None:  # nothing got as far as the action planner
         return PlacedPlan(planner.Placement(*start), robot.base_pose(*start), np.zeros(3),
                           _failed_action(wb.reason, robot), upper, wb.placements_tried, db, wb)
-    base = robot.base_pose(*wb.placement)
+    base = wb.action_base if wb.action_base is not None else robot.base_pose(*wb.placement)
     target_in_root = planner.transform_points(planner.invert_transform(base), target[None])[0]
     plan = wb.action if wb.success else replace(wb.action, success=False, reason=wb.reason)
     return PlacedPlan(planner.Placement(*wb.placement), base, target_in_root, plan, upper.at(base),

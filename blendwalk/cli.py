@@ -52,11 +52,28 @@ def cmd_check(args: argparse.Namespace) -> int:
                   f"{', '.join(f'{n} ({len(a.joint_names)} DOF)' for n, a in r.arms.items())}, "
                   f"{'legged' if r.legged else 'no legs'}, {len(cfg.servo_map.servos)} servos on "
                   f"{cfg.servo_map.bus.port} @ {cfg.servo_map.bus.baud_rate} baud, {r.total_mass_kg:.2f} kg: OK")
+            _print_limits(cfg)
         else:
             s = planner.load_scene(shipped_scene(item))
             print(f"{item}: scene {s.name!r}, action {s.target.action!r}, {len(s.obstacles)} obstacles "
                   f"({s.triangle_count} triangles): OK")
     return 0
+
+
+def _print_limits(cfg: Any) -> None:
+    """The servos' limits and where they come from (blendwalk.limits)."""
+    from .limits import DUTY_SHARE, derived_limits, velocity_limit_source
+
+    rows = derived_limits(cfg)
+    print(f"  limits: a plan uses {DUTY_SHARE:g} of each motor's duty; the servo map's velocity bound is "
+          f"{velocity_limit_source(rows[0].model)}")
+    print(f"  {'joint':<13}{'model':<12}{'map rad/s':>10}{'holds N.m':>10}{'at load rad/s':>14}{'accel rad/s2':>13}")
+    for d in rows:
+        spec = cfg.servo_map.by_joint(d.joint)
+        above = spec.max_velocity_rad_s > d.max_velocity_rad_s + 1e-3
+        flag = "  (the map allows more than the derived bound)" if above else ""
+        print(f"  {d.joint:<13}{d.model:<12}{spec.max_velocity_rad_s:>10.2f}{d.holding_torque_nm:>10.2f}"
+              f"{d.velocity_at_load_rad_s:>14.2f}{d.acceleration_at_load_rad_s2:>13.0f}{flag}")
 
 
 def _progress(quiet: bool, label: str) -> Callable[[int, int], None]:
@@ -328,8 +345,10 @@ def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = 
         from .progress import progress_bar
 
         cached_graph(progress=progress_bar("motion graph", quiet))
+    from .limits import joint_drive
+
     placed = plan_scene_action(scene, cfg.robot, seed=seed, progress=progress,
-                               params=WholeBodyParams(joint_fallback=joint_fallback))
+                               params=WholeBodyParams(joint_fallback=joint_fallback), drive=joint_drive(cfg))
     return scene_path, scene, cfg, placed
 
 

@@ -18,6 +18,7 @@ from .config import CONFIG_DIR, load_robot_config, shipped_scene
 from .databases import load_action_database
 from .dryrun import dry_run_plan
 from .errors import UserError
+from .limits import joint_drive
 from .locomotion import walking_for
 from .physics import PlannedMotion, format_verdict
 from .planfile import plan_file_of, save_plan
@@ -49,7 +50,7 @@ def run_demo(out_dir: Path, say: Callable[[str], None]) -> dict[str, object]:
         warm_up_collision_kernels(robot, planner.CollisionChecker(robot, scene.obstacles, self_collision=False))
         warm_up_action_kernels(robot, load_action_database(robot, scene.target.action, arm), search=False)
         child.wait()
-    placed = plan_scene_action(scene, robot, seed=0)
+    placed = plan_scene_action(scene, robot, seed=0, drive=joint_drive(cfg))
     if placed is None or not placed.plan.success:
         reason = "no free placement" if placed is None else placed.plan.reason
         raise UserError(f"the demo could not plan the press: {reason}")

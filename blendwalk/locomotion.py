@@ -7,7 +7,9 @@ plain arrays and dataclasses, read back only from that cache).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
+import json
 import pickle
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -17,18 +19,22 @@ import numpy as np
 
 import planner
 from planner.locomotion.astar import SegmentPath, distinct_successors, segment_paths, transition_transforms
+from planner.locomotion.gait import GAIT_SHAPES, PERIODS_S, choose_gait
 from planner.locomotion.leg_ik import leg_geometry
 from planner.locomotion.motion_graph import MotionGraph, WalkClip, build_motion_graph
+from planner.locomotion.walking_pattern import Gait
+from planner.model.drive import JointDrive
 from retarget.bvh import BvhMotion, read_bvh
 from retarget.human_to_robot import SkeletonMap, _to_z_up, load_skeleton_map
 
 from .databases import ACTIONS_DIR, CACHE_DIR, DEFAULT_SKELETON_MAP
 from .errors import UserError
 
-__all__ = ["walk_clip", "load_walk_clips", "walking_graph", "DEFAULT_THRESHOLD", "Walking", "walking_for",
+__all__ = ["gait_for", "walk_clip", "load_walk_clips", "walking_graph", "DEFAULT_THRESHOLD", "Walking", "walking_for",
            "GRAPH_SCHEMA"]
 
 GRAPH_SCHEMA = 3  # 2: transitions as arrays; 3: the planner grouped in packages (pickled class paths)
+GAIT_SCHEMA = 1  # the chosen gait's cache file
 
 # Mean squared distance per point, in (leg length)^2, under which a transition is accepted.
 DEFAULT_THRESHOLD = 0.008
@@ -133,6 +139,38 @@ def walking_for(robot: planner.Robot, graph: MotionGraph | None = None) -> Walki
 
 
 _WALKING: dict[tuple[str, str, str], Walking] = {}
+_GAITS: dict[str, Gait] = {}
+
+
+def gait_for(robot: planner.Robot, drive: JointDrive, cache_dir: Path | None = CACHE_DIR) -> Gait:
+    """The fastest gait ``robot``'s joints can follow with ``drive`` (planner.locomotion.gait.choose_gait, about
+    a second), kept per robot file and drive for the process and on disk."""
+    h = hashlib.sha256(f"gait{GAIT_SCHEMA}:{GAIT_SHAPES!r}:{PERIODS_S!r}".encode())
+    for path in (robot.source, robot.model.path):
+        if path is not None and Path(path).is_file():
+            h.update(Path(path).read_bytes())
+    for arr in (drive.no_load_speed_rad_s, drive.stall_torque_nm, drive.rotor_inertia_kg_m2):
+        h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
+    h.update(repr(drive.duty_share).encode())
+    key = h.hexdigest()[:16]
+    if key in _GAITS:
+        return _GAITS[key]
+    cached = None if cache_dir is None else cache_dir / f"gait-{robot.name}-{key}.json"
+    if cached is not None and cached.is_file():
+        try:
+            gait = Gait(**json.loads(cached.read_text()))
+        except (ValueError, TypeError):
+            gait = None  # written by another version: chosen again below
+        if gait is not None:
+            _GAITS[key] = gait
+            return gait
+    walking = walking_for(robot)
+    gait = choose_gait(robot, drive, arm_cycle=walking.arm_cycle if walking else None)
+    if cached is not None:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        cached.write_text(json.dumps(dataclasses.asdict(gait)))
+    _GAITS[key] = gait
+    return gait
 
 
 ARM_SWING_CLIP = "walk_straight_0.8"

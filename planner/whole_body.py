@@ -8,6 +8,16 @@ posture) with a fixed expansion budget. A failed action lets the search go on; a
 overall time limit ends it with a reason. The winner's footsteps are turned into leg
 joint trajectories (ZMP preview control, analytic leg IK) and the action is appended,
 everything resampled to one fixed rate.
+
+Executable timing (given the joints' drives, :class:`planner.model.drive.JointDrive`): the
+walk is made with a gait the joints can follow (:mod:`planner.locomotion.gait`) and, when
+one walk still asks a joint for more, re-made at a longer step period, never slowed after
+the fact; the robot stands up for the action, its soles where the last steps put them (the
+transition to the action's base pose: the root moves, the legs follow by IK); the transition
+and the action are time-parameterized under the drives' limits
+(:mod:`planner.model.timing`), slower only where they need to be. The action keeps
+``clearance_m`` from every obstacle (room for the servos' sag), its hand excepted at the
+target's own surface.
 """
 
 from __future__ import annotations
@@ -27,9 +37,13 @@ from .collision.obstacles import SphereObstacle
 from .locomotion.astar import ReachRegion, SegmentPath, UnrollStats, WalkNode, unroll, walk_root_path
 from .locomotion.floor_plan import build_floor_guide
 from .locomotion.footsteps import Footstep, footsteps_along, step_limit_violations
+from .locomotion.gait import PERIODS_S, check_walk, retime_steps
+from .locomotion.leg_ik import leg_geometry, solve_leg_batch
 from .locomotion.motion_graph import MotionGraph
-from .locomotion.walking_pattern import WalkingPattern, generate_walk
+from .locomotion.walking_pattern import Gait, WalkingPattern, generate_walk
+from .model.drive import JointDrive
 from .model.robot import Robot
+from .model.timing import path_bounds, retime
 from .model.transforms import invert_transform, make_transform, planar_poses, transform_points
 
 __all__ = ["WholeBodyParams", "WholeBodyPlan", "plan_whole_body", "REACH_DISTANCES_M", "OUTPUT_DT_S",
@@ -37,7 +51,9 @@ __all__ = ["WholeBodyParams", "WholeBodyPlan", "plan_whole_body", "REACH_DISTANC
 
 WHOLE_BODY_SCHEMA = 1
 OUTPUT_DT_S = 0.01
-STAND_UP_S = 0.5  # from the walk's bent-knee stance to the standing posture the action starts from
+STAND_UP_S = 0.5  # from the walk's last posture to the one the action starts from (before re-timing)
+SLOWER_GAITS = 3  # a walk that asks too much of a joint is re-made at up to this many longer periods
+STAND_DROP_M = 0.005  # a legged robot acts with its root this far below its straight-legged height
 # root-to-target distance on the floor from which each action is tried (pointing works from further away)
 REACH_DISTANCES_M = {"point": (0.30, 0.90), "reach": (0.08, 0.24), "press": (0.08, 0.24), "pour": (0.08, 0.26)}
 
@@ -54,6 +70,8 @@ class WholeBodyParams:
     # when the action fails in the blending space at every placement tried (or half the time limit is spent),
     # re-plan it at the first FALLBACK_PLACEMENTS of them with the joint-space fallback (ActionPlan.fallback)
     joint_fallback: bool = True
+    gait: Gait | None = None  # how the robot walks (default: its file's [robot.steps] timing)
+    clearance_m: float = 0.01  # the action's (and the walk's) distance from every obstacle: room for servo sag
 
 
 @dataclass
@@ -74,6 +92,8 @@ class WholeBodyPlan:
     stats: dict[str, float]
     placements_tried: int = 0
     segments: list[int] = field(default_factory=list)
+    action_base: np.ndarray | None = None  # (4, 4) the root's pose during the action
+    retiming: dict[str, float] = field(default_factory=dict)  # phase -> re-timed duration over planned
 
 
 def _resample(t_src: np.ndarray, values: np.ndarray, t_out: np.ndarray) -> np.ndarray:
@@ -170,6 +190,38 @@ def _walk_collision(checker: CollisionChecker, walk: WalkingPattern) -> float | 
     return None
 
 
+def _slower(gait: Gait) -> Gait | None:
+    """The same gait at the next longer period of the ladder, None past its end."""
+    longer = [p for p in PERIODS_S if p > gait.period_s + 1e-9]
+    return replace(gait, period_s=longer[0]) if longer else None
+
+
+def _stance_legs(robot: Robot, walk: WalkingPattern, roots: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``q`` (N, n_q) with the legs solved by IK for the root poses ``roots`` (N, 4, 4), the soles where the walk's
+    last steps put them."""
+    out = q.copy()
+    for k, name in enumerate(robot.legs):
+        g = leg_geometry(robot, name)
+        x, y, z, yaw = walk.feet_in_world[-1, k]
+        soles = np.repeat(planar_poses(np.array([x]), np.array([y]), float(z), np.array([yaw])), len(roots), axis=0)
+        out[:, list(g.q_indices)] = solve_leg_batch(g, roots, soles)[0]
+    return out
+
+
+def _transition(robot: Robot, walk: WalkingPattern, q_last: np.ndarray, root_last: np.ndarray,
+                q_action0: np.ndarray, base: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(q, roots), ``n + 1`` samples from the walk's end to the action's start: the root blends to ``base``, the
+    legs follow by IK with the soles planted, the rest of the body blends in joint space."""
+    u = np.linspace(0.0, 1.0, n + 1)
+    s = u * u * (3 - 2 * u)
+    q = (1 - s[:, None]) * q_last + s[:, None] * q_action0
+    p = (1 - s[:, None]) * root_last[:3, 3] + s[:, None] * base[:3, 3]
+    yaw0 = math.atan2(root_last[1, 0], root_last[0, 0])
+    yaw1 = yaw0 + (math.atan2(base[1, 0], base[0, 0]) - yaw0 + math.pi) % (2 * math.pi) - math.pi
+    roots = planar_poses(p[:, 0], p[:, 1], p[:, 2], (1 - s) * yaw0 + s * yaw1)
+    return _stance_legs(robot, walk, roots, q), roots
+
+
 def _standing_placement(steps: list[Footstep]) -> tuple[float, float, float]:
     a, b = steps[-1], steps[-2]
     yaw = math.atan2(math.sin(a.yaw_rad) + math.sin(b.yaw_rad), math.cos(a.yaw_rad) + math.cos(b.yaw_rad))
@@ -182,10 +234,12 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
                     params: WholeBodyParams | None = None, seed: int = 0,
                     progress: Callable[[str], None] | None = None,
                     successors: dict[int, list[int]] | None = None,
-                    arm_cycle: np.ndarray | None = None) -> WholeBodyPlan:
+                    arm_cycle: np.ndarray | None = None, drive: JointDrive | None = None) -> WholeBodyPlan:
     """Plan walking and acting. ``body_checker``: the whole robot (for the walk's swept volume and the standing
     placement); ``upper_checker``: the links that move in the action (with contact exemptions made inside);
-    ``arm_cycle``: the arms' swing over one gait cycle, from a walking clip (see :func:`generate_walk`)."""
+    ``arm_cycle``: the arms' swing over one gait cycle, from a walking clip (see :func:`generate_walk`);
+    ``drive``: the joints' actuators, for executable timing (see the module's docstring; without it the motion is
+    timed as planned)."""
     p = params or WholeBodyParams()
     warm_up_kernels(robot, db, body_checker)  # compiling the kernels is not planning: the time limit starts after
     t_begin = time.perf_counter()
@@ -194,9 +248,20 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
                                "ms_pattern": 0.0}
     action_params = replace(p.action, n_max=p.action_n_max)
     q_stand = robot.home()
+    gait = p.gait if p.gait is not None or not robot.legged or robot.steps is None else Gait.of(robot)
+    upper_checker = upper_checker.with_clearance(p.clearance_m)
+    walk_checker = body_checker.with_clearance(p.clearance_m)
+    # a legged robot stands up where the walk put it, just short of straight knees (the feet stand wider than the
+    # hips: fully straight legs would not reach them)
+    stance_drop = STAND_DROP_M if robot.legged else 0.0
+
+    def action_base(xyyaw: tuple[float, float, float]) -> np.ndarray:
+        base = robot.base_pose(*xyyaw)
+        base[2, 3] -= stance_drop
+        return base
 
     def act_at(xyyaw: tuple[float, float, float], fallback: bool = False) -> tuple[ActionPlan, np.ndarray]:
-        base = robot.base_pose(*xyyaw)
+        base = action_base(xyyaw)
         target_in_root = transform_points(invert_transform(base), target[None])[0]
         t0 = time.perf_counter()
         plan = plan_action(robot, db, upper_checker.at(base), target_in_root, q_a=q_stand,
@@ -205,34 +270,52 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
         stats["placements_tried"] += 1
         return plan, base
 
+    retimed: dict[str, float] = {}
+
+    def timed(t_src: np.ndarray, q_src: np.ndarray, roots: np.ndarray, phase: str,
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A phase at OUTPUT_DT_S from its own time 0, re-timed under the drives when they are given: (times,
+        postures, the planned time of each sample)."""
+        t0 = t_src - t_src[0]
+        if drive is None:
+            t_out = np.arange(0.0, t0[-1] + 1e-9, OUTPUT_DT_S)
+            return t_out, _resample(t0, q_src, t_out), t_out
+        v_max, a_max = path_bounds(robot, drive, q_src, roots)
+        r = retime(t0, q_src, v_max, a_max, OUTPUT_DT_S)
+        retimed[phase] = r.duration_ratio
+        return r.t_s, r.q, r.source_t_s
+
     def finish(plan: ActionPlan, base: np.ndarray, steps: list[Footstep], root_path: np.ndarray,
                walk: WalkingPattern | None, segments: list[int]) -> WholeBodyPlan:
+        retimed.clear()
         if walk is None:
-            t = np.arange(0.0, plan.times_s[-1] + 1e-9, OUTPUT_DT_S)
-            q = _resample(plan.times_s, plan.q, t)
+            t, q, _ = timed(plan.times_s, plan.q, np.repeat(base[None], len(plan.q), axis=0), "action")
             roots = np.repeat(base[None], len(t), axis=0)
             handover = 0.0
         else:
             t_walk_end = float(walk.t_s[-1])
-            # stand up: blend the last walking posture and root into standing at the placement
-            n_up = int(round(STAND_UP_S / OUTPUT_DT_S))
             t_w = np.arange(0.0, t_walk_end + 1e-9, OUTPUT_DT_S)
             q_w = _resample(walk.t_s, walk.q, t_w)
             r_w = _resample(walk.t_s, walk.root_in_world, t_w)
-            u = np.linspace(0.0, 1.0, n_up + 1)[1:, None]
-            s = u * u * (3 - 2 * u)
-            q_up = (1 - s) * q_w[-1] + s * plan.q[0]
-            r_up = (1 - s[:, :, None]) * r_w[-1] + s[:, :, None] * base
-            handover = t_walk_end + STAND_UP_S
-            t_a = np.arange(OUTPUT_DT_S, plan.times_s[-1] + 1e-9, OUTPUT_DT_S)
-            q_a = _resample(plan.times_s, plan.q, t_a)
-            q = np.concatenate([q_w, q_up, q_a])
-            roots = np.concatenate([r_w, r_up, np.repeat(base[None], len(t_a), axis=0)])
+            n_up = int(round(STAND_UP_S / OUTPUT_DT_S))
+            t_src = np.linspace(0.0, STAND_UP_S, n_up + 1)
+            q_src, r_src = _transition(robot, walk, q_w[-1], r_w[-1], plan.q[0], base, n_up)
+            t_up, q_up, s_up = timed(t_src, q_src, r_src, "stand")
+            r_up = _resample(t_src, r_src, s_up)
+            q_up = _stance_legs(robot, walk, r_up, q_up)  # the soles exactly where they are
+            legs = sorted(j for leg in robot.legs.values() for j in leg.q_indices)
+            q_act = plan.q.copy()
+            q_act[:, legs] = q_up[-1, legs]  # the action's legs are the stance's
+            t_a, q_a, _ = timed(plan.times_s, q_act, np.repeat(base[None], len(q_act), axis=0), "action")
+            handover = t_walk_end + float(t_up[-1])
+            q = np.concatenate([q_w, q_up[1:], q_a[1:]])
+            roots = np.concatenate([r_w, r_up[1:], np.repeat(base[None], len(q_a) - 1, axis=0)])
             t = np.arange(len(q)) * OUTPUT_DT_S
         stats["ms_total"] = (time.perf_counter() - t_begin) * 1e3
         xyyaw = (float(base[0, 3]), float(base[1, 3]), float(math.atan2(base[1, 0], base[0, 0])))
         return WholeBodyPlan(True, "", robot.name, walk is None and not robot.legged, t, q, roots, handover, steps,
-                             root_path, xyyaw, plan, walk, stats, int(stats["placements_tried"]), segments)
+                             root_path, xyyaw, plan, walk, stats, int(stats["placements_tried"]), segments,
+                             base.copy(), dict(retimed))
 
     def failure(reason: str, last: ActionPlan | None = None) -> WholeBodyPlan:
         stats["ms_total"] = (time.perf_counter() - t_begin) * 1e3
@@ -268,7 +351,7 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
         bases = planar_poses(poses_xyyaw[:, 0], poses_xyyaw[:, 1], base_z, poses_xyyaw[:, 2])
         # the final approach may pass closer (slow steps next to the action's obstacles); the walk is checked anyway
         near = region.distances_to(poses_xyyaw[:, :2]) < APPROACH_M
-        for mask, margin in ((~near, p.sweep_margin_m), (near, p.approach_margin_m)):
+        for mask, margin in ((~near, p.sweep_margin_m), (near, p.approach_margin_m + p.clearance_m)):
             if mask.any() and body_checker.first_collision_at(q_stand, bases[mask], margin) >= 0:
                 return True
         return False
@@ -291,16 +374,30 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
         if not steps:
             return finish(plan, base, [], root_path, None, []), plan
         t0 = time.perf_counter()
-        walk = generate_walk(robot, steps, q_stand, arm_cycle=arm_cycle)
+        assert gait is not None
+        g: Gait | None = gait
+        why = ""
+        for _ in range(SLOWER_GAITS + 1):  # the walk within the joints' limits: re-made slower, never stretched
+            assert g is not None
+            walk = generate_walk(robot, retime_steps(steps, g), q_stand, arm_cycle=arm_cycle, gait=g)
+            check = check_walk(robot, walk, drive) if drive is not None else None
+            if check is None or check.ok or not check.reachable:
+                break
+            why = f"the walk asks too much of a joint even at a {g.period_s:.2f} s step: {check.describe()}"
+            g = _slower(g)
+            if g is None:
+                break
         stats["ms_pattern"] += (time.perf_counter() - t0) * 1e3
         # the legs, the sway of the pelvis and the feet beside the route: the walk itself is checked
         if walk.ik_unreachable or walk.limit_violations:
             why = (f"the legs cannot walk there ({walk.ik_unreachable} samples out of reach, "
                    f"{walk.limit_violations} outside the joint limits)")
+        elif check is not None and not check.ok:
+            pass  # why says it
         else:
-            hit = _walk_collision(body_checker, walk)
+            hit = _walk_collision(walk_checker, walk)
             if hit is None:
-                return finish(plan, base, steps, root_path, walk, segments), plan
+                return finish(plan, base, retime_steps(steps, walk.gait or g or gait), root_path, walk, segments), plan
             why = f"the walk there collides at t={hit:.2f} s"
         stats["walks_rejected"] = stats.get("walks_rejected", 0) + 1
         return None, replace(plan, success=False, reason=why)

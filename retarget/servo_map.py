@@ -19,8 +19,8 @@ stand may say "release". Every movable URDF joint needs a servo: a plan moves th
     direction = 1                 # or -1
     min_position_rad = 0.02
     max_position_rad = 2.48
-    max_velocity_rad_s = 4.0
-    max_acceleration_rad_s2 = 20.0
+    max_velocity_rad_s = 3.85         # the streamer's bound (say where it comes from in a comment)
+    # max_acceleration_rad_s2 = ...   # only where the servo or its firmware profile has one
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ class ServoSpec:
     min_position_rad: float
     max_position_rad: float
     max_velocity_rad_s: float
-    max_acceleration_rad_s2: float
+    max_acceleration_rad_s2: float | None = None  # None: no acceleration limit (the firmware's profile is off)
 
     def rad_to_tick(self, angle_rad: float) -> int:
         m = self.model
@@ -131,7 +131,8 @@ def load_servo_map(path: str | Path, joint_limits: Mapping[str, tuple[float, flo
         if lo >= hi:
             raise f.error("min_position_rad", f"a value below max_position_rad ({hi})", lo)
         spec = ServoSpec(joint, sid, model, f.integer("zero_offset_ticks", 0), direction, lo, hi,
-                         f.number("max_velocity_rad_s", positive=True), f.number("max_acceleration_rad_s2", positive=True))
+                         f.number("max_velocity_rad_s", positive=True),
+                         f.number("max_acceleration_rad_s2", positive=True) if f.has("max_acceleration_rad_s2") else None)
         for key, angle in (("min_position_rad", lo), ("max_position_rad", hi)):
             tick = spec.rad_to_tick(angle)
             if not 0 <= tick <= model.max_tick:

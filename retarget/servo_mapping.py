@@ -9,6 +9,7 @@ joint and the time: nothing is clipped silently.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -38,12 +39,19 @@ class ServoTrajectory:
 
 @dataclass(frozen=True)
 class TimeScaling:
-    """How much the trajectory was slowed down and which joint and limit decided it."""
+    """How much the trajectory was slowed down and which joint, limit and moment decided it."""
 
     stretch: float
     velocity_ratio: float
     acceleration_ratio: float
     limiting_joint: str
+    limit: str = "velocity"  # "velocity" or "acceleration"
+    at_time_s: float = 0.0  # where the limiting joint came closest to (or beyond) that limit, planned time
+
+    def describe(self) -> str:
+        ratio = self.velocity_ratio if self.limit == "velocity" else self.acceleration_ratio
+        return (f"{self.limiting_joint}'s {self.limit} at t={self.at_time_s:.2f} s, {ratio:.2f} of its limit"
+                + (f": re-timed x{self.stretch:.2f}" if self.stretch > 1.0 else ""))
 
 
 def joint_mismatch(joint_names: Sequence[str], servo_map: ServoMap) -> str:
@@ -96,9 +104,12 @@ def time_scale(times_s: np.ndarray, q: np.ndarray, max_velocity: np.ndarray, max
         ra = np.abs(a) / max_acceleration
     v_ratio, a_ratio = float(rv.max()), float(ra.max())
     stretch = max(1.0, v_ratio, float(np.sqrt(a_ratio)))
-    which = int(np.argmax(rv.max(axis=0))) if v_ratio >= np.sqrt(a_ratio) else int(np.argmax(ra.max(axis=0)))
+    by_velocity = v_ratio >= np.sqrt(a_ratio)
+    grid = rv if by_velocity else ra
+    k, which = np.unravel_index(int(np.argmax(grid)), grid.shape)
     new_t = t[0] + (t - t[0]) * stretch
-    return new_t, TimeScaling(stretch, v_ratio, a_ratio, joint_names[which])
+    return new_t, TimeScaling(stretch, v_ratio, a_ratio, joint_names[int(which)],
+                              "velocity" if by_velocity else "acceleration", float(t[int(k) + (0 if by_velocity else 1)]))
 
 
 def to_servo_trajectory(times_s: np.ndarray, q: np.ndarray, joint_names: Sequence[str], servo_map: ServoMap,
@@ -128,7 +139,7 @@ def to_servo_trajectory(times_s: np.ndarray, q: np.ndarray, joint_names: Sequenc
             raise RetargetError(f"joint {s.joint!r} leaves its servo limits [{s.min_position_rad:.3f}, "
                                 f"{s.max_position_rad:.3f}] rad at t={float(times_s[i]):.3f} s ({qs[i, k]:.3f} rad)")
     vmax = np.array([s.max_velocity_rad_s for s in specs])
-    amax = np.array([s.max_acceleration_rad_s2 for s in specs])
+    amax = np.array([math.inf if s.max_acceleration_rad_s2 is None else s.max_acceleration_rad_s2 for s in specs])
     new_t, scaling = time_scale(np.asarray(times_s, dtype=float), qs, vmax, amax, [s.joint for s in specs])
     ticks = np.empty(qs.shape, dtype=np.int64)
     for k, s in enumerate(specs):

@@ -13,12 +13,14 @@ tilt looks down.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent.parent))  # the servo limits come from sim.motors and blendwalk.limits
 
 # A link without a collision shape is a servo's body: the XM430's case, 28.5 x 34 x 46.5 mm (e-manual).
 SERVO_CASE_M = (0.0285, 0.034, 0.0465)
@@ -255,13 +257,20 @@ def add_leg(b: Builder, d: Dims, torso: str, side: str) -> list[str]:
     return names
 
 
-def servo_block(joint: str, sid: int, model: str, lower: float, upper: float, vel: float, acc: float) -> str:
+def servo_block(joint: str, sid: int, model: str, lower: float, upper: float) -> str:
+    """One servo: limits just inside the URDF's, the velocity bound from the servo's speed-torque line (see
+    blendwalk/limits.py), and no acceleration limit (the firmware's profile is off)."""
+    from blendwalk.limits import DUTY_SHARE, velocity_limit_source
+    from sim.motors import motor_spec
+
     margin = 0.02  # servo limits sit just inside the URDF's, except at 0: the rest pose (elbow, knee) is there
     lo = lower if lower == 0.0 else lower + margin
     hi = upper if upper == 0.0 else upper - margin
+    vel = DUTY_SHARE * motor_spec(model).no_load_speed_rad_s
     return (f"[servos.{joint}]\nid = {sid}\nmodel = \"{model}\"\nzero_offset_ticks = 0\ndirection = 1\n"
             f"min_position_rad = {lo:.3f}\nmax_position_rad = {hi:.3f}\n"
-            f"max_velocity_rad_s = {vel}\nmax_acceleration_rad_s2 = {acc}\n")
+            f"max_velocity_rad_s = {vel:.3f}  # {velocity_limit_source(model)}\n"
+            f"# no max_acceleration_rad_s2: the firmware's profile is off, the torque left over bounds acceleration\n")
 
 
 def robot_toml(name: str, urdf: str, description: str, arms: dict[str, list[str]], legs: dict[str, list[str]] | None,
@@ -291,7 +300,7 @@ def robot_toml(name: str, urdf: str, description: str, arms: dict[str, list[str]
             ""]
     for joint, sid in ids.items():
         lo, hi = limits[joint]
-        out.append(servo_block(joint, sid, model, lo, hi, 4.0, 20.0))
+        out.append(servo_block(joint, sid, model, lo, hi))
     return "\n".join(out)
 
 

@@ -65,7 +65,7 @@ from .inverse_blending import DEFAULT_K, inverse_blend
 from .joint_rrt import joint_path, resample_by_arc_length
 
 __all__ = ["PlannerParams", "Node", "PlanStats", "ActionPlan", "plan_action", "ease", "ACTION_TOLERANCE_M",
-           "pointing_goal", "contact_checker", "CONTACT_ACTIONS"]
+           "pointing_goal", "contact_checker", "CONTACT_ACTIONS", "POINTING_REACH_SHARES"]
 
 # Target precision by action (m): a press must land on the button; a point is judged by direction.
 ACTION_TOLERANCE_M = {"point": 0.002, "reach": 0.002, "press": 0.002, "pour": 0.003}
@@ -523,12 +523,22 @@ def _joint_fallback(search: _Search, robot: Robot, initial: np.ndarray, T: np.nd
     return None
 
 
-def pointing_goal(robot: Robot, db: ActionDatabase, target: np.ndarray) -> np.ndarray:
-    """Where the fingertip goes to point at ``target``: on the ray from the shoulder, at the examples' reach."""
+POINTING_REACH_SHARES = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5)  # where the goal posture collides, the fingertip comes back the ray
+
+
+def pointing_goal(robot: Robot, db: ActionDatabase, target: np.ndarray, reach_share: float = 1.0) -> np.ndarray:
+    """Where the fingertip goes to point at ``target``: on the ray from the shoulder, at ``reach_share`` of the
+    examples' reach."""
     shoulder, reach = _shoulder_and_reach(robot, db)
+    reach *= reach_share
     d = target - shoulder
     dist = float(np.linalg.norm(d))
     return target.copy() if dist <= reach or dist < 1e-9 else shoulder + d * (reach / dist)
+
+
+def _hand_goal_posture(db: ActionDatabase, weights: np.ndarray) -> np.ndarray:
+    """The blend's posture at the stroke: M(w)(t_g)."""
+    return db.posture(weights, float(db.stroke_frame))
 
 
 def contact_checker(robot: Robot, db: ActionDatabase, checker: CollisionChecker, target: np.ndarray,
@@ -559,6 +569,16 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     hand_goal = pointing_goal(robot, db, target) if db.action == "point" else target
     ib = inverse_blend(db, robot, hand_goal, k=p.k, tolerance_m=ACTION_TOLERANCE_M.get(db.action, 0.002) / 2)
     stats.ms_inverse_blending = (time.perf_counter() - t0) * 1e3
+    if db.action == "point" and ib.success:  # a point is judged by its direction: back along the ray when blocked
+        for share in POINTING_REACH_SHARES[1:]:
+            pose = _hand_goal_posture(db, ib.weights)
+            if not checker.collides(pose):
+                break
+            goal = pointing_goal(robot, db, target, share)
+            nearer = inverse_blend(db, robot, goal, k=p.k, tolerance_m=ACTION_TOLERANCE_M.get(db.action, 0.002) / 2)
+            if nearer.success:
+                hand_goal, ib = goal, nearer
+        stats.ms_inverse_blending = (time.perf_counter() - t0) * 1e3
     frame_dt = db.frame_time_s
     empty = np.zeros((0, tree.n_q))
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numba import njit
@@ -394,6 +394,14 @@ class CollisionChecker:
             if int(self.robot.capsules.link[c]) in wanted:
                 mask[ci, list(obstacles)] = 0
         other.pair_mask = mask
+        return other
+
+    def with_clearance(self, clearance_m: float) -> CollisionChecker:
+        """The same checker, with every obstacle grown by ``clearance_m``: a configuration collides when it comes
+        closer than that (capsules exempted by :meth:`with_contact` stay exempt). Room for servo sag."""
+        other = object.__new__(CollisionChecker)
+        other.__dict__.update(self.__dict__)
+        other.obstacle_set = replace(self.obstacle_set, margin=self.obstacle_set.margin + max(clearance_m, 0.0))
         return other
 
     def at(self, base_pose: np.ndarray) -> CollisionChecker:

@@ -1,12 +1,14 @@
 """Walking pattern: footsteps -> ZMP reference -> CoM (preview control) -> feet and pelvis -> leg joints.
 
 Timeline: the first two footsteps are the initial stance; step k >= 2 lands at its time
-t_k. In the period before it lands, a double-support phase (``double_support_ratio`` of
-the period) moves the ZMP reference from the previous stance foot to the new one, then
-the foot of step k swings from its previous footstep (step k-2) to its new one, lifting
-by ``foot_lift_m``. The pelvis follows the CoM (its offset from the root held constant)
-at a constant height a little below standing so the knees never straighten, heading
-midway between the feet. Legs come from the analytic IK; arms and head are held.
+t_k. In the period before it lands, a double-support phase (the gait's
+``double_support_ratio`` of the period) moves the ZMP reference from the previous stance
+foot to the new one, then the foot of step k swings from its previous footstep (step k-2)
+to its new one, lifting by ``foot_lift_m``. The pelvis follows the CoM (its offset from the
+root held constant) at a constant height ``pelvis_drop_m`` below standing, so the knees
+stay bent, heading midway between the feet. Legs come from the analytic IK; arms and head
+are held (the arms swing with the steps when given a cycle). The timing is the
+:class:`Gait`'s; :mod:`planner.locomotion.gait` chooses one the joints can follow.
 """
 
 from __future__ import annotations
@@ -23,12 +25,34 @@ from .footsteps import Footstep
 from .leg_ik import leg_geometry, solve_leg_batch
 from .zmp import DEFAULT_PREVIEW_S, PreviewController
 
-__all__ = ["WalkingPattern", "generate_walk", "sole_rectangle", "zmp_support_margins", "DT_S"]
+__all__ = ["WalkingPattern", "Gait", "generate_walk", "sole_rectangle", "zmp_support_margins", "load_shares", "DT_S"]
 
 DT_S = 0.01
-KNEE_BEND_M = 0.02  # the pelvis walks this much below its standing height
-HOLD_START_S = 0.6
-HOLD_END_S = 1.0
+
+
+@dataclass(frozen=True)
+class Gait:
+    """How the robot walks: the step period and its double-support share, the swing foot's lift, how far the
+    pelvis walks below its standing height (bent knees: lower joint speeds, see DESIGN 6c), and the holds
+    before the first step and after the last (the ZMP moving onto and off the feet)."""
+
+    period_s: float
+    double_support_ratio: float
+    foot_lift_m: float
+    pelvis_drop_m: float = 0.02
+    hold_start_s: float = 0.6
+    hold_end_s: float = 1.0
+
+    @staticmethod
+    def of(robot: Robot) -> Gait:
+        """The robot file's own timing (``[robot.steps]``)."""
+        if robot.steps is None:
+            raise PlannerError(f"robot {robot.name!r} has no [robot.steps] to walk with")
+        lim = robot.steps
+        return Gait(lim.period_s, lim.double_support_ratio, lim.foot_lift_m)
+
+    def swing_s(self) -> float:
+        return self.period_s * (1.0 - self.double_support_ratio)
 
 
 @dataclass(frozen=True)
@@ -44,6 +68,7 @@ class WalkingPattern:
     landings: tuple[tuple[int, int], ...]  # (footstep index, sample index at which it is down)
     ik_unreachable: int  # samples where a leg had to stretch beyond reach
     limit_violations: int  # samples with a joint outside the robot's joint limits
+    gait: Gait | None = None  # the timing it was made with
 
 
 def sole_rectangle(robot: Robot, leg_name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -100,8 +125,9 @@ def _wrap(a: float) -> float:
 
 def generate_walk(robot: Robot, steps: list[Footstep], q_upper: np.ndarray | None = None,
                   preview_s: float = DEFAULT_PREVIEW_S, dt_s: float = DT_S,
-                  arm_cycle: np.ndarray | None = None) -> WalkingPattern:
-    """The whole-body joint trajectory of walking over ``steps`` (the first two: the initial stance).
+                  arm_cycle: np.ndarray | None = None, gait: Gait | None = None) -> WalkingPattern:
+    """The whole-body joint trajectory of walking over ``steps`` (the first two: the initial stance) with ``gait``
+    (default: the robot file's timing, :meth:`Gait.of`).
 
     ``arm_cycle`` (P, n_q): one gait cycle of arm postures from a walking clip (phase 0 at the start of a step of
     the first stepping foot, two steps per cycle); its deviation from its mean swings the arms in phase with the
@@ -111,16 +137,16 @@ def generate_walk(robot: Robot, steps: list[Footstep], q_upper: np.ndarray | Non
         raise PlannerError(f"robot {robot.name!r} has no legs and step limits to walk with")
     if len(steps) < 3 or {steps[0].side, steps[1].side} != {"left", "right"}:
         raise PlannerError("a walk needs the initial stance (a left and a right footstep) and at least one step")
-    lim = robot.steps
-    period, ds = lim.period_s, lim.double_support_ratio * lim.period_s
+    timing = gait or Gait.of(robot)
+    period, ds = timing.period_s, timing.double_support_ratio * timing.period_s
     q0 = robot.home() if q_upper is None else np.asarray(q_upper, dtype=float)
     legs = {name: leg_geometry(robot, name) for name in ("left", "right")}
     side_index = {"left": 0, "right": 1}
     t0 = steps[1].t_s
-    t_first = t0 + HOLD_START_S
+    t_first = t0 + timing.hold_start_s
     # landing times: step k (k >= 2) lands at t_first + (k - 1) * period
     land_t = [t0, t0] + [t_first + (k - 1) * period for k in range(2, len(steps))]
-    t_end = land_t[-1] + ds + HOLD_END_S
+    t_end = land_t[-1] + ds + timing.hold_end_s
     t = np.arange(0.0, t_end - t0 + 1e-9, dt_s) + t0
     N = len(t)
     feet = np.zeros((N, 2, 4))
@@ -163,7 +189,7 @@ def generate_walk(robot: Robot, steps: list[Footstep], q_upper: np.ndarray | Non
             # minimum-jerk along the floor and a lift with zero velocity and acceleration at lift-off and touch-down
             s = u * u * u * (10 - 15 * u + 6 * u * u)
             yaw = prev_swing.yaw_rad + _wrap(swing.yaw_rad - prev_swing.yaw_rad) * s
-            z = lim.foot_lift_m * 64.0 * (u * (1 - u)) ** 3
+            z = timing.foot_lift_m * 64.0 * (u * (1 - u)) ** 3
             feet[k, side_index[swing.side]] = (prev_swing.x_m + (swing.x_m - prev_swing.x_m) * s,
                                                prev_swing.y_m + (swing.y_m - prev_swing.y_m) * s, z, yaw)
             support[k, side_index[swing.side]] = False
@@ -172,7 +198,7 @@ def generate_walk(robot: Robot, steps: list[Footstep], q_upper: np.ndarray | Non
     rects = [sole_rectangle(robot, "left"), sole_rectangle(robot, "right")]
     base_root = robot.base_pose()
     com_in_root = (np.linalg.inv(base_root) @ np.append(robot.center_of_mass(q0, base_root), 1.0))[:3]
-    z_c = float(robot.base_height_m - KNEE_BEND_M + com_in_root[2])
+    z_c = float(robot.base_height_m - timing.pelvis_drop_m + com_in_root[2])
     ctrl = PreviewController.design(dt_s, z_c, preview_s)
     # the heading midway between the feet: the pelvis turns with it, and the ZMP reference is shifted by it toward
     # the support rectangles' centres
@@ -202,7 +228,8 @@ def generate_walk(robot: Robot, steps: list[Footstep], q_upper: np.ndarray | Non
                                  robot.tree.upper[arm_cols])  # the swing's shape stays inside the arms' limits
     unreachable = 0
     roots = planar_poses(com[:, 0] - (c * com_in_root[0] - s * com_in_root[1]),
-                         com[:, 1] - (s * com_in_root[0] + c * com_in_root[1]), robot.base_height_m - KNEE_BEND_M, yaw)
+                         com[:, 1] - (s * com_in_root[0] + c * com_in_root[1]), robot.base_height_m - timing.pelvis_drop_m,
+                         yaw)
     for name, g in legs.items():
         f = feet[:, side_index[name]]
         qs, ok = solve_leg_batch(g, roots, planar_poses(f[:, 0], f[:, 1], f[:, 2], f[:, 3]))
@@ -210,4 +237,19 @@ def generate_walk(robot: Robot, steps: list[Footstep], q_upper: np.ndarray | Non
         q[:, list(g.q_indices)] = qs
     landings = tuple((i, int(np.searchsorted(t, land_t[i] - 1e-9))) for i in range(2, len(steps)))
     outside = int(((q < robot.tree.lower - 1e-9) | (q > robot.tree.upper + 1e-9)).any(axis=1).sum())
-    return WalkingPattern(t - t0, q, com, zmp, ref_c, support, feet, roots, landings, unreachable, outside)
+    return WalkingPattern(t - t0, q, com, zmp, ref_c, support, feet, roots, landings, unreachable, outside, timing)
+
+
+def load_shares(walk: WalkingPattern) -> np.ndarray:
+    """(N, 2) the share of the weight on the left and the right foot: all on the foot that is down in single
+    support; in double support, by where the ZMP lies between the two soles."""
+    left, right = walk.feet_in_world[:, 0, :2], walk.feet_in_world[:, 1, :2]
+    d = left - right
+    u = np.clip(np.einsum("ni,ni->n", walk.zmp_xy_m - right, d) / np.maximum(np.einsum("ni,ni->n", d, d), 1e-12),
+                0.0, 1.0)
+    share = np.stack([u, 1.0 - u], axis=1)
+    single_left = walk.support[:, 0] & ~walk.support[:, 1]
+    single_right = walk.support[:, 1] & ~walk.support[:, 0]
+    share[single_left] = (1.0, 0.0)
+    share[single_right] = (0.0, 1.0)
+    return share
