@@ -353,6 +353,8 @@ def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = 
 
 
 def _plan_summary(scene: Any, robot_name: str, placed: Any) -> dict[str, Any]:
+    from .planfile import gait_summary, walk_speed_m_s
+
     plan = placed.plan
     wb = placed.whole_body
     return {"scene": scene.name, "robot": robot_name, "action": scene.target.action, "success": plan.success,
@@ -363,7 +365,9 @@ def _plan_summary(scene: Any, robot_name: str, placed: Any) -> dict[str, Any]:
             "duration_s": float(wb.t_s[-1]) if wb.success else 0.0,
             "walk": {"steps": max(len(wb.footsteps) - 2, 0), "handover_s": wb.handover_t_s,
                      "graph_expansions": int(wb.stats.get("expansions", 0)),
-                     "zmp_margin_min_mm": _zmp_margin_mm(placed), "upper_body_only": wb.upper_body_only},
+                     "zmp_margin_min_mm": _zmp_margin_mm(placed), "upper_body_only": wb.upper_body_only,
+                     "speed_m_s": walk_speed_m_s(wb)},
+            "gait": gait_summary(wb), "retiming": dict(wb.retiming),
             "whole_body_ms": wb.stats.get("ms_total", 0.0)}
 
 
@@ -430,7 +434,7 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
     from .config import load_robot_config
     from .dryrun import dry_run_plan
     from .physics import PlannedMotion, format_verdict
-    from .planfile import footstep_rows, load_plan, require_plan_fits
+    from .planfile import footstep_rows, gait_summary, load_plan, require_plan_fits
 
     source = Path(args.source)
     if source.suffix == ".npz":
@@ -445,10 +449,14 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
             raise UserError(f"planning {scene.name!r} failed: {placed.plan.reason}")
         wb = placed.whole_body
         motion = PlannedMotion(cfg.robot, scene, wb.t_s, wb.q, wb.root_in_world, wb.handover_t_s)
-        label, steps, summary = scene.name, footstep_rows(wb.footsteps), {"scene": scene.name}
+        label, steps, summary = scene.name, footstep_rows(wb.footsteps), {"scene": scene.name, "gait": gait_summary(wb)}
     summary.update({"source": str(source), "robot": cfg.robot.name})
     log_path = Path(args.log) if args.log else Path("out") / f"{label}_dryrun.mcap"
-    result, verdict = dry_run_plan(cfg, motion, steps, log_path, summary, args.rate, physics=not args.no_physics)
+    placement = "none" if args.open_loop else args.placement_from
+    if placement == "twin" and args.no_physics:
+        placement = "none"
+    result, verdict = dry_run_plan(cfg, motion, steps, log_path, summary, args.rate, physics=not args.no_physics,
+                                   placement_from=placement)
     rep = result.report
     print(f"dry run of {label} on the simulated bus: {rep.cycles} cycles at {args.rate:g} Hz, "
           f"{'completed' if rep.completed else 'stopped: ' + rep.stopped_reason}, re-timed x{result.scaling.stretch:.2f}, "
@@ -734,6 +742,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="planner seed when a scene is given (default 0)")
     p.add_argument("--no-physics", action="store_true",
                    help="servos only, no body: skip the physics twin (faster; says nothing about falls or contacts)")
+    p.add_argument("--placement-from", choices=("twin", "odometry"), default="twin",
+                   help="after the walk, where the robot stands is measured from the physics twin (default) or by "
+                        "leg odometry from the servos' present positions (what a real robot has), and the action "
+                        "is re-planned from there")
+    p.add_argument("--open-loop", action="store_true",
+                   help="do not re-plan the action after the walk: the plan file as it is")
     p.add_argument("--video", metavar="PATH", help="render the body's run to a video (.mp4 or .gif)")
     p.set_defaults(func=cmd_dry_run)
 

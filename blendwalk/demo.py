@@ -21,7 +21,7 @@ from .errors import UserError
 from .limits import joint_drive
 from .locomotion import walking_for
 from .physics import PlannedMotion, format_verdict
-from .planfile import plan_file_of, save_plan
+from .planfile import gait_summary, plan_file_of, save_plan
 from .render import render_plan_problem, render_scene, render_whole_body
 from .video import render_twin_video
 
@@ -81,7 +81,8 @@ def run_demo(out_dir: Path, say: Callable[[str], None]) -> dict[str, object]:
     result, verdict = dry_run_plan(cfg, motion, pf.footsteps, log_path, {
         "scene": scene.name, "robot": robot.name, "action": scene.target.action,
         "placement": [placed.placement.x_m, placed.placement.y_m, placed.placement.yaw_rad],
-        "residual_mm": plan.residual_m * 1e3, "expansions": plan.stats.expansions}, name="demo")
+        "residual_mm": plan.residual_m * 1e3, "expansions": plan.stats.expansions,
+        "gait": gait_summary(wb)}, name="demo")
     rep = result.report
     say(f"dry run on the simulated bus ({len(cfg.servo_map.servos)} servos, protocol {cfg.servo_map.bus.protocol}) "
         f"with the robot's body behind it (the physics twin): "

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import contextlib
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -11,16 +12,19 @@ import numpy as np
 
 import planner
 import sim
-from drivers import Clock, DynamixelBus, Item, ManualClock, ServoLimits, Streamer, StreamHooks, StreamReport
+from drivers import Clock, DynamixelBus, Item, ManualClock, ServoLimits, Streamer, StreamHooks, StreamReport, control_table
 from retarget.servo_map import ServoMap
 from retarget.servo_mapping import ServoTrajectory, TimeScaling, to_servo_trajectory
 
 from .body_log import write_body
 from .config import RobotConfig
+from .execution import ExecutedRun, action_context, run_phases
 from .log import TrajectoryLog, write_footsteps
 from .physics import BodyVerdict, PlannedMotion, build_twin, judge
+from .placement import LegOdometry, PlacementSource, TwinPlacement
 
-__all__ = ["servo_limits", "DryRunResult", "stream_to_bus", "dry_run", "dry_run_plan", "plan_message", "limb_groups"]
+__all__ = ["servo_limits", "DryRunResult", "stream_to_bus", "dry_run", "dry_run_plan", "plan_message", "limb_groups",
+           "sim_session", "goal_violations"]
 
 DEFAULT_RATE_HZ = 100.0
 
@@ -37,10 +41,11 @@ def servo_limits(servo_map: ServoMap) -> list[ServoLimits]:
 @dataclass(frozen=True)
 class DryRunResult:
     report: StreamReport
-    trajectory: ServoTrajectory
-    scaling: TimeScaling
+    trajectory: ServoTrajectory | None  # the one streamed (None for a run in phases: see ``run``)
+    scaling: TimeScaling  # the largest of its phases'
     limit_violations: int  # goals the (simulated) servos received outside limits or above the velocity limit
     twin: sim.PhysicsTwin | None = None  # the body behind the bus, with what it did (its trace)
+    run: ExecutedRun | None = None  # phase by phase, and what the closed loop at the hand-over did
 
 
 def _hooks(log: TrajectoryLog | None, t0: float) -> StreamHooks:
@@ -71,8 +76,28 @@ def json_safe(value: Any) -> Any:
     return value
 
 
+def _chained(*hooks: StreamHooks | None) -> StreamHooks:
+    """One StreamHooks calling each of ``hooks`` in turn."""
+    hs = [h for h in hooks if h is not None]
+
+    def fan(name: str) -> Any:
+        fns = [getattr(h, name) for h in hs if getattr(h, name) is not None]
+        if not fns:
+            return None
+
+        def call(*args: Any) -> None:
+            for fn in fns:
+                fn(*args)
+        return call
+
+    return StreamHooks(fan("on_command"), fan("on_state"), fan("on_event"))
+
+
 def stream_to_bus(bus: DynamixelBus, trajectory: ServoTrajectory, servo_map: ServoMap, log: TrajectoryLog | None,
-                  clock: Clock | None = None, rate_hz: float = DEFAULT_RATE_HZ) -> StreamReport:
+                  clock: Clock | None = None, rate_hz: float = DEFAULT_RATE_HZ, on_exit: str | None = None,
+                  extra_hooks: StreamHooks | None = None, t0: float | None = None) -> StreamReport:
+    """Play one servo trajectory with the streamer, into ``log`` (times from ``t0``, default: now); ``on_exit``
+    overrides the servo map's (``hold`` between the phases of one run)."""
     if log is not None:  # what the review needs to name joints and check limits
         log.write("/events", {"t_s": 0.0, "kind": "servo_map", "data": {
             "rate_hz": rate_hz, "servos": [{"id": s.id, "joint": s.joint, "model": s.model.name,
@@ -80,9 +105,9 @@ def stream_to_bus(bus: DynamixelBus, trajectory: ServoTrajectory, servo_map: Ser
                                             "max_ticks_per_s": lim.max_ticks_per_s,
                                             "rad_per_tick": s.model.rad_per_tick}
                                            for s, lim in zip(servo_map.servos, servo_limits(servo_map), strict=True)]}})
-    streamer = Streamer(bus, servo_limits(servo_map), rate_hz, clock=clock, on_exit=servo_map.bus.on_exit,
-                        on_fault=servo_map.bus.on_fault,
-                        hooks=_hooks(log, clock.now() if clock is not None else 0.0),
+    start = t0 if t0 is not None else (clock.now() if clock is not None else 0.0)
+    streamer = Streamer(bus, servo_limits(servo_map), rate_hz, clock=clock, on_exit=on_exit or servo_map.bus.on_exit,
+                        on_fault=servo_map.bus.on_fault, hooks=_chained(_hooks(log, start), extra_hooks),
                         state_items=(Item.PRESENT_POSITION, Item.PRESENT_VELOCITY, Item.PRESENT_CURRENT,
                                      Item.PRESENT_TEMPERATURE)
                         if all(bus.table(s.id).has(Item.PRESENT_CURRENT) for s in servo_map.servos)
@@ -90,12 +115,11 @@ def stream_to_bus(bus: DynamixelBus, trajectory: ServoTrajectory, servo_map: Ser
     return streamer.play(trajectory)
 
 
-def dry_run(times_s: np.ndarray, q: np.ndarray, joint_names: Sequence[str], servo_map: ServoMap,
-            log: TrajectoryLog | None = None, rate_hz: float = DEFAULT_RATE_HZ, name: str = "dryrun",
-            twin: sim.PhysicsTwin | None = None) -> DryRunResult:
-    """Stream the trajectory to a simulated bus holding the servo map's servos, in simulated time; with ``twin``
-    the servos drive its body (see :mod:`blendwalk.physics`)."""
-    trajectory, scaling = to_servo_trajectory(times_s, q, joint_names, servo_map)
+@contextlib.contextmanager
+def sim_session(servo_map: ServoMap, twin: sim.PhysicsTwin | None, name: str,
+                ) -> Iterator[tuple[DynamixelBus, ManualClock, sim.SimBus]]:
+    """A simulated bus with the servo map's servos (driving ``twin`` when given) in simulated time, and the driver's
+    bus open on it through the real SDK."""
     clock = ManualClock()
     simbus = sim.SimBus([(s.id, s.model.name) for s in servo_map.servos], servo_map.bus.protocol,
                         servo_map.bus.baud_rate, clock=clock, body=twin)
@@ -103,10 +127,14 @@ def dry_run(times_s: np.ndarray, q: np.ndarray, joint_names: Sequence[str], serv
     bus = DynamixelBus(url, servo_map.bus.protocol, servo_map.bus.baud_rate,
                        models={s.id: s.model.name for s in servo_map.servos}).open()
     try:
-        report = stream_to_bus(bus, trajectory, servo_map, log, clock, rate_hz)
+        yield bus, clock, simbus
     finally:
         bus.close()
         sim.unregister(name)
+
+
+def goal_violations(simbus: sim.SimBus, servo_map: ServoMap, rate_hz: float) -> int:
+    """Goals the simulated servos received outside their limits or above their velocity limit."""
     limits = {lim.id: lim for lim in servo_limits(servo_map)}
     violations = 0
     last: dict[int, int] = {}
@@ -117,7 +145,18 @@ def dry_run(times_s: np.ndarray, q: np.ndarray, joint_names: Sequence[str], serv
         if dxl_id in last and abs(goal - last[dxl_id]) > max(1, int(lim.max_ticks_per_s / rate_hz)):
             violations += 1
         last[dxl_id] = goal
-    return DryRunResult(report, trajectory, scaling, violations, twin)
+    return violations
+
+
+def dry_run(times_s: np.ndarray, q: np.ndarray, joint_names: Sequence[str], servo_map: ServoMap,
+            log: TrajectoryLog | None = None, rate_hz: float = DEFAULT_RATE_HZ, name: str = "dryrun",
+            twin: sim.PhysicsTwin | None = None) -> DryRunResult:
+    """Stream one trajectory to a simulated bus holding the servo map's servos, in simulated time; with ``twin``
+    the servos drive its body (see :mod:`blendwalk.physics`)."""
+    trajectory, scaling = to_servo_trajectory(times_s, q, joint_names, servo_map)
+    with sim_session(servo_map, twin, name) as (bus, clock, simbus):
+        report = stream_to_bus(bus, trajectory, servo_map, log, clock, rate_hz)
+    return DryRunResult(report, trajectory, scaling, goal_violations(simbus, servo_map, rate_hz), twin)
 
 
 def limb_groups(robot: planner.Robot) -> dict[str, list[str]]:
@@ -152,19 +191,80 @@ def plan_message(summary: Mapping[str, Any], motion: PlannedMotion) -> dict[str,
                               "hand_m": [[round(float(v), 4) for v in h] for h in hand]}}
 
 
+def servo_lag_s(cfg: RobotConfig) -> float:
+    """How long the leg servos trail a moving goal: their back-EMF damping over their position gain (the
+    firmware's default, e-manual) -- a P-controlled motor is a first-order lag of that time constant."""
+    import math
+
+    lags = []
+    for leg in cfg.robot.legs.values():
+        for joint in leg.joint_names:
+            spec = cfg.servo_map.by_joint(joint)
+            m = sim.motor_spec(spec.model.name)
+            if m.controller != "pid":
+                continue
+            table = control_table(spec.model.name)
+            kp = table.entry(Item.POSITION_P_GAIN).default / 128.0 * m.stall_torque_nm / 885.0 / (2 * math.pi / 4096)
+            lags.append((m.back_emf_damping_nm_s_rad + m.damping_nm_s_rad) / kp)
+    return float(np.median(lags)) if lags else 0.0
+
+
+def _odometry(cfg: RobotConfig, footsteps: np.ndarray, gait: dict[str, float] | None) -> LegOdometry | None:
+    """Leg odometry over the plan's footsteps (their landing times and the gait's double support)."""
+    robot = cfg.robot
+    if not robot.legged or len(footsteps) < 3 or gait is None:
+        return None
+    ds = float(gait["double_support_ratio"]) * float(gait["period_s"])
+    period = float(gait["period_s"])
+    swings = [(int(side), float(t) - period + ds, float(t)) for side, _x, _y, _yaw, t in footsteps[2:]]
+    t0 = float(footsteps[1][4])
+
+    lag = servo_lag_s(cfg)  # the legs reach the plan this much later: so do the feet's contacts
+
+    def support(t: float) -> tuple[bool, bool]:
+        down = [True, True]
+        for side, lift, land in swings:
+            if lift <= t - lag + t0 < land:
+                down[side] = False
+        return down[0], down[1]
+
+    first = np.zeros((2, 4, 4))
+    for side, x, y, yaw, _t in footsteps[:2]:
+        first[int(side)] = robot.base_pose(float(x), float(y), float(yaw))
+        first[int(side)][2, 3] = 0.0
+    return LegOdometry(robot, cfg.servo_map, support, first)
+
+
 def dry_run_plan(cfg: RobotConfig, motion: PlannedMotion, footsteps: np.ndarray, log_path: Path,
                  summary: Mapping[str, Any], rate_hz: float = DEFAULT_RATE_HZ, physics: bool = True,
-                 name: str = "dryrun") -> tuple[DryRunResult, BodyVerdict | None]:
+                 name: str = "dryrun", placement_from: str = "twin") -> tuple[DryRunResult, BodyVerdict | None]:
     """Dry-run a plan on the simulated bus — with the physics twin's body behind it unless ``physics`` is False —
-    into an MCAP log; returns the run and the body's verdict."""
+    into an MCAP log, in phases: after the walk the action is re-planned where the robot stands, measured from
+    ``placement_from`` ("twin", "odometry" or "none"); returns the run and the body's verdict."""
+    if placement_from not in ("twin", "odometry", "none"):
+        raise ValueError(f"placement_from must be twin, odometry or none, got {placement_from!r}")
     twin = build_twin(cfg, motion) if physics else None
+    gait = summary.get("gait") if isinstance(summary.get("gait"), dict) else None
+    odometry = _odometry(cfg, footsteps, gait) if placement_from == "odometry" else None
+    source: PlacementSource | None = odometry if odometry is not None else (
+        TwinPlacement(twin) if twin is not None and placement_from == "twin" else None)
+    context = action_context(cfg, motion.scene) if source is not None and motion.scene is not None else None
+    hooks = StreamHooks(on_state=odometry.on_state, on_event=odometry.on_event) if odometry is not None else None
     with TrajectoryLog(log_path) as log:
         log.write("/plan", plan_message(summary, motion), log.stamp(0.0))
         write_footsteps(log, footsteps)
-        result = dry_run(motion.times_s, motion.q_rad, motion.robot.joint_names, cfg.servo_map, log, rate_hz, name,
-                         twin)
+        with sim_session(cfg.servo_map, twin, name) as (bus, clock, simbus):
+
+            def stream(b: DynamixelBus, trajectory: Any, lg: TrajectoryLog | None, on_exit: str,
+                       extra: StreamHooks | None) -> StreamReport:
+                return stream_to_bus(b, trajectory, cfg.servo_map, lg, clock, rate_hz, on_exit, extra, t0=0.0)
+
+            run = run_phases(bus, cfg, motion, log, stream, source, context, hooks)
+        result = DryRunResult(run.report, None, max((s for _, _, s in run.phases), key=lambda s: s.stretch),
+                              goal_violations(simbus, cfg.servo_map, rate_hz), twin, run)
         verdict = None
         if twin is not None:
-            verdict = judge(motion, twin, result.report.trajectory_start_s, result.scaling.stretch)
-            write_body(log, twin, motion, footsteps, verdict)
+            executed = run.executed_motion(motion.robot, motion.scene)
+            verdict = judge(executed, twin, float(executed.times_s[0]), 1.0, run)
+            write_body(log, twin, executed, footsteps, verdict)
     return result, verdict

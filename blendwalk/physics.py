@@ -93,6 +93,12 @@ class BodyVerdict:
     saturation: dict[str, float] = field(default_factory=dict)  # joint -> share of the run at full duty
     planned_s: float = 0.0
     executed_s: float = 0.0
+    # the closed loop at the hand-over: the walk's drift from the planned placement (before the re-plan), where the
+    # placement was measured from, and whether the action was re-planned there
+    open_loop_drift_m: float | None = None
+    open_loop_heading_deg: float | None = None
+    placement_source: str = ""
+    replanned: bool = False
 
     @property
     def ok(self) -> bool:
@@ -165,9 +171,13 @@ def _foot_slip_m(trace: dict[str, np.ndarray], feet: list[int]) -> float | None:
     return worst
 
 
-def judge(motion: PlannedMotion, twin: sim.PhysicsTwin, trajectory_start_s: float, stretch: float) -> BodyVerdict:
+def judge(motion: PlannedMotion, twin: sim.PhysicsTwin, trajectory_start_s: float, stretch: float,
+          run: Any = None) -> BodyVerdict:
     """The verdict on a dry run: ``trajectory_start_s`` is when the trajectory's first sample was streamed (the
-    twin's clock), ``stretch`` the servo mapping's uniform re-timing (plan time -> executed time)."""
+    twin's clock), ``stretch`` the servo mapping's uniform re-timing (plan time -> executed time). With ``run`` (a
+    :class:`blendwalk.execution.ExecutedRun`), the closed loop at the hand-over is reported too: the open-loop
+    drift, where the placement was measured from, whether the action was re-planned; ``motion`` is then the
+    motion as executed, on the twin's clock."""
     import mujoco
 
     tr = twin.trace.arrays()
@@ -241,7 +251,10 @@ def judge(motion: PlannedMotion, twin: sim.PhysicsTwin, trajectory_start_s: floa
     sat = (np.abs(tr["duty"]) >= _SATURATED_DUTY).mean(axis=0)
     sat_order = [i for i in np.argsort(sat)[::-1][:_WORST] if sat[i] > 0]
     feet = [twin.body.body_of_link[f] for f in twin.body.foot_links]
+    drift = run.drift if run is not None else None
     return BodyVerdict(
+        open_loop_drift_m=None if drift is None else drift[0], open_loop_heading_deg=None if drift is None else drift[1],
+        placement_source=run.source if run is not None else "", replanned=bool(run.replanned) if run else False,
         engine=f"mujoco {mujoco.__version__}", fell=fell, fell_at_s=fell_at,
         placement_error_m=hand_pe, heading_error_deg=hand_he, end_placement_error_m=end_pe,
         end_heading_error_deg=end_he, foot_slip_m=_foot_slip_m(tr, feet) if robot.legged else None,
@@ -265,6 +278,10 @@ def format_verdict(v: BodyVerdict) -> str:
     lines = [f"body ({v.engine}): {head}; ran {v.executed_s:.1f} s for {v.planned_s:.1f} s planned",
              f"  placement error at the hand-over {mm(v.placement_error_m)} / {deg(v.heading_error_deg)}, at the end "
              f"{mm(v.end_placement_error_m)} / {deg(v.end_heading_error_deg)}; foot slip {mm(v.foot_slip_m)}"]
+    if v.open_loop_drift_m is not None:
+        lines.append(f"  the walk ended {mm(v.open_loop_drift_m)} / {deg(v.open_loop_heading_deg)} from the planned "
+                     f"placement ({v.placement_source}); the action was "
+                     + ("re-planned from there" if v.replanned else "not re-planned (as planned)"))
     if v.hand_error_m is not None:
         lines.append(f"  hand to target at the stroke: {mm(v.hand_error_m)}"
                      + (f"; touched the target {len(v.target_contacts)} time(s)" if v.target_contacts else ""))

@@ -14,7 +14,8 @@ from retarget import joint_mismatch, times_problem
 
 from .errors import UserError
 
-__all__ = ["PlanFile", "save_plan", "load_plan", "plan_file_of", "footstep_rows", "PLAN_SCHEMA", "require_plan_fits"]
+__all__ = ["PlanFile", "save_plan", "load_plan", "plan_file_of", "footstep_rows", "PLAN_SCHEMA", "require_plan_fits",
+           "gait_summary", "walk_speed_m_s"]
 
 PLAN_SCHEMA = 2  # 2: the whole body (root poses per sample, footsteps, the walk's root path, the hand-over time)
 _READABLE = (1, 2)
@@ -103,6 +104,7 @@ def plan_file_of(robot_path: str, scene_path: str, joint_names: tuple[str, ...],
                  summary: dict[str, Any]) -> PlanFile:
     """The plan file of a :class:`blendwalk.action.PlacedPlan` (its whole-body motion)."""
     wb = placed.whole_body
+    summary = {"gait": gait_summary(wb), "walk_speed_m_s": walk_speed_m_s(wb), **summary}
     return PlanFile(robot_path, scene_path, joint_names, wb.t_s, wb.q, summary, wb.root_in_world,
                     footstep_rows(wb.footsteps), wb.root_path, wb.handover_t_s)
 
@@ -111,3 +113,23 @@ def footstep_rows(footsteps: Any) -> np.ndarray:
     """Footsteps as the plan file keeps them: (K, 5) rows of side (0 left, 1 right), x, y, yaw, t."""
     return np.array([[0.0 if f.side == "left" else 1.0, f.x_m, f.y_m, f.yaw_rad, f.t_s] for f in footsteps]
                     ).reshape(-1, 5)
+
+
+def walk_speed_m_s(wb: Any) -> float | None:
+    """The walk's speed: the straight distance from the start to the standing placement over the walk's time
+    (its holds included), None without a walk."""
+    if wb.walk is None or not wb.footsteps:
+        return None
+    import math
+
+    a, b = wb.footsteps[:2], wb.footsteps[-2:]
+    x0, y0 = 0.5 * (a[0].x_m + a[1].x_m), 0.5 * (a[0].y_m + a[1].y_m)
+    x1, y1 = 0.5 * (b[0].x_m + b[1].x_m), 0.5 * (b[0].y_m + b[1].y_m)
+    return math.hypot(x1 - x0, y1 - y0) / float(wb.walk.t_s[-1])
+
+
+def gait_summary(wb: Any) -> dict[str, float] | None:
+    """The walk's gait as the plan file keeps it (leg odometry reads its timing)."""
+    import dataclasses
+
+    return dataclasses.asdict(wb.walk.gait) if wb.walk is not None and wb.walk.gait is not None else None

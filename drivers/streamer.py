@@ -176,6 +176,14 @@ class Streamer:
         if self.hooks.on_state is not None:
             self.hooks.on_state(self.clock.now(), state)
 
+    def _held_goals(self, ids: Sequence[int]) -> dict[int, int]:
+        """The goals of the servos whose torque is on, where they lie within the limits."""
+        if not all(self.bus.table(i).has(Item.TORQUE_ENABLE) for i in ids):
+            return {}
+        rows = {i: (self.bus.read(i, Item.TORQUE_ENABLE), self.bus.read(i, Item.GOAL_POSITION)) for i in ids}
+        return {i: goal for i, (torque, goal) in rows.items()
+                if torque and self.limits[i].min_tick <= goal <= self.limits[i].max_tick}
+
     def _check_hardware(self, ids: Sequence[int]) -> None:
         if not all(self.bus.table(i).has(Item.HARDWARE_ERROR_STATUS) for i in ids):
             return
@@ -198,6 +206,8 @@ class Streamer:
         present = self.bus.read_items(ids, (Item.PRESENT_POSITION,), fast=self.fast_read)
         previous = {i: int(present[i][Item.PRESENT_POSITION]) for i in ids}
         outside = [i for i in ids if not self.limits[i].min_tick <= previous[i] <= self.limits[i].max_tick]
+        if not outside:  # a servo already holding a goal (a run in phases) ramps from that goal, not from where it is
+            previous.update(self._held_goals(ids))
         if outside:
             # Reaching the limits would take either a goal outside them or a step above the velocity
             # limit: neither is allowed, so the motion does not start.

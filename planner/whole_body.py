@@ -47,7 +47,7 @@ from .model.timing import path_bounds, retime
 from .model.transforms import invert_transform, make_transform, planar_poses, transform_points
 
 __all__ = ["WholeBodyParams", "WholeBodyPlan", "plan_whole_body", "REACH_DISTANCES_M", "OUTPUT_DT_S",
-           "WHOLE_BODY_SCHEMA"]
+           "WHOLE_BODY_SCHEMA", "TimedAction", "plan_action_at", "STAND_DROP_M"]
 
 WHOLE_BODY_SCHEMA = 1
 OUTPUT_DT_S = 0.01
@@ -220,6 +220,42 @@ def _transition(robot: Robot, walk: WalkingPattern, q_last: np.ndarray, root_las
     yaw1 = yaw0 + (math.atan2(base[1, 0], base[0, 0]) - yaw0 + math.pi) % (2 * math.pi) - math.pi
     roots = planar_poses(p[:, 0], p[:, 1], p[:, 2], (1 - s) * yaw0 + s * yaw1)
     return _stance_legs(robot, walk, roots, q), roots
+
+
+@dataclass(frozen=True)
+class TimedAction:
+    """An action planned where the robot stands, as it is streamed: samples every OUTPUT_DT_S from its start."""
+
+    plan: ActionPlan
+    t_s: np.ndarray
+    q: np.ndarray
+    base: np.ndarray  # (4, 4) the root's pose it was planned for
+    retiming: float  # re-timed duration over planned
+
+
+def plan_action_at(robot: Robot, db: ActionDatabase, upper_checker: CollisionChecker, target_in_world_m: np.ndarray,
+                   base: np.ndarray, q_stance: np.ndarray, drive: JointDrive | None = None,
+                   params: WholeBodyParams | None = None, seed: int = 0) -> TimedAction:
+    """The action planned with the robot's root at ``base`` (where it was measured to stand) and the legs held at
+    ``q_stance``'s, with the clearance of ``params``, re-timed under ``drive``: the closed loop at the hand-over
+    (the action planner takes milliseconds). ``plan.success`` says whether it worked."""
+    p = params or WholeBodyParams()
+    checker = upper_checker.with_clearance(p.clearance_m).at(base)
+    target_in_root = transform_points(invert_transform(base), np.asarray(target_in_world_m, dtype=float)[None])[0]
+    plan = plan_action(robot, db, checker, target_in_root, q_a=q_stance,
+                       params=replace(p.action, n_max=p.action_n_max, joint_fallback=p.joint_fallback), seed=seed)
+    if not plan.success:
+        return TimedAction(plan, np.zeros(0), np.zeros((0, robot.tree.n_q)), base, 1.0)
+    q = plan.q.copy()
+    legs = sorted(j for leg in robot.legs.values() for j in leg.q_indices)
+    q[:, legs] = np.asarray(q_stance)[legs]
+    roots = np.repeat(base[None], len(q), axis=0)
+    if drive is None:
+        t = np.arange(0.0, plan.times_s[-1] - plan.times_s[0] + 1e-9, OUTPUT_DT_S)
+        return TimedAction(plan, t, _resample(plan.times_s - plan.times_s[0], q, t), base, 1.0)
+    v_max, a_max = path_bounds(robot, drive, q, roots)
+    r = retime(plan.times_s - plan.times_s[0], q, v_max, a_max, OUTPUT_DT_S)
+    return TimedAction(plan, r.t_s, r.q, base, r.duration_ratio)
 
 
 def _standing_placement(steps: list[Footstep]) -> tuple[float, float, float]:

@@ -259,3 +259,18 @@ def test_review_says_a_run_that_did_not_complete_failed(tmp_path, capsys) -> Non
     assert main(["review", str(log_path), "--json"]) == 1
     summary = json.loads(capsys.readouterr().out)
     assert summary["run_completed"] is False and summary["stop_reason"].startswith("bus error")
+
+
+def test_a_second_phase_ramps_from_the_goal_the_servos_hold() -> None:
+    """Between the phases of one run the servos hold their last goal; the next phase's safe start ramps from that
+    goal (not from where the servo is), so no goal-to-goal step exceeds the velocity bound across the boundary."""
+    simbus, bus, clock = open_sim_bus()
+    limits = [ServoLimits(i, 1000, 3000, 1500.0) for i in (1, 2, 3)]
+    first = ServoTrajectory(np.array([0.0, 0.3]), (1, 2, 3), np.array([[2048.0] * 3, [2600.0] * 3]))
+    Streamer(bus, limits, 100.0, clock=clock, on_exit="hold").play(first)
+    second = ServoTrajectory(np.array([0.0, 0.3]), (1, 2, 3), np.array([[2600.0] * 3, [2000.0] * 3]))
+    Streamer(bus, limits, 100.0, clock=clock, on_exit="hold").play(second)
+    last = {i: 2048 for i in (1, 2, 3)}
+    for _, dxl_id, goal in simbus.goal_log:
+        assert abs(goal - last[dxl_id]) <= 15  # 1500 ticks/s at 100 Hz
+        last[dxl_id] = goal

@@ -76,11 +76,12 @@ def check_walk(robot: Robot, walk: WalkingPattern, drive: JointDrive, stride: in
 
 
 def retime_steps(steps: list[Footstep], gait: Gait) -> list[Footstep]:
-    """The same footsteps, each landing one ``gait`` period after the previous (the first two: the stance)."""
+    """The same footsteps with the landing times of a walk with ``gait`` (:func:`generate_walk`'s): the first two
+    are the stance; step k >= 2 lands ``hold_start_s + (k - 1)`` periods after it."""
     t0 = steps[1].t_s
     out = steps[:2]
-    for k, s in enumerate(steps[2:], start=1):
-        out.append(Footstep(s.side, s.x_m, s.y_m, s.yaw_rad, t0 + k * gait.period_s))
+    for k, s in enumerate(steps[2:], start=2):
+        out.append(Footstep(s.side, s.x_m, s.y_m, s.yaw_rad, t0 + gait.hold_start_s + (k - 1) * gait.period_s))
     return out
 
 
