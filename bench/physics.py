@@ -45,13 +45,16 @@ from blendwalk.config import load_robot_config, shipped_scene  # noqa: E402
 from blendwalk.dryrun import dry_run_plan  # noqa: E402
 from blendwalk.limits import joint_drive  # noqa: E402
 from blendwalk.physics import BodyVerdict, PlannedMotion  # noqa: E402
-from blendwalk.planfile import footstep_rows  # noqa: E402
+from blendwalk.planfile import footstep_rows, gait_summary, walk_speed_m_s  # noqa: E402
 from blendwalk.progress import progress_bar  # noqa: E402
 
 SHIPPED = ("light_switch", "point_over", "pour_table")
 ROBOTS = ("bw_humanoid", "op3")
 # what "hits the target" means for a body (the executable-plans issue's acceptance figures)
 TOLERANCE = {"hand_error_m": 0.01, "pointing_error_deg": 2.0}
+GAINS_NM_PER_RAD = (14.0, 18.9, 25.0)  # the servos' stiffness around the model's (18.9: the XM430 at P gain 800)
+XM430_KP_PER_P_GAIN = 4.1 / 885 / 128 / (2 * math.pi / 4096)  # N·m/rad per unit of Position P Gain (sim/motors.py)
+PLACEMENT_FROM = "twin"  # where the closed loop at the hand-over measures the placement (--placement-from)
 KEYS = ("fell", "fell_at_s", "placement_error_m", "heading_error_deg", "hand_error_m", "pointing_error_deg",
         "unplanned_contacts", "planned_s", "executed_s", "max_tracking_error_rad")
 
@@ -63,7 +66,9 @@ def _row(verdict: BodyVerdict | None, stretch: float | None, why: str = "") -> d
     row = {k: d[k] for k in KEYS}
     row["unplanned_contacts"] = len(verdict.unplanned_contacts)
     row.update(planned=True, stretch=stretch, target_contacts=len(verdict.target_contacts),
-               foot_slip_m=verdict.foot_slip_m, end_placement_error_m=verdict.end_placement_error_m)
+               foot_slip_m=verdict.foot_slip_m, end_placement_error_m=verdict.end_placement_error_m,
+               open_loop_drift_m=verdict.open_loop_drift_m, open_loop_heading_deg=verdict.open_loop_heading_deg,
+               replanned=verdict.replanned)
     return row
 
 
@@ -80,7 +85,8 @@ def run_scene(scene: planner.Scene, robot_name: str, log: Path) -> tuple[dict[st
         return _row(None, None, "no placement" if placed is None else placed.plan.reason), None
     wb = placed.whole_body
     motion = PlannedMotion(cfg.robot, scene, wb.t_s, wb.q, wb.root_in_world, wb.handover_t_s)
-    result, verdict = dry_run_plan(cfg, motion, footstep_rows(wb.footsteps), log, {"scene": scene.name})
+    result, verdict = dry_run_plan(cfg, motion, footstep_rows(wb.footsteps), log,
+                                   {"scene": scene.name, "gait": gait_summary(wb)}, placement_from=PLACEMENT_FROM)
     assert verdict is not None
     return _row(verdict, result.scaling.stretch), verdict
 
@@ -120,8 +126,13 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--jobs", type=int, default=2, help="worker processes for the random scenes (default 2)")
     ap.add_argument("--logs", type=Path, default=ROOT / "out" / "bench" / "physics", help="where the MCAP logs go")
+    ap.add_argument("--placement-from", choices=("twin", "odometry", "none"), default="twin",
+                    help="the closed loop at the hand-over measures the placement from the twin (default), by leg "
+                         "odometry, or not at all (open loop)")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args()
+    global PLACEMENT_FROM
+    PLACEMENT_FROM = args.placement_from
     import mujoco
 
     t_start = time.perf_counter()
@@ -137,9 +148,24 @@ def main() -> int:
     out["checks"] = {"stand": {"fell": stand.fell, "fell_at_s": stand.fell_at_s},
                      "topple": {"fell": topple.fell, "fell_at_s": topple.fell_at_s}}
     print(f"checks: stand fell={stand.fell}, topple fell={topple.fell} at {topple.fell_at_s}")
+    # the demo's plan file open loop (no re-plan at the hand-over) on softer and stiffer servos than the model
+    wb = first.whole_body
+    motion = PlannedMotion(cfg.robot, light, wb.t_s, wb.q, wb.root_in_world, wb.handover_t_s)
+    gains: dict[str, Any] = {"walk_speed_m_s": walk_speed_m_s(wb)}
+    for kp in GAINS_NM_PER_RAD:
+        p_gain = round(kp / XM430_KP_PER_P_GAIN)
+        v = dry_run_plan(cfg, motion, footstep_rows(wb.footsteps), args.logs / f"gain_{kp:g}.mcap",
+                         {"gait": gait_summary(wb)}, placement_from="none", p_gain=p_gain)[1]
+        assert v is not None
+        gains[f"kp_{kp:g}"] = {"position_p_gain": p_gain, "fell": v.fell, "fell_at_s": v.fell_at_s,
+                               "placement_error_m": v.placement_error_m, "heading_error_deg": v.heading_error_deg,
+                               "hand_error_m": v.hand_error_m, "unplanned_contacts": len(v.unplanned_contacts)}
+        print(f"open loop, kp {kp:g} N.m/rad (P gain {p_gain}): fell={v.fell}, drift at the hand-over "
+              f"{(v.placement_error_m or 0) * 1000:.0f} mm / {v.heading_error_deg or 0:.1f} deg")
+    out["gains"] = gains
     scenes: dict[str, dict[str, Any]] = {}
-    header = (f"{'scene':<14}{'robot':<13}{'fell':>6}{'at_s':>7}{'place_mm':>9}{'head_deg':>9}{'hand_mm':>8}"
-              f"{'point_deg':>10}{'contacts':>9}{'plan_s':>7}{'exec_s':>7}{'track_deg':>10}")
+    header = (f"{'scene':<14}{'robot':<13}{'fell':>6}{'at_s':>7}{'drift_mm':>9}{'place_mm':>9}{'head_deg':>9}"
+              f"{'hand_mm':>8}{'point_deg':>10}{'contacts':>9}{'plan_s':>7}{'exec_s':>7}{'track_deg':>10}")
     print(header)
 
     def fmt(v: Any, scale: float = 1.0, digits: int = 1) -> str:
@@ -149,7 +175,8 @@ def main() -> int:
         if not r["planned"]:
             print(f"{name:<14}{robot:<13} not planned: {r['reason']}")
             return
-        print(f"{name:<14}{robot:<13}{r['fell']!s:>6}{fmt(r['fell_at_s'], 1, 2):>7}{fmt(r['placement_error_m'], 1e3):>9}"
+        print(f"{name:<14}{robot:<13}{r['fell']!s:>6}{fmt(r['fell_at_s'], 1, 2):>7}{fmt(r['open_loop_drift_m'], 1e3):>9}"
+              f"{fmt(r['placement_error_m'], 1e3):>9}"
               f"{fmt(r['heading_error_deg']):>9}{fmt(r['hand_error_m'], 1e3):>8}{fmt(r['pointing_error_deg']):>10}"
               f"{r['unplanned_contacts']:>9}{r['planned_s']:>7.1f}{r['executed_s']:>7.1f}"
               f"{math.degrees(r['max_tracking_error_rad']):>10.1f}")

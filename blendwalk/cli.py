@@ -511,13 +511,30 @@ def _confirmed(question: str, refusal: str) -> bool:
     return input(f"{question} [y/N] ").strip().lower() in ("y", "yes")
 
 
+def _parse_placement(text: str) -> Any:
+    """'X,Y,YAW_DEG' (metres, degrees) as a planner.Placement."""
+    import math
+
+    import planner
+
+    parts = text.replace(" ", "").split(",")
+    try:
+        x, y, yaw = (float(v) for v in parts)
+    except ValueError:
+        raise UserError(f"--given-placement: expected X,Y,YAW_DEG (metres and degrees), got {text!r}") from None
+    if not all(math.isfinite(v) and abs(v) < 1e4 for v in (x, y, yaw)):
+        raise UserError(f"--given-placement: expected finite values within 10 km and 10,000 deg, got {text!r}")
+    return planner.Placement(x, y, math.radians(yaw))
+
+
 def cmd_execute(args: argparse.Namespace) -> int:
-    from drivers import MonotonicClock
-    from retarget.servo_mapping import to_servo_trajectory
+    from drivers import MonotonicClock, StreamHooks
 
     from .config import load_robot_config
     from .dryrun import plan_message, stream_to_bus
+    from .execution import action_context, run_phases
     from .log import TrajectoryLog, write_footsteps
+    from .placement import GivenPlacement, odometry_for_plan
     from .planfile import load_plan, require_plan_fits
 
     pf = load_plan(Path(args.plan))
@@ -525,23 +542,49 @@ def cmd_execute(args: argparse.Namespace) -> int:
     require_plan_fits(args.plan, pf.joint_names, pf.times_s, cfg)
     smap = cfg.servo_map
     port = args.port or smap.bus.port
-    trajectory, scaling = to_servo_trajectory(pf.times_s, pf.q_rad, pf.joint_names, smap)
+    motion = _motion_of_plan_file(pf, cfg)
+    source: Any = None
+    odometry = None
+    if args.placement_from == "given":
+        if not args.given_placement:
+            raise UserError("--placement-from given needs --given-placement X,Y,YAW_DEG (where the robot will stand)")
+        source = GivenPlacement(_parse_placement(args.given_placement))
+    elif args.placement_from == "odometry":
+        gait = pf.summary.get("gait") if isinstance(pf.summary.get("gait"), dict) else None
+        odometry = source = odometry_for_plan(cfg, pf.footsteps, gait)
+    context = None
+    if source is not None and motion.scene is not None:
+        from planner.locomotion.walking_pattern import Gait
+
+        gait = pf.summary.get("gait")
+        context = action_context(cfg, motion.scene, Gait(**gait) if isinstance(gait, dict) else None)
+    hooks = StreamHooks(on_state=odometry.on_state, on_event=odometry.on_event) if odometry is not None else None
     with _checked_bus(port, smap, cfg.robot.name) as bus:
         if not args.yes and not _confirmed(
                 f"move {len(smap.servos)} servos on {port} through {pf.summary.get('scene', 'the plan')} "
-                f"({trajectory.duration_s:.1f} s)?", "refusing to move the robot without confirmation"):
+                f"({float(pf.times_s[-1] - pf.times_s[0]):.1f} s)?", "refusing to move the robot without confirmation"):
             print("not moving")
             return 1
         log_path = Path(args.log) if args.log else Path("out") / f"{Path(args.plan).stem}_execute.mcap"
+        clock = MonotonicClock()
+        t0 = clock.now()
         with TrajectoryLog(log_path) as log:
-            log.write("/plan", plan_message(pf.summary, _motion_of_plan_file(pf, cfg)), log.stamp(0.0))
+            log.write("/plan", plan_message(pf.summary, motion), log.stamp(0.0))
             write_footsteps(log, pf.footsteps)
-            report = stream_to_bus(bus, trajectory, smap, log, MonotonicClock(), args.rate)
-    print(f"executed on {port}: {report.cycles} cycles at {args.rate:g} Hz, "
-          f"{'completed' if report.completed else 'stopped: ' + report.stopped_reason}, re-timed "
-          f"x{scaling.stretch:.2f}, {report.missed_cycles} missed cycles, torque {report.torque_on_exit}; "
-          f"log: {log_path.resolve()}")
-    return 0 if report.completed else 1
+
+            def stream(b: Any, trajectory: Any, lg: Any, on_exit: str, extra: Any) -> Any:
+                return stream_to_bus(b, trajectory, smap, lg, clock, args.rate, on_exit, extra, t0=t0)
+
+            run = run_phases(bus, cfg, motion, log, stream, source, context, hooks, pf.footsteps)
+    report = run.report
+    cycles = sum(r.cycles for _, r, _ in run.phases)
+    missed = sum(r.missed_cycles for _, r, _ in run.phases)
+    print(f"executed on {port}: {len(run.phases)} phase(s), {cycles} cycles at {args.rate:g} Hz, "
+          f"{'completed' if run.completed else 'stopped: ' + report.stopped_reason}, re-timed "
+          f"x{run.stretch:.2f}, {missed} missed cycles, torque {report.torque_on_exit}; log: {log_path.resolve()}")
+    if run.replan_note:
+        print(f"after the walk: {run.replan_note}")
+    return 0 if run.completed else 1
 
 
 def cmd_record(args: argparse.Namespace) -> int:
@@ -801,7 +844,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("execute", help="stream a plan to the real servos (asks first)",
                        description="Check that the servos on the port match the servo map (IDs and models), ask for "
                                    "confirmation, then stream the plan at a fixed rate with the safety limits and the "
-                                   "bus watchdog, logging every command, state and event.",
+                                   "bus watchdog, logging every command, state and event. A plan with a walk runs "
+                                   "in two phases: after the walk the robot's placement is measured (leg odometry by "
+                                   "default) and the action re-planned from there.",
                        epilog="examples:\n  blendwalk execute out/light_switch.npz --port /dev/ttyUSB0\n"
                               "  blendwalk execute out/plan.npz --port /dev/pts/3 --yes   # against 'sim serve'",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -811,6 +856,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log", help="MCAP log to write (default out/<plan>_execute.mcap)")
     p.add_argument("--rate", type=float, default=100.0, help="streaming rate in Hz (default 100)")
     p.add_argument("--yes", action="store_true", help="do not ask for confirmation")
+    p.add_argument("--placement-from", choices=("odometry", "given", "none"), default="odometry",
+                   help="after the walk, where the robot stands comes from leg odometry over the servos' present "
+                        "positions (default), from --given-placement (motion capture, a fiducial), or nowhere (the "
+                        "action runs as planned); the action is re-planned from there")
+    p.add_argument("--given-placement", metavar="X,Y,YAW_DEG", help="the robot's placement after the walk, measured "
+                                                                     "outside (metres, degrees)")
     p.set_defaults(func=cmd_execute)
 
     p = sub.add_parser("action", help="plan a scene's upper-body action and draw the search (paper Figs. 5, 8)",

@@ -12,7 +12,8 @@ import numpy as np
 
 import planner
 import sim
-from drivers import Clock, DynamixelBus, Item, ManualClock, ServoLimits, Streamer, StreamHooks, StreamReport, control_table
+from drivers import Clock, DynamixelBus, Item, ManualClock, ServoLimits, Streamer, StreamHooks, StreamReport
+from planner.locomotion.walking_pattern import Gait
 from retarget.servo_map import ServoMap
 from retarget.servo_mapping import ServoTrajectory, TimeScaling, to_servo_trajectory
 
@@ -21,7 +22,7 @@ from .config import RobotConfig
 from .execution import ExecutedRun, action_context, run_phases
 from .log import TrajectoryLog, write_footsteps
 from .physics import BodyVerdict, PlannedMotion, build_twin, judge
-from .placement import LegOdometry, PlacementSource, TwinPlacement
+from .placement import PlacementSource, TwinPlacement, odometry_for_plan
 
 __all__ = ["servo_limits", "DryRunResult", "stream_to_bus", "dry_run", "dry_run_plan", "plan_message", "limb_groups",
            "sim_session", "goal_violations"]
@@ -116,13 +117,18 @@ def stream_to_bus(bus: DynamixelBus, trajectory: ServoTrajectory, servo_map: Ser
 
 
 @contextlib.contextmanager
-def sim_session(servo_map: ServoMap, twin: sim.PhysicsTwin | None, name: str,
+def sim_session(servo_map: ServoMap, twin: sim.PhysicsTwin | None, name: str, p_gain: int | None = None,
                 ) -> Iterator[tuple[DynamixelBus, ManualClock, sim.SimBus]]:
     """A simulated bus with the servo map's servos (driving ``twin`` when given) in simulated time, and the driver's
-    bus open on it through the real SDK."""
+    bus open on it through the real SDK. ``p_gain``: every X-series servo's Position P Gain instead of its default
+    (a stiffer or softer servo than the model: a robustness check)."""
     clock = ManualClock()
     simbus = sim.SimBus([(s.id, s.model.name) for s in servo_map.servos], servo_map.bus.protocol,
                         servo_map.bus.baud_rate, clock=clock, body=twin)
+    if p_gain is not None:
+        for servo in simbus.servos.values():
+            if servo.table.has(Item.POSITION_P_GAIN):
+                servo.write_item(Item.POSITION_P_GAIN, int(p_gain))
     url = sim.register(name, simbus)
     bus = DynamixelBus(url, servo_map.bus.protocol, servo_map.bus.baud_rate,
                        models={s.id: s.model.name for s in servo_map.servos}).open()
@@ -191,53 +197,10 @@ def plan_message(summary: Mapping[str, Any], motion: PlannedMotion) -> dict[str,
                               "hand_m": [[round(float(v), 4) for v in h] for h in hand]}}
 
 
-def servo_lag_s(cfg: RobotConfig) -> float:
-    """How long the leg servos trail a moving goal: their back-EMF damping over their position gain (the
-    firmware's default, e-manual) -- a P-controlled motor is a first-order lag of that time constant."""
-    import math
-
-    lags = []
-    for leg in cfg.robot.legs.values():
-        for joint in leg.joint_names:
-            spec = cfg.servo_map.by_joint(joint)
-            m = sim.motor_spec(spec.model.name)
-            if m.controller != "pid":
-                continue
-            table = control_table(spec.model.name)
-            kp = table.entry(Item.POSITION_P_GAIN).default / 128.0 * m.stall_torque_nm / 885.0 / (2 * math.pi / 4096)
-            lags.append((m.back_emf_damping_nm_s_rad + m.damping_nm_s_rad) / kp)
-    return float(np.median(lags)) if lags else 0.0
-
-
-def _odometry(cfg: RobotConfig, footsteps: np.ndarray, gait: dict[str, float] | None) -> LegOdometry | None:
-    """Leg odometry over the plan's footsteps (their landing times and the gait's double support)."""
-    robot = cfg.robot
-    if not robot.legged or len(footsteps) < 3 or gait is None:
-        return None
-    ds = float(gait["double_support_ratio"]) * float(gait["period_s"])
-    period = float(gait["period_s"])
-    swings = [(int(side), float(t) - period + ds, float(t)) for side, _x, _y, _yaw, t in footsteps[2:]]
-    t0 = float(footsteps[1][4])
-
-    lag = servo_lag_s(cfg)  # the legs reach the plan this much later: so do the feet's contacts
-
-    def support(t: float) -> tuple[bool, bool]:
-        down = [True, True]
-        for side, lift, land in swings:
-            if lift <= t - lag + t0 < land:
-                down[side] = False
-        return down[0], down[1]
-
-    first = np.zeros((2, 4, 4))
-    for side, x, y, yaw, _t in footsteps[:2]:
-        first[int(side)] = robot.base_pose(float(x), float(y), float(yaw))
-        first[int(side)][2, 3] = 0.0
-    return LegOdometry(robot, cfg.servo_map, support, first)
-
-
 def dry_run_plan(cfg: RobotConfig, motion: PlannedMotion, footsteps: np.ndarray, log_path: Path,
                  summary: Mapping[str, Any], rate_hz: float = DEFAULT_RATE_HZ, physics: bool = True,
-                 name: str = "dryrun", placement_from: str = "twin") -> tuple[DryRunResult, BodyVerdict | None]:
+                 name: str = "dryrun", placement_from: str = "twin", p_gain: int | None = None,
+                 ) -> tuple[DryRunResult, BodyVerdict | None]:
     """Dry-run a plan on the simulated bus — with the physics twin's body behind it unless ``physics`` is False —
     into an MCAP log, in phases: after the walk the action is re-planned where the robot stands, measured from
     ``placement_from`` ("twin", "odometry" or "none"); returns the run and the body's verdict."""
@@ -245,21 +208,22 @@ def dry_run_plan(cfg: RobotConfig, motion: PlannedMotion, footsteps: np.ndarray,
         raise ValueError(f"placement_from must be twin, odometry or none, got {placement_from!r}")
     twin = build_twin(cfg, motion) if physics else None
     gait = summary.get("gait") if isinstance(summary.get("gait"), dict) else None
-    odometry = _odometry(cfg, footsteps, gait) if placement_from == "odometry" else None
+    odometry = odometry_for_plan(cfg, footsteps, gait) if placement_from == "odometry" else None
     source: PlacementSource | None = odometry if odometry is not None else (
         TwinPlacement(twin) if twin is not None and placement_from == "twin" else None)
-    context = action_context(cfg, motion.scene) if source is not None and motion.scene is not None else None
+    context = action_context(cfg, motion.scene, Gait(**gait) if gait else None) \
+        if source is not None and motion.scene is not None else None
     hooks = StreamHooks(on_state=odometry.on_state, on_event=odometry.on_event) if odometry is not None else None
     with TrajectoryLog(log_path) as log:
         log.write("/plan", plan_message(summary, motion), log.stamp(0.0))
         write_footsteps(log, footsteps)
-        with sim_session(cfg.servo_map, twin, name) as (bus, clock, simbus):
+        with sim_session(cfg.servo_map, twin, name, p_gain) as (bus, clock, simbus):
 
             def stream(b: DynamixelBus, trajectory: Any, lg: TrajectoryLog | None, on_exit: str,
                        extra: StreamHooks | None) -> StreamReport:
                 return stream_to_bus(b, trajectory, cfg.servo_map, lg, clock, rate_hz, on_exit, extra, t0=0.0)
 
-            run = run_phases(bus, cfg, motion, log, stream, source, context, hooks)
+            run = run_phases(bus, cfg, motion, log, stream, source, context, hooks, footsteps)
         result = DryRunResult(run.report, None, max((s for _, _, s in run.phases), key=lambda s: s.stretch),
                               goal_violations(simbus, cfg.servo_map, rate_hz), twin, run)
         verdict = None

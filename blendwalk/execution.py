@@ -3,8 +3,10 @@
 The walk (and the stand-up) is streamed first; then the executor measures where the robot
 actually stands (a :class:`blendwalk.placement.PlacementSource`), re-plans the action from
 there (:func:`planner.whole_body.plan_action_at`: milliseconds) and streams it. When the
-action cannot be planned from where the robot stands (out of reach, blocked), the original
-action is streamed as planned and the log says why. Torque is held between the phases.
+action cannot be planned from where the robot stands (out of reach, blocked), it streams a
+few corrective steps toward the planned placement first and measures again (at most
+:data:`MAX_CORRECTIONS` times); failing that, the original action is streamed as planned
+and the log says why. Torque is held between the phases.
 Every phase, the measured and planned placements and the re-plan go to the log.
 """
 
@@ -19,13 +21,15 @@ import numpy as np
 
 import planner
 from drivers import DynamixelBus, Item, StreamHooks, StreamReport
-from planner.whole_body import WholeBodyParams, plan_action_at
+from planner.locomotion.walking_pattern import Gait
+from planner.whole_body import OUTPUT_DT_S, WholeBodyParams, corrective_walk, plan_action_at, stand_up, walk_leg
 from retarget.servo_mapping import TimeScaling, to_servo_trajectory
 
 from .action import upper_body_links
 from .config import RobotConfig
 from .databases import load_action_database
 from .limits import joint_drive
+from .locomotion import walking_for
 from .log import TrajectoryLog
 from .physics import PlannedMotion
 from .placement import PlacementSource, planar_of
@@ -53,15 +57,20 @@ class ActionContext:
     target_in_world_m: np.ndarray
     drive: planner.model.drive.JointDrive
     params: WholeBodyParams
+    gait: Gait | None = None  # for the walk's legs and corrective steps
+    body_checker: planner.CollisionChecker | None = None  # the whole body, for the walk's legs and corrective steps
+    arm_cycle: np.ndarray | None = None  # the arms' swing while walking
 
 
-def action_context(cfg: RobotConfig, scene: planner.Scene) -> ActionContext:
+def action_context(cfg: RobotConfig, scene: planner.Scene, gait: Gait | None = None) -> ActionContext:
     robot = cfg.robot
     arm = scene.target.arm or next(iter(robot.arms))
     db = load_action_database(robot, scene.target.action, arm)
-    upper = planner.CollisionChecker(robot, scene.obstacles, links=upper_body_links(robot))
+    body = planner.CollisionChecker(robot, scene.obstacles, self_collision=False)
+    upper = planner.CollisionChecker(robot, body.obstacle_set, links=upper_body_links(robot))
+    walking = walking_for(robot)
     return ActionContext(robot, db, upper, np.asarray(scene.target.position_in_world_m, dtype=float),
-                         joint_drive(cfg), WholeBodyParams())
+                         joint_drive(cfg), WholeBodyParams(), gait, body, walking.arm_cycle if walking else None)
 
 
 @dataclass
@@ -115,6 +124,12 @@ class ExecutedRun:
         return PlannedMotion(robot, scene, times[keep], np.concatenate(q)[keep], np.concatenate(roots)[keep], handover)
 
 
+def _resample(t_src: np.ndarray, values: np.ndarray, t_out: np.ndarray) -> np.ndarray:
+    flat = values.reshape(len(t_src), -1)
+    out = np.stack([np.interp(t_out, t_src, flat[:, j]) for j in range(flat.shape[1])], axis=1)
+    return out.reshape((len(t_out), *values.shape[1:]))
+
+
 def split_at_handover(motion: PlannedMotion) -> list[Phase]:
     """The walk (up to the hand-over) and the action (from it); one phase when there is no walk."""
     h = motion.handover_t_s
@@ -138,52 +153,165 @@ def _present_posture(bus: DynamixelBus, cfg: RobotConfig) -> np.ndarray:
 def run_phases(bus: DynamixelBus, cfg: RobotConfig, motion: PlannedMotion, log: TrajectoryLog | None,
                stream: Callable[[DynamixelBus, Any, TrajectoryLog | None, str, StreamHooks | None], StreamReport],
                source: PlacementSource | None, context: ActionContext | None,
-               hooks: StreamHooks | None = None) -> ExecutedRun:
-    """Stream ``motion`` phase by phase on ``bus``; with a ``source`` and a ``context``, re-plan the action where the
-    robot stands after the walk. ``stream(bus, trajectory, log, on_exit, hooks)`` plays one servo trajectory."""
+               hooks: StreamHooks | None = None, footsteps: np.ndarray | None = None) -> ExecutedRun:
+    """Stream ``motion`` phase by phase on ``bus``; with a ``source`` and a ``context``, close the loop: walk the
+    planned ``footsteps`` in legs of WALK_LEG_STEPS, each laid from where the feet were measured to be, stand up
+    where the robot is, and re-plan the action there. ``stream(bus, trajectory, log, on_exit, hooks)`` plays one
+    servo trajectory."""
     run = ExecutedRun()
-    robot = cfg.robot
     phases = split_at_handover(motion)
+    if (len(phases) == 2 and source is not None and context is not None and context.gait is not None
+            and cfg.robot.legged and footsteps is not None and len(footsteps) > 2):
+        if not _walk_in_legs(bus, cfg, motion, phases[0], footsteps, source, context, run, log,
+                             lambda ph: _stream_phase(bus, cfg, ph, log, stream, "hold", hooks, run)):
+            return run
+        phases = phases[1:]
     for k, phase in enumerate(phases):
         last = k == len(phases) - 1
-        if phase.name == "action" and k > 0 and source is not None and context is not None:
-            phase = _closed_loop(bus, cfg, phase, source, context, run, log)
-        trajectory, scaling = to_servo_trajectory(phase.t_s, phase.q_rad, robot.joint_names, cfg.servo_map)
-        if log is not None:
-            log.write("/events", {"t_s": 0.0, "kind": "phase", "data": {
-                "name": phase.name, "samples": len(phase.t_s), "duration_s": float(phase.t_s[-1] - phase.t_s[0]),
-                "stretch": scaling.stretch, "limit": scaling.describe()}})
-        report = stream(bus, trajectory, log, cfg.servo_map.bus.on_exit if last else "hold", hooks)
-        run.phases.append((phase, report, scaling))
-        if not report.completed:
+        if phase.name == "action" and run.phases and source is not None and context is not None:
+            closed = _closed_loop(bus, cfg, phase, source, context, run, log,
+                                  lambda ph: _stream_phase(bus, cfg, ph, log, stream, "hold", hooks, run))
+            if closed is None:  # a corrective walk stopped
+                return run
+            phase = closed
+        if not _stream_phase(bus, cfg, phase, log, stream, cfg.servo_map.bus.on_exit if last else "hold", hooks, run):
             break
     return run
 
 
+def _stream_phase(bus: DynamixelBus, cfg: RobotConfig, phase: Phase, log: TrajectoryLog | None,
+                  stream: Callable[[DynamixelBus, Any, TrajectoryLog | None, str, StreamHooks | None], StreamReport],
+                  on_exit: str, hooks: StreamHooks | None, run: ExecutedRun) -> bool:
+    """Map one phase to servo units and stream it; True when it completed."""
+    trajectory, scaling = to_servo_trajectory(phase.t_s, phase.q_rad, cfg.robot.joint_names, cfg.servo_map)
+    if log is not None:
+        log.write("/events", {"t_s": 0.0, "kind": "phase", "data": {
+            "name": phase.name, "samples": len(phase.t_s), "duration_s": float(phase.t_s[-1] - phase.t_s[0]),
+            "stretch": scaling.stretch, "limit": scaling.describe()}})
+    report = stream(bus, trajectory, log, on_exit, hooks)
+    run.phases.append((phase, report, scaling))
+    return report.completed
+
+
+WALK_LEG_STEPS = 5  # the walk is streamed in legs of this many steps, each laid from the measured feet
+LEG_CLEARANCE_FALLBACK_SHARE = 0.5  # a leg that cannot keep the plans' clearance from a drifted stance keeps this share
+MAX_CORRECTIONS = 2  # corrective walks tried when the action cannot be planned from where the robot stands
+# corrective steps keep the plans' clearance: next to the obstacle an action reaches around, a body that already
+# drifted sways into it (measured in the twin with half of it), so none is made there and the action runs as planned
+CORRECTION_CLEARANCE_SHARE = 1.0
+
+
+def feet_on_floor(robot: planner.Robot, q: np.ndarray, root_in_world: np.ndarray) -> list[tuple[float, float, float]]:
+    """(x, y, heading) of each sole (left, right) in posture ``q`` with the root at ``root_in_world``."""
+    poses = robot.tree.fk(q, root_in_world)
+    out = []
+    for leg in robot.legs.values():
+        T = poses[leg.sole_link]
+        out.append((float(T[0, 3]), float(T[1, 3]), math.atan2(float(T[1, 0]), float(T[0, 0]))))
+    return out
+
+
+def _walk_in_legs(bus: DynamixelBus, cfg: RobotConfig, motion: PlannedMotion, planned_walk: Phase,
+                  footsteps: np.ndarray, source: PlacementSource, context: ActionContext, run: ExecutedRun,
+                  log: TrajectoryLog | None, stream_phase: Callable[[Phase], bool]) -> bool:
+    """The planned footsteps walked in legs, then the stand-up where the robot is; False when a leg stopped or
+    could not be laid (the robot then holds where it stands)."""
+    robot = cfg.robot
+    assert context.gait is not None
+    steps = [planner.Footstep("left" if int(side) == 0 else "right", float(x), float(y), float(yaw), float(t))
+             for side, x, y, yaw, t in footsteps]
+    q_upper = planned_walk.q_rad[0]
+    stand_height = float(planned_walk.root_in_world[-1][2, 3])
+    j, walk = 2, None
+    while j < len(steps):
+        n = WALK_LEG_STEPS if len(steps) - (j + WALK_LEG_STEPS) > 2 else len(steps) - j
+        feet = _measured_feet(bus, cfg, source)
+        walk = None
+        for share in (1.0, LEG_CLEARANCE_FALLBACK_SHARE):  # a leg laid from a drifted stance may pass closer
+            try:
+                walk = walk_leg(robot, feet, steps[j:j + n], q_upper, context.gait, context.arm_cycle,
+                                context.body_checker, share * context.params.clearance_m)
+                break
+            except planner.PlannerError as exc:
+                why = str(exc)
+        if walk is None:
+            run.replan_note = f"the walk stopped after {j - 2} steps: {why}"
+            _log_note(log, run.replan_note)
+            return False
+        t = np.arange(0.0, float(walk.t_s[-1]) + 1e-9, OUTPUT_DT_S)
+        if not stream_phase(Phase("walk", t, _resample(walk.t_s, walk.q, t), _resample(walk.t_s, walk.root_in_world,
+                                                                                            t))):
+            return False
+        j += n
+    assert walk is not None
+    measured = source.measure()
+    base = robot.base_pose(measured.x_m, measured.y_m, measured.yaw_rad)
+    base[2, 3] = stand_height
+    t, q, roots = stand_up(robot, walk, motion.q_rad[np.searchsorted(motion.times_s, motion.handover_t_s)], base,
+                           context.drive)
+    return stream_phase(Phase("stand", t, q, roots))
+
+
+def _measured_feet(bus: DynamixelBus, cfg: RobotConfig, source: PlacementSource) -> list[tuple[float, float, float]]:
+    """The soles on the floor now: the measured root through the present posture (its height does not matter)."""
+    m = source.measure()
+    return feet_on_floor(cfg.robot, _present_posture(bus, cfg), cfg.robot.base_pose(m.x_m, m.y_m, m.yaw_rad))
+
+
+def _log_note(log: TrajectoryLog | None, note: str) -> None:
+    if log is not None:
+        log.write("/events", {"t_s": 0.0, "kind": "closed_loop", "data": {"note": note}})
+
+
 def _closed_loop(bus: DynamixelBus, cfg: RobotConfig, planned: Phase, source: PlacementSource,
-                 context: ActionContext, run: ExecutedRun, log: TrajectoryLog | None) -> Phase:
+                 context: ActionContext, run: ExecutedRun, log: TrajectoryLog | None,
+                 stream_phase: Callable[[Phase], bool]) -> Phase | None:
+    """The action re-planned where the robot stands; when it cannot be, corrective steps toward the planned
+    placement first (at most MAX_CORRECTIONS); the action as planned when nothing works. None when a corrective
+    walk stopped (a fault)."""
     robot = cfg.robot
     run.planned_placement = planar_of(planned.root_in_world[0])
-    measured = run.measured_placement = source.measure()
-    run.source = source.name
-    base = robot.base_pose(measured.x_m, measured.y_m, measured.yaw_rad)
-    base[2, 3] = planned.root_in_world[0][2, 3]  # standing up to the height the action was planned at
-    q_now = _present_posture(bus, cfg)
-    timed = plan_action_at(robot, context.database, context.upper_checker, context.target_in_world_m, base,
-                           q_now, context.drive, context.params)
-    drift = run.drift
-    if timed.plan.success:
-        run.replanned = True
-        run.replan_note = (f"re-planned from where the robot stands ({source.name}): "
-                           f"{drift[0] * 1000:.0f} mm / {drift[1]:.1f} deg from the planned placement" if drift else "")
-        phase = Phase("action", timed.t_s, timed.q, np.repeat(base[None], len(timed.t_s), axis=0))
-    else:
-        run.replan_note = f"not re-planned ({timed.plan.reason}): the action as planned"
-        phase = planned
+    first = None
+    for attempt in range(MAX_CORRECTIONS + 1):
+        measured = source.measure()
+        first = first or measured
+        base = robot.base_pose(measured.x_m, measured.y_m, measured.yaw_rad)
+        base[2, 3] = planned.root_in_world[0][2, 3]  # standing up to the height the action was planned at
+        q_now = _present_posture(bus, cfg)
+        timed = plan_action_at(robot, context.database, context.upper_checker, context.target_in_world_m, base,
+                               q_now, context.drive, context.params)
+        _log_placement(log, source.name, run.planned_placement, measured, timed.plan.success, attempt)
+        if timed.plan.success:
+            run.measured_placement, run.source, run.replanned = first, source.name, True
+            drift = run.drift
+            run.replan_note = (f"re-planned from where the robot stands ({source.name})"
+                               + (f" after {attempt} corrective walk(s)" if attempt else "")
+                               + (f": the walk ended {drift[0] * 1000:.0f} mm / {drift[1]:.1f} deg from the planned "
+                                  "placement" if drift else ""))
+            return Phase("action", timed.t_s, timed.q, np.repeat(base[None], len(timed.t_s), axis=0))
+        if attempt == MAX_CORRECTIONS or context.gait is None or not robot.legged:
+            break
+        p = run.planned_placement
+        root_now = robot.base_pose(measured.x_m, measured.y_m, measured.yaw_rad)
+        root_now[2, 3] = planned.root_in_world[0][2, 3]
+        try:
+            walk = corrective_walk(robot, feet_on_floor(robot, q_now, root_now), q_now, (p.x_m, p.y_m, p.yaw_rad),
+                                   context.gait, context.drive, context.body_checker,
+                                   CORRECTION_CLEARANCE_SHARE * context.params.clearance_m)
+        except planner.PlannerError as exc:
+            run.replan_note = f"no corrective walk ({exc})"
+            break
+        if not stream_phase(Phase("correction", walk.t_s, walk.q, walk.root_in_world)):
+            return None
+    run.measured_placement, run.source = first, source.name
+    run.replan_note = (run.replan_note or f"not re-planned ({timed.plan.reason})") + ": the action as planned"
+    return planned
+
+
+def _log_placement(log: TrajectoryLog | None, source: str, planned: planner.Placement, measured: planner.Placement,
+                   replanned: bool, attempt: int) -> None:
     if log is not None:
         log.write("/events", {"t_s": 0.0, "kind": "placement", "data": {
-            "source": source.name, "planned": [run.planned_placement.x_m, run.planned_placement.y_m,
-                                               run.planned_placement.yaw_rad],
-            "measured": [measured.x_m, measured.y_m, measured.yaw_rad], "replanned": run.replanned,
-            "note": run.replan_note}})
-    return phase
+            "source": source, "planned": [planned.x_m, planned.y_m, planned.yaw_rad],
+            "measured": [measured.x_m, measured.y_m, measured.yaw_rad], "replanned": replanned,
+            "corrective_walks_before": attempt}})

@@ -20,10 +20,13 @@ import numpy as np
 
 import planner
 import sim
-from drivers import Item
+from drivers import Item, control_table
 from retarget.servo_map import ServoMap
 
-__all__ = ["PlacementSource", "TwinPlacement", "GivenPlacement", "LegOdometry", "planar_of", "PLACEMENT_SOURCES"]
+from .config import RobotConfig
+
+__all__ = ["PlacementSource", "TwinPlacement", "GivenPlacement", "LegOdometry", "planar_of", "PLACEMENT_SOURCES",
+           "odometry_for_plan", "servo_lag_s"]
 
 PLACEMENT_SOURCES = ("twin", "odometry", "given")
 
@@ -142,3 +145,48 @@ def _flat(T: np.ndarray) -> np.ndarray:
     out[:2, :2] = [[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]]
     out[:2, 3] = T[:2, 3]
     return out
+
+
+def servo_lag_s(cfg: RobotConfig) -> float:
+    """How long the leg servos trail a moving goal: their back-EMF damping over their position gain (the
+    firmware's default, e-manual) -- a P-controlled motor is a first-order lag of that time constant."""
+    import math
+
+    lags = []
+    for leg in cfg.robot.legs.values():
+        for joint in leg.joint_names:
+            spec = cfg.servo_map.by_joint(joint)
+            m = sim.motor_spec(spec.model.name)
+            if m.controller != "pid":
+                continue
+            table = control_table(spec.model.name)
+            kp = table.entry(Item.POSITION_P_GAIN).default / 128.0 * m.stall_torque_nm / 885.0 / (2 * math.pi / 4096)
+            lags.append((m.back_emf_damping_nm_s_rad + m.damping_nm_s_rad) / kp)
+    return float(np.median(lags)) if lags else 0.0
+
+
+def odometry_for_plan(cfg: RobotConfig, footsteps: np.ndarray, gait: dict[str, float] | None) -> LegOdometry | None:
+    """Leg odometry over a plan's footsteps (rows side, x, y, yaw, landing time) and its gait's timing (the plan
+    file's summary), the feet's contacts delayed by the servos' lag; None without legs, steps or gait."""
+    robot = cfg.robot
+    if not robot.legged or len(footsteps) < 3 or gait is None:
+        return None
+    ds = float(gait["double_support_ratio"]) * float(gait["period_s"])
+    period = float(gait["period_s"])
+    swings = [(int(side), float(t) - period + ds, float(t)) for side, _x, _y, _yaw, t in footsteps[2:]]
+    t0 = float(footsteps[1][4])
+
+    lag = servo_lag_s(cfg)  # the legs reach the plan this much later: so do the feet's contacts
+
+    def support(t: float) -> tuple[bool, bool]:
+        down = [True, True]
+        for side, lift, land in swings:
+            if lift <= t - lag + t0 < land:
+                down[side] = False
+        return down[0], down[1]
+
+    first = np.zeros((2, 4, 4))
+    for side, x, y, yaw, _t in footsteps[:2]:
+        first[int(side)] = robot.base_pose(float(x), float(y), float(yaw))
+        first[int(side)][2, 3] = 0.0
+    return LegOdometry(robot, cfg.servo_map, support, first)

@@ -34,9 +34,10 @@ from .actions.action_planner import ActionPlan, PlannerParams, plan_action
 from .actions.joint_rrt import joint_path
 from .collision.collision import CollisionChecker
 from .collision.obstacles import SphereObstacle
+from .errors import PlannerError
 from .locomotion.astar import ReachRegion, SegmentPath, UnrollStats, WalkNode, unroll, walk_root_path
 from .locomotion.floor_plan import build_floor_guide
-from .locomotion.footsteps import Footstep, footsteps_along, step_limit_violations
+from .locomotion.footsteps import Footstep, footsteps_along, step_limit_violations, within_step_limits
 from .locomotion.gait import PERIODS_S, check_walk, retime_steps
 from .locomotion.leg_ik import leg_geometry, solve_leg_batch
 from .locomotion.motion_graph import MotionGraph
@@ -47,7 +48,8 @@ from .model.timing import path_bounds, retime
 from .model.transforms import invert_transform, make_transform, planar_poses, transform_points
 
 __all__ = ["WholeBodyParams", "WholeBodyPlan", "plan_whole_body", "REACH_DISTANCES_M", "OUTPUT_DT_S",
-           "WHOLE_BODY_SCHEMA", "TimedAction", "plan_action_at", "STAND_DROP_M"]
+           "WHOLE_BODY_SCHEMA", "TimedAction", "plan_action_at", "STAND_DROP_M", "CorrectiveWalk", "corrective_walk", "walk_leg",
+           "stand_up"]
 
 WHOLE_BODY_SCHEMA = 1
 OUTPUT_DT_S = 0.01
@@ -72,6 +74,7 @@ class WholeBodyParams:
     joint_fallback: bool = True
     gait: Gait | None = None  # how the robot walks (default: its file's [robot.steps] timing)
     clearance_m: float = 0.01  # the action's (and the walk's) distance from every obstacle: room for servo sag
+    walk_drift_allowance_m: float = 0.02  # the walk's extra distance: room to re-lay its legs from a drifted stance
 
 
 @dataclass
@@ -258,6 +261,110 @@ def plan_action_at(robot: Robot, db: ActionDatabase, upper_checker: CollisionChe
     return TimedAction(plan, r.t_s, r.q, base, r.duration_ratio)
 
 
+@dataclass(frozen=True)
+class CorrectiveWalk:
+    """A few steps from where the feet are to a placement, and the stand-up: samples every OUTPUT_DT_S."""
+
+    t_s: np.ndarray
+    q: np.ndarray
+    root_in_world: np.ndarray
+    footsteps: list[Footstep]
+    base: np.ndarray  # (4, 4) the root's pose at the end (standing for the action)
+
+
+def corrective_walk(robot: Robot, feet_now: list[tuple[float, float, float]], q_now: np.ndarray,
+                    placement: tuple[float, float, float], gait: Gait, drive: JointDrive | None = None,
+                    body_checker: CollisionChecker | None = None, clearance_m: float = 0.01) -> CorrectiveWalk:
+    """The steps that take the robot from its feet (left, right: x, y, yaw on the floor, as measured) to stand at
+    ``placement``, with ``gait``, then the stand-up with the soles planted, re-timed under ``drive``; checked
+    against ``body_checker`` with ``clearance_m``. Raises :class:`PlannerError` when the legs cannot walk it or
+    the body would come too close to an obstacle."""
+    if robot.steps is None or len(robot.legs) != 2:
+        raise PlannerError(f"robot {robot.name!r} has no legs to step with")
+    (lx, ly, lyaw), (rx, ry, ryaw) = feet_now
+    x0, y0 = 0.5 * (lx + rx), 0.5 * (ly + ry)
+    yaw0 = math.atan2(math.sin(lyaw) + math.sin(ryaw), math.cos(lyaw) + math.cos(ryaw))
+    x1, y1, yaw1 = placement
+    yaw1 = yaw0 + (yaw1 - yaw0 + math.pi) % (2 * math.pi) - math.pi
+    n = 40
+    u = np.linspace(0.0, 1.0, n)
+    path = np.column_stack([u, x0 + (x1 - x0) * u, y0 + (y1 - y0) * u, yaw0 + (yaw1 - yaw0) * u])
+    steps = footsteps_along(path, robot.steps)
+    now = {"left": (lx, ly, lyaw), "right": (rx, ry, ryaw)}
+    steps[:2] = [Footstep(f.side, *now[f.side], f.t_s) for f in steps[:2]]  # the stance: the feet as they are
+    steps = retime_steps(steps, gait)
+    walk = generate_walk(robot, steps, q_now, gait=gait)
+    if walk.ik_unreachable or walk.limit_violations:
+        raise PlannerError(f"the legs cannot make the corrective steps ({walk.ik_unreachable} samples out of reach, "
+                           f"{walk.limit_violations} outside the joint limits)")
+    if body_checker is not None:
+        hit = _walk_collision(body_checker.with_clearance(clearance_m), walk)
+        if hit is not None:
+            raise PlannerError(f"the corrective steps would come within {clearance_m * 1000:.0f} mm of an obstacle "
+                               f"at t={hit:.2f} s")
+    base = robot.base_pose(*_standing_placement(steps))
+    base[2, 3] -= STAND_DROP_M
+    t_w = np.arange(0.0, float(walk.t_s[-1]) + 1e-9, OUTPUT_DT_S)
+    q_w, r_w = _resample(walk.t_s, walk.q, t_w), _resample(walk.t_s, walk.root_in_world, t_w)
+    q_up, r_up, _ = _stand_up(robot, walk, q_w[-1], r_w[-1], q_now, base, drive)
+    q = np.concatenate([q_w, q_up[1:]])
+    roots = np.concatenate([r_w, r_up[1:]])
+    return CorrectiveWalk(np.arange(len(q)) * OUTPUT_DT_S, q, roots, steps, base)
+
+
+def walk_leg(robot: Robot, feet_now: list[tuple[float, float, float]], ahead: list[Footstep], q_upper: np.ndarray,
+             gait: Gait, arm_cycle: np.ndarray | None = None, body_checker: CollisionChecker | None = None,
+             clearance_m: float = 0.01) -> WalkingPattern:
+    """A walk from the feet as they are (left, right: x, y, yaw, measured) over the next planned footsteps
+    ``ahead`` (world): each step placed within the step limits from the foot before it as actually placed, so a
+    drift is taken back over the following steps. Checked against ``body_checker`` with ``clearance_m``; raises
+    :class:`PlannerError` when the legs cannot walk it or the body would come too close to an obstacle."""
+    if robot.steps is None or len(robot.legs) != 2 or not ahead:
+        raise PlannerError("a walk leg needs legs, step limits and at least one footstep ahead")
+    now = {"left": feet_now[0], "right": feet_now[1]}
+    first, other = ahead[0].side, "right" if ahead[0].side == "left" else "left"
+    steps = [Footstep(first, *now[first], 0.0), Footstep(other, *now[other], 0.0)]
+    for f in ahead:
+        steps.append(within_step_limits(steps[-1], Footstep(f.side, f.x_m, f.y_m, f.yaw_rad, 0.0), robot.steps))
+    walk = generate_walk(robot, retime_steps(steps, gait), q_upper, arm_cycle=arm_cycle, gait=gait)
+    if walk.ik_unreachable or walk.limit_violations:
+        raise PlannerError(f"the legs cannot walk the next steps ({walk.ik_unreachable} samples out of reach, "
+                           f"{walk.limit_violations} outside the joint limits)")
+    if body_checker is not None:
+        hit = _walk_collision(body_checker.with_clearance(clearance_m), walk)
+        if hit is not None:
+            raise PlannerError(f"the next steps would come within {clearance_m * 1000:.0f} mm of an obstacle "
+                               f"at t={hit:.2f} s")
+    return walk
+
+
+def stand_up(robot: Robot, walk: WalkingPattern, q_target: np.ndarray, base: np.ndarray,
+             drive: JointDrive | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, q, roots) every OUTPUT_DT_S from the end of ``walk`` to standing at ``base`` with the upper body in
+    ``q_target``'s posture, the soles planted, re-timed under ``drive``."""
+    q_last, root_last = walk.q[-1], walk.root_in_world[-1]
+    q, roots, _ = _stand_up(robot, walk, q_last, root_last, q_target, base, drive)
+    return np.arange(len(q)) * OUTPUT_DT_S, q, roots
+
+
+def _stand_up(robot: Robot, walk: WalkingPattern, q_last: np.ndarray, root_last: np.ndarray, q_target: np.ndarray,
+              base: np.ndarray, drive: JointDrive | None) -> tuple[np.ndarray, np.ndarray, float]:
+    """(q, roots, re-timing) every OUTPUT_DT_S from the walk's last posture to standing at ``base`` with the upper
+    body in ``q_target``'s posture: the soles planted (legs by IK), re-timed under ``drive`` when given."""
+    n_up = int(round(STAND_UP_S / OUTPUT_DT_S))
+    t_src = np.linspace(0.0, STAND_UP_S, n_up + 1)
+    q_src, r_src = _transition(robot, walk, q_last, root_last, q_target, base, n_up)
+    ratio = 1.0
+    if drive is not None:
+        v_max, a_max = path_bounds(robot, drive, q_src, r_src)
+        r = retime(t_src, q_src, v_max, a_max, OUTPUT_DT_S)
+        q_up, s_up, ratio = r.q, r.source_t_s, r.duration_ratio
+    else:
+        q_up, s_up = q_src, t_src
+    r_up = _resample(t_src, r_src, s_up)
+    return _stance_legs(robot, walk, r_up, q_up), r_up, ratio  # the soles exactly where they are
+
+
 def _standing_placement(steps: list[Footstep]) -> tuple[float, float, float]:
     a, b = steps[-1], steps[-2]
     yaw = math.atan2(math.sin(a.yaw_rad) + math.sin(b.yaw_rad), math.cos(a.yaw_rad) + math.cos(b.yaw_rad))
@@ -286,7 +393,8 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
     q_stand = robot.home()
     gait = p.gait if p.gait is not None or not robot.legged or robot.steps is None else Gait.of(robot)
     upper_checker = upper_checker.with_clearance(p.clearance_m)
-    walk_checker = body_checker.with_clearance(p.clearance_m)
+    # the walk keeps room for the drift a closed-loop execution takes back over its legs
+    walk_checker = body_checker.with_clearance(p.clearance_m + p.walk_drift_allowance_m)
     # a legged robot stands up where the walk put it, just short of straight knees (the feet stand wider than the
     # hips: fully straight legs would not reach them)
     stance_drop = STAND_DROP_M if robot.legged else 0.0
@@ -333,17 +441,12 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
             t_w = np.arange(0.0, t_walk_end + 1e-9, OUTPUT_DT_S)
             q_w = _resample(walk.t_s, walk.q, t_w)
             r_w = _resample(walk.t_s, walk.root_in_world, t_w)
-            n_up = int(round(STAND_UP_S / OUTPUT_DT_S))
-            t_src = np.linspace(0.0, STAND_UP_S, n_up + 1)
-            q_src, r_src = _transition(robot, walk, q_w[-1], r_w[-1], plan.q[0], base, n_up)
-            t_up, q_up, s_up = timed(t_src, q_src, r_src, "stand")
-            r_up = _resample(t_src, r_src, s_up)
-            q_up = _stance_legs(robot, walk, r_up, q_up)  # the soles exactly where they are
+            q_up, r_up, retimed["stand"] = _stand_up(robot, walk, q_w[-1], r_w[-1], plan.q[0], base, drive)
             legs = sorted(j for leg in robot.legs.values() for j in leg.q_indices)
             q_act = plan.q.copy()
             q_act[:, legs] = q_up[-1, legs]  # the action's legs are the stance's
             t_a, q_a, _ = timed(plan.times_s, q_act, np.repeat(base[None], len(q_act), axis=0), "action")
-            handover = t_walk_end + float(t_up[-1])
+            handover = t_walk_end + (len(q_up) - 1) * OUTPUT_DT_S
             q = np.concatenate([q_w, q_up[1:], q_a[1:]])
             roots = np.concatenate([r_w, r_up[1:], np.repeat(base[None], len(q_a) - 1, axis=0)])
             t = np.arange(len(q)) * OUTPUT_DT_S

@@ -40,7 +40,7 @@ def _one_line(exc: BaseException) -> str:
 ROBOT_CASES = [
     ("missing field", 'name = "bw_humanoid"\n', "", r"robot\.name: expected this field to be present \(got missing\)"),
     ("wrong type", "base_height_m = 0.2900", 'base_height_m = "tall"', r"robot\.base_height_m: expected a number"),
-    ("NaN", "max_velocity_rad_s = 4.0", "max_velocity_rad_s = nan",
+    ("NaN", "max_velocity_rad_s = 3.854", "max_velocity_rad_s = nan",
      r"servos\.r_sho_pitch\.max_velocity_rad_s: expected a finite number"),
     ("unknown joint in an arm", '"l_sho_pitch", "l_sho_roll"', '"l_sho_pitchh", "l_sho_roll"',
      r"robot\.arms\.left\.joints: expected names of movable URDF joints .* \(got 'l_sho_pitchh'\)"),

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..model.robot import StepLimits
 
-__all__ = ["Footstep", "footsteps_along", "step_limit_violations", "relative_step"]
+__all__ = ["Footstep", "footsteps_along", "step_limit_violations", "relative_step", "within_step_limits"]
 
 
 @dataclass(frozen=True)
@@ -72,8 +72,9 @@ def footsteps_along(root_path: np.ndarray, limits: StepLimits, t0_s: float = 0.0
 
     Each step moves the swing foot to the path point reached after at most ``max_length_m``
     of arc length (less where the heading turns faster than ``max_turn_rad`` per step, and
-    at most half the step length per step while turning so the feet stay inside the width
-    limits), offset sideways by half the stance width; a step takes ``period_s``.
+    shorter while turning, in proportion to the turn, down to half the step length at the
+    turn limit, so the feet stay inside the width limits), offset sideways by half the
+    stance width; a step takes ``period_s``.
     """
     xy = root_path[:, 1:3]
     yaw = np.unwrap(root_path[:, 3])
@@ -81,7 +82,7 @@ def footsteps_along(root_path: np.ndarray, limits: StepLimits, t0_s: float = 0.0
     width = 0.5 * (limits.min_width_m + limits.max_width_m)
     half = 0.5 * width
     # margin inside the limits: the relative step is measured from the previous foot, which sits half a width aside
-    max_len = 0.9 * limits.max_length_m
+    max_len = 0.97 * limits.max_length_m
     max_turn = 0.9 * limits.max_turn_rad
 
     def foot_at(side: str, i_s: float) -> tuple[float, float, float]:
@@ -104,21 +105,22 @@ def footsteps_along(root_path: np.ndarray, limits: StepLimits, t0_s: float = 0.0
         h0 = float(np.interp(pos, s, yaw))
         while nxt > pos + 1e-4 and abs(float(np.interp(nxt, s, yaw)) - h0) > max_turn:
             nxt = pos + 0.5 * (nxt - pos)
-        if abs(float(np.interp(nxt, s, yaw)) - h0) > 1e-3:  # turning: shorter steps keep the inner foot clear
-            nxt = min(nxt, pos + 0.5 * max_len)
+        # turning: shorter steps keep the inner foot clear, the sharper the turn the shorter (half at the turn limit)
+        turn = abs(float(np.interp(nxt, s, yaw)) - h0)
+        nxt = min(nxt, pos + max_len * (1.0 - 0.5 * min(turn / max_turn, 1.0)))
         t += limits.period_s
-        steps.append(_within_limits(steps[-1], Footstep(side, *foot_at(side, nxt), t), limits))
+        steps.append(within_step_limits(steps[-1], Footstep(side, *foot_at(side, nxt), t), limits))
         pos = nxt
         side = other[side]
         if pos >= total - 1e-6:
             break
     # the trailing foot comes alongside
     t += limits.period_s
-    steps.append(_within_limits(steps[-1], Footstep(side, *foot_at(side, total), t), limits))
+    steps.append(within_step_limits(steps[-1], Footstep(side, *foot_at(side, total), t), limits))
     return steps
 
 
-def _within_limits(prev: Footstep, step: Footstep, limits: StepLimits) -> Footstep:
+def within_step_limits(prev: Footstep, step: Footstep, limits: StepLimits) -> Footstep:
     """``step`` moved, in the previous foot's frame, to the nearest placement the limits allow."""
     fwd, away, turn = relative_step(prev, step)
     fwd = min(max(fwd, -limits.max_length_m), limits.max_length_m)

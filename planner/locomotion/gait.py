@@ -28,8 +28,8 @@ __all__ = ["WalkCheck", "check_walk", "choose_gait", "GAIT_SHAPES", "PERIODS_S",
 GAIT_SHAPES = ((0.04, 0.1, 0.02), (0.035, 0.1, 0.02), (0.04, 0.15, 0.02), (0.045, 0.1, 0.015), (0.04, 0.2, 0.025))
 PERIODS_S = tuple(round(0.45 + 0.05 * k, 2) for k in range(16))  # 0.45 .. 1.20 s
 CHECK_STRIDE = 2  # every second sample (at 100 Hz) is checked
-HOLD_START_S = 0.4  # the ZMP onto the first stance foot
-HOLD_END_S = 0.6  # and back between the feet
+HOLD_START_S = 0.3  # the ZMP onto the first stance foot
+HOLD_END_S = 0.4  # and back between the feet
 
 
 @dataclass(frozen=True)
