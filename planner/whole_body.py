@@ -48,8 +48,8 @@ from .model.timing import path_bounds, retime
 from .model.transforms import invert_transform, make_transform, planar_poses, transform_points
 
 __all__ = ["WholeBodyParams", "WholeBodyPlan", "plan_whole_body", "REACH_DISTANCES_M", "OUTPUT_DT_S",
-           "WHOLE_BODY_SCHEMA", "TimedAction", "plan_action_at", "STAND_DROP_M", "CorrectiveWalk", "corrective_walk", "walk_leg",
-           "stand_up"]
+           "WHOLE_BODY_SCHEMA", "TimedAction", "plan_action_at", "STAND_DROP_M", "CorrectiveWalk", "corrective_walk",
+           "walk_leg", "stand_up"]
 
 WHOLE_BODY_SCHEMA = 1
 OUTPUT_DT_S = 0.01
