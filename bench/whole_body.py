@@ -8,8 +8,9 @@ up to +-30 degrees from facing the robot, with a light switch on its near face a
 0-3 cylinders (radius 5-10 cm, 0.3-0.6 m tall) standing between. The robot (bw_humanoid)
 starts at the origin facing +x and must walk there and press the switch. Times are whole
 planning calls (A* over the motion graph, the floor-plan guide, the action planner at
-each placement, footsteps, the walking pattern and its checks); loading the action
-database and the motion graph (cached, once) is not included. Baseline in the same
+each placement, footsteps, the walking pattern and its checks against the servos' drives,
+the re-timing of the stand-up and the action); loading the action database, the motion
+graph and choosing the gait (cached, once) is not included. Baseline in the same
 process: the same random scenes with the floor-plan guide off (plain straight-line
 cost-to-go), to show what the guide buys.
 """
@@ -21,6 +22,7 @@ import json
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -33,9 +35,10 @@ import numpy as np  # noqa: E402
 
 import planner  # noqa: E402
 from blendwalk.action import upper_body_links  # noqa: E402
-from blendwalk.config import shipped_scene  # noqa: E402
+from blendwalk.config import load_robot_config, shipped_scene  # noqa: E402
 from blendwalk.databases import load_action_database  # noqa: E402
-from blendwalk.locomotion import walking_for  # noqa: E402
+from blendwalk.limits import joint_drive  # noqa: E402
+from blendwalk.locomotion import gait_for, walking_for  # noqa: E402
 from blendwalk.progress import progress_bar  # noqa: E402
 from planner.whole_body import WholeBodyParams, plan_whole_body  # noqa: E402
 
@@ -68,11 +71,15 @@ def random_scene(rng: np.random.Generator, k: int) -> planner.Scene:
 
 
 class Planner:
-    """Everything loaded once per robot and action (as a long-running tool would keep it)."""
+    """Everything loaded once per robot and action (as a long-running tool would keep it): the robot with its
+    servos' limits and drives, the gait its joints can follow, the walking data, the databases."""
 
-    def __init__(self, robot: planner.Robot) -> None:
-        self.robot = robot
-        self.walking = walking_for(robot)
+    def __init__(self, robot_name: str = "bw_humanoid") -> None:
+        cfg = load_robot_config(robot_name)
+        self.robot = cfg.robot
+        self.drive = joint_drive(cfg)
+        self.gait = gait_for(self.robot, self.drive)
+        self.walking = walking_for(self.robot)
         self.dbs: dict[tuple[str, str], planner.ActionDatabase] = {}
 
     def plan(self, scene: planner.Scene, params: WholeBodyParams) -> tuple[bool, float, int, str]:
@@ -86,8 +93,9 @@ class Planner:
         w = self.walking
         start = (scene.start.x_m, scene.start.y_m, scene.start.yaw_rad)
         wb = plan_whole_body(self.robot, self.dbs[key], body, upper, scene.target.position_in_world_m, start,
-                             w.graph if w else None, w.paths if w else None, w.transforms if w else None, params,
-                             successors=w.successors if w else None, arm_cycle=w.arm_cycle if w else None)
+                             w.graph if w else None, w.paths if w else None, w.transforms if w else None,
+                             replace(params, gait=self.gait), successors=w.successors if w else None,
+                             arm_cycle=w.arm_cycle if w else None, drive=self.drive)
         return wb.success, time.perf_counter() - t0, wb.placements_tried, wb.reason
 
 
@@ -99,8 +107,8 @@ def main() -> int:
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     ap.add_argument("--no-baseline", action="store_true", help="skip the run without the floor-plan guide")
     args = ap.parse_args()
-    robot = planner.load_robot(ROOT / "configs" / "robots" / "bw_humanoid.toml")
-    runner = Planner(robot)
+    runner = Planner("bw_humanoid")
+    robot = runner.robot
     params = WholeBodyParams()
     runner.plan(planner.load_scene(shipped_scene("light_switch")), params)  # warm up: compiled kernels, caches
     out: dict[str, object] = {"seed": args.seed, "robot": robot.name, "time_limit_s": params.time_limit_s}

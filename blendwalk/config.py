@@ -38,8 +38,12 @@ def shipped_scene(name_or_path: str | Path) -> Path:
 
 
 def load_robot_config(name_or_path: str | Path) -> RobotConfig:
-    """Robot model and servo map from one robot TOML (bare shipped names work too)."""
+    """Robot model and servo map from one robot TOML (bare shipped names work too); the model's joint limits are
+    the servo map's."""
     path = _resolve("robots", name_or_path, SHIPPED_ROBOTS)
     robot = planner.load_robot(path)
     limits = {j.name: (j.lower, j.upper) for j in robot.tree.joints}
-    return RobotConfig(robot, retarget.load_servo_map(path, limits))
+    servo_map = retarget.load_servo_map(path, limits)
+    # the planner plans within what the servos allow (the servo map's limits lie within the URDF's)
+    robot = robot.with_joint_limits({s.joint: (s.min_position_rad, s.max_position_rad) for s in servo_map.servos})
+    return RobotConfig(robot, servo_map)

@@ -14,6 +14,8 @@ import hashlib
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 import planner
 from planner.actions.action_db import DATABASE_SCHEMA, ActionDatabase, ExampleClip, build_action_database
 from retarget.bvh import read_bvh
@@ -56,6 +58,7 @@ def _hash(paths: list[Path], robot: planner.Robot, skeleton_map: Path, arm: str)
         h.update(robot.source.read_bytes())
     if robot.model.path is not None:
         h.update(robot.model.path.read_bytes())
+    h.update(np.ascontiguousarray(robot.tree.lower).tobytes() + np.ascontiguousarray(robot.tree.upper).tobytes())
     return h.hexdigest()
 
 

@@ -123,7 +123,9 @@ def walking_for(robot: planner.Robot, graph: MotionGraph | None = None) -> Walki
     key = None
     if graph is None:  # the shipped clips: kept per robot and clip set for the life of the process
         clips = sorted((ACTIONS_DIR / "walk").glob("*.bvh"))
-        key = (robot.name, str(robot.source), _graph_key(clips, DEFAULT_SKELETON_MAP, DEFAULT_THRESHOLD))
+        limits = hashlib.sha256(np.ascontiguousarray(robot.tree.lower).tobytes()
+                                + np.ascontiguousarray(robot.tree.upper).tobytes()).hexdigest()[:16]
+        key = (robot.name, f"{robot.source}:{limits}", _graph_key(clips, DEFAULT_SKELETON_MAP, DEFAULT_THRESHOLD))
         if key in _WALKING:
             return _WALKING[key]
     g = graph or cached_graph()
@@ -149,7 +151,8 @@ def gait_for(robot: planner.Robot, drive: JointDrive, cache_dir: Path | None = C
     for path in (robot.source, robot.model.path):
         if path is not None and Path(path).is_file():
             h.update(Path(path).read_bytes())
-    for arr in (drive.no_load_speed_rad_s, drive.stall_torque_nm, drive.rotor_inertia_kg_m2):
+    for arr in (drive.no_load_speed_rad_s, drive.stall_torque_nm, drive.rotor_inertia_kg_m2, robot.tree.lower,
+                robot.tree.upper):
         h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
     h.update(repr(drive.duty_share).encode())
     key = h.hexdigest()[:16]

@@ -6,7 +6,7 @@ sections belong to :mod:`retarget`) that names its URDF.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -77,6 +77,7 @@ class Robot:
         self.base_height_m = base_height_m
         self.steps = steps
         self.source = source
+        self.mesh_bounds = mesh_bounds
         self.capsules: CapsuleSet = build_capsules(self.tree, mesh_bounds)
         self.link_mass_kg = np.array([model.link(n).mass_kg for n in self.tree.link_names])
         self.link_com_in_link_m = np.array([model.link(n).com_in_link_m for n in self.tree.link_names])
@@ -100,6 +101,18 @@ class Robot:
             return self.arms[name]
         except KeyError:
             raise RobotModelError(f"unknown arm {name!r}; this robot has: {', '.join(self.arms)}") from None
+
+    def with_joint_limits(self, limits: dict[str, tuple[float, float]]) -> Robot:
+        """The same robot with the joints of ``limits`` (name -> (lower, upper) rad) limited to those: the limits
+        its actuators really allow (a servo map's), for the planner to plan within."""
+        unknown = [n for n in limits if n not in self.tree.joint_names]
+        if unknown:
+            raise RobotModelError(f"no movable joint {', '.join(unknown)}; joints are: {', '.join(self.joint_names)}")
+        joints = tuple(replace(j, lower=limits[j.name][0], upper=limits[j.name][1]) if j.name in limits else j
+                       for j in self.model.joints)
+        model = replace(self.model, joints=joints)
+        return Robot(self.name, model, self.arms, self.head, self.legs, self.base_height_m, self.steps, self.source,
+                     self.mesh_bounds)
 
     def shoulder_centre_link(self, arm: str) -> int:
         """The link where the arm's first two (shoulder) axes meet: the origin of a pointing ray."""
