@@ -82,8 +82,12 @@ def _topp(t: np.ndarray, qs: np.ndarray, v_max: np.ndarray, a_max: np.ndarray) -
     _, sd, _ = inst.compute_parameterization(0.0, 0.0)
     if sd is None or np.any(~np.isfinite(sd)):
         raise PlannerError(f"no timing of a {duration:.2f} s motion keeps its joints within their drives' limits")
+    # an interval where TOPP-RA comes to (near) rest at both ends — the spline's curvature at a path's end point,
+    # an artefact of the interpolation — takes what the slowest joint's acceleration bound gives from rest over it
+    ds = np.diff(grid)
     sd = np.clip(sd, 0.0, None)
-    dt_topp = 2.0 * np.diff(grid) / np.maximum(sd[1:] + sd[:-1], 1e-12)
+    floor = np.sqrt(float(np.min(a_max)) * ds)
+    dt_topp = 2.0 * ds / np.maximum(sd[1:] + sd[:-1], floor)
     t_planned = np.interp(grid, sigma, t)
     dt = np.maximum(np.diff(t_planned), dt_topp)
     return t_planned, np.concatenate([[0.0], np.cumsum(dt)])
