@@ -458,8 +458,10 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
     result, verdict = dry_run_plan(cfg, motion, steps, log_path, summary, args.rate, physics=not args.no_physics,
                                    placement_from=placement)
     rep = result.report
+    completed = result.run.completed if result.run is not None else rep.completed
+    why = (result.run.skipped if result.run is not None and result.run.skipped else rep.stopped_reason)
     print(f"dry run of {label} on the simulated bus: {rep.cycles} cycles at {args.rate:g} Hz, "
-          f"{'completed' if rep.completed else 'stopped: ' + rep.stopped_reason}, re-timed x{result.scaling.stretch:.2f}, "
+          f"{'completed' if completed else 'stopped: ' + why}, re-timed x{result.scaling.stretch:.2f}, "
           f"{result.limit_violations} limit violations, torque {rep.torque_on_exit}; log: {log_path.resolve()}")
     if verdict is not None and result.twin is not None:
         print(format_verdict(verdict))
@@ -471,7 +473,7 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
     elif args.video:
         raise UserError("--video shows the physics twin's run: leave out --no-physics")
     body_ok = verdict is None or verdict.ok
-    return 0 if rep.completed and result.limit_violations == 0 and body_ok else 1
+    return 0 if completed and result.limit_violations == 0 and body_ok else 1
 
 
 def check_bus_matches(found: dict, servo_map) -> list[str]:  # type: ignore[no-untyped-def,type-arg]
@@ -580,7 +582,7 @@ def cmd_execute(args: argparse.Namespace) -> int:
     cycles = sum(r.cycles for _, r, _ in run.phases)
     missed = sum(r.missed_cycles for _, r, _ in run.phases)
     print(f"executed on {port}: {len(run.phases)} phase(s), {cycles} cycles at {args.rate:g} Hz, "
-          f"{'completed' if run.completed else 'stopped: ' + report.stopped_reason}, re-timed "
+          f"{'completed' if run.completed else 'stopped: ' + (run.skipped or report.stopped_reason)}, re-timed "
           f"x{run.stretch:.2f}, {missed} missed cycles, torque {report.torque_on_exit}; log: {log_path.resolve()}")
     if run.replan_note:
         print(f"after the walk: {run.replan_note}")

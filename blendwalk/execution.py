@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -83,10 +83,12 @@ class ExecutedRun:
     source: str = ""
     replanned: bool = False
     replan_note: str = ""
+    stand_root_z_m: float | None = None  # the root's height where the last stand-up put it (None: as planned)
+    skipped: str = ""  # why a planned phase was not streamed at all (the run is then not complete)
 
     @property
     def completed(self) -> bool:
-        return bool(self.phases) and all(r.completed for _, r, _ in self.phases)
+        return bool(self.phases) and all(r.completed for _, r, _ in self.phases) and not self.skipped
 
     @property
     def report(self) -> StreamReport:
@@ -171,7 +173,7 @@ def run_phases(bus: DynamixelBus, cfg: RobotConfig, motion: PlannedMotion, log: 
         if phase.name == "action" and run.phases and source is not None and context is not None:
             closed = _closed_loop(bus, cfg, phase, source, context, run, log,
                                   lambda ph: _stream_phase(bus, cfg, ph, log, stream, "hold", hooks, run))
-            if closed is None:  # a corrective walk stopped
+            if closed is None:  # a corrective walk stopped, or the action cannot be run from where the robot is
                 return run
             phase = closed
         if not _stream_phase(bus, cfg, phase, log, stream, cfg.servo_map.bus.on_exit if last else "hold", hooks, run):
@@ -196,6 +198,8 @@ def _stream_phase(bus: DynamixelBus, cfg: RobotConfig, phase: Phase, log: Trajec
 WALK_LEG_STEPS = 5  # the walk is streamed in legs of this many steps, each laid from the measured feet
 LEG_CLEARANCE_FALLBACK_SHARE = 0.5  # a leg that cannot keep the plans' clearance from a drifted stance keeps this share
 MAX_CORRECTIONS = 2  # corrective walks tried when the action cannot be planned from where the robot stands
+REPLAN_CLEARANCE_FALLBACK_SHARE = 0.5  # an action not re-planned at the full clearance is tried at this share
+AS_PLANNED_MAX_DRIFT_M = 0.05  # farther than this from its placement, an action not re-planned is not run at all
 # corrective steps keep the plans' clearance: next to the obstacle an action reaches around, a body that already
 # drifted sways into it (measured in the twin with half of it), so none is made there and the action runs as planned
 CORRECTION_CLEARANCE_SHARE = 1.0
@@ -226,18 +230,23 @@ def _walk_in_legs(bus: DynamixelBus, cfg: RobotConfig, motion: PlannedMotion, pl
     while j < len(steps):
         n = WALK_LEG_STEPS if len(steps) - (j + WALK_LEG_STEPS) > 2 else len(steps) - j
         feet = _measured_feet(bus, cfg, source)
-        walk = None
-        for share in (1.0, LEG_CLEARANCE_FALLBACK_SHARE):  # a leg laid from a drifted stance may pass closer
+        leg = None
+        for share in (1.0, LEG_CLEARANCE_FALLBACK_SHARE, 0.0):  # a leg laid from a drifted stance may pass closer
             try:
-                walk = walk_leg(robot, feet, steps[j:j + n], q_upper, context.gait, context.arm_cycle,
-                                context.body_checker, share * context.params.clearance_m)
+                leg = walk_leg(robot, feet, steps[j:j + n], q_upper, context.gait, context.arm_cycle,
+                               context.body_checker, share * context.params.clearance_m, context.drive)
                 break
             except planner.PlannerError as exc:
                 why = str(exc)
-        if walk is None:
-            run.replan_note = f"the walk stopped after {j - 2} steps: {why}"
+        if leg is None and walk is None:
+            run.replan_note = f"the walk could not start: {why}"
             _log_note(log, run.replan_note)
             return False
+        if leg is None:  # the robot stands in double support: it stands up here, the closed loop steps on from here
+            _log_note(log, f"the last {len(steps) - j} planned steps could not be laid from where the feet are "
+                           f"({why}); standing up after {j - 2} steps")
+            break
+        walk = leg
         t = np.arange(0.0, float(walk.t_s[-1]) + 1e-9, OUTPUT_DT_S)
         if not stream_phase(Phase("walk", t, _resample(walk.t_s, walk.q, t), _resample(walk.t_s, walk.root_in_world,
                                                                                             t))):
@@ -247,8 +256,14 @@ def _walk_in_legs(bus: DynamixelBus, cfg: RobotConfig, motion: PlannedMotion, pl
     measured = source.measure()
     base = robot.base_pose(measured.x_m, measured.y_m, measured.yaw_rad)
     base[2, 3] = stand_height
-    t, q, roots = stand_up(robot, walk, motion.q_rad[np.searchsorted(motion.times_s, motion.handover_t_s)], base,
-                           context.drive)
+    try:
+        t, q, roots = stand_up(robot, walk, motion.q_rad[np.searchsorted(motion.times_s, motion.handover_t_s)],
+                               base, context.drive)
+    except planner.PlannerError as exc:
+        run.replan_note = f"the robot cannot stand up where the walk ended: {exc}"
+        _log_note(log, run.replan_note)
+        return False
+    run.stand_root_z_m = float(roots[-1][2, 3])
     return stream_phase(Phase("stand", t, q, roots))
 
 
@@ -267,8 +282,9 @@ def _closed_loop(bus: DynamixelBus, cfg: RobotConfig, planned: Phase, source: Pl
                  context: ActionContext, run: ExecutedRun, log: TrajectoryLog | None,
                  stream_phase: Callable[[Phase], bool]) -> Phase | None:
     """The action re-planned where the robot stands; when it cannot be, corrective steps toward the planned
-    placement first (at most MAX_CORRECTIONS); the action as planned when nothing works. None when a corrective
-    walk stopped (a fault)."""
+    placement first (at most MAX_CORRECTIONS); the action as planned (the legs as they stand) when nothing works and
+    the robot stands within AS_PLANNED_MAX_DRIFT_M of its placement. None when a corrective walk stopped (a fault)
+    or the action is not run (``run.skipped`` says why)."""
     robot = cfg.robot
     run.planned_placement = planar_of(planned.root_in_world[0])
     first = None
@@ -276,16 +292,23 @@ def _closed_loop(bus: DynamixelBus, cfg: RobotConfig, planned: Phase, source: Pl
         measured = source.measure()
         first = first or measured
         base = robot.base_pose(measured.x_m, measured.y_m, measured.yaw_rad)
-        base[2, 3] = planned.root_in_world[0][2, 3]  # standing up to the height the action was planned at
+        # the height the robot stood up to (lower than planned where its soles stand wide)
+        base[2, 3] = run.stand_root_z_m if run.stand_root_z_m is not None else planned.root_in_world[0][2, 3]
         q_now = _present_posture(bus, cfg)
-        timed = plan_action_at(robot, context.database, context.upper_checker, context.target_in_world_m, base,
-                               q_now, context.drive, context.params)
+        # the full clearance first; then half of it: the action as planned, the fallback, would pass closer still
+        for share in (1.0, REPLAN_CLEARANCE_FALLBACK_SHARE):
+            params = replace(context.params, clearance_m=share * context.params.clearance_m)
+            timed = plan_action_at(robot, context.database, context.upper_checker, context.target_in_world_m, base,
+                                   q_now, context.drive, params)
+            if timed.plan.success:
+                break
         _log_placement(log, source.name, run.planned_placement, measured, timed.plan.success, attempt)
         if timed.plan.success:
             run.measured_placement, run.source, run.replanned = first, source.name, True
             drift = run.drift
             run.replan_note = (f"re-planned from where the robot stands ({source.name})"
                                + (f" after {attempt} corrective walk(s)" if attempt else "")
+                               + (f" at {params.clearance_m * 1000:.0f} mm clearance" if share < 1.0 else "")
                                + (f": the walk ended {drift[0] * 1000:.0f} mm / {drift[1]:.1f} deg from the planned "
                                   "placement" if drift else ""))
             return Phase("action", timed.t_s, timed.q, np.repeat(base[None], len(timed.t_s), axis=0))
@@ -293,19 +316,33 @@ def _closed_loop(bus: DynamixelBus, cfg: RobotConfig, planned: Phase, source: Pl
             break
         p = run.planned_placement
         root_now = robot.base_pose(measured.x_m, measured.y_m, measured.yaw_rad)
-        root_now[2, 3] = planned.root_in_world[0][2, 3]
+        root_now[2, 3] = base[2, 3]
         try:
             walk = corrective_walk(robot, feet_on_floor(robot, q_now, root_now), q_now, (p.x_m, p.y_m, p.yaw_rad),
                                    context.gait, context.drive, context.body_checker,
-                                   CORRECTION_CLEARANCE_SHARE * context.params.clearance_m)
+                                   CORRECTION_CLEARANCE_SHARE * context.params.clearance_m, root_now)
         except planner.PlannerError as exc:
             run.replan_note = f"no corrective walk ({exc})"
             break
         if not stream_phase(Phase("correction", walk.t_s, walk.q, walk.root_in_world)):
             return None
+        run.stand_root_z_m = float(walk.root_in_world[-1][2, 3])
     run.measured_placement, run.source = first, source.name
-    run.replan_note = (run.replan_note or f"not re-planned ({timed.plan.reason})") + ": the action as planned"
-    return planned
+    why = run.replan_note or f"not re-planned ({timed.plan.reason})"
+    p = run.planned_placement
+    off_m = math.hypot(measured.x_m - p.x_m, measured.y_m - p.y_m)  # where it stands now, after any correction
+    if off_m > AS_PLANNED_MAX_DRIFT_M:
+        run.replan_note = why
+        run.skipped = (f"the action was not run: the robot stands {off_m * 1000:.0f} mm from the planned placement "
+                       f"(more than {AS_PLANNED_MAX_DRIFT_M * 1000:.0f} mm) and it could not be re-planned there")
+        if log is not None:
+            log.write("/events", {"t_s": 0.0, "kind": "phase_skipped", "data": {"name": "action", "why": run.skipped}})
+        return None
+    run.replan_note = why + ": the action as planned, the legs as they stand"
+    q = planned.q_rad.copy()
+    legs = sorted(j for leg in robot.legs.values() for j in leg.q_indices)
+    q[:, legs] = _present_posture(bus, cfg)[legs]  # the planned stance's legs would shift the body where it stands
+    return Phase(planned.name, planned.t_s, q, planned.root_in_world)
 
 
 def _log_placement(log: TrajectoryLog | None, source: str, planned: planner.Placement, measured: planner.Placement,

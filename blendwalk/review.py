@@ -98,6 +98,10 @@ def review_log(path: Path, out_dir: Path | None = None) -> ReviewSummary:
         summary.run_completed = bool(last.get("completed", summary.stop_reason == "completed"))
     else:
         summary.stop_reason = "no stop event: the run was interrupted before it ended"
+    skipped = [e for e in events if e.get("kind") == "phase_skipped"]
+    if skipped:  # a planned phase never streamed: the run did not do what was planned
+        summary.run_completed = False
+        summary.stop_reason = str(skipped[-1]["data"].get("why", "a planned phase was not run"))
     summary.errors = [f"{e['t_s']:.3f} s {e['kind']}: {e['data']}" for e in events if _is_error(e)]
     summary.errors += _mismatches(data.get("/plan", []), servos, cmds)
     t_cmd = np.array([c["t_s"] for c in cmds])

@@ -38,7 +38,7 @@ from .errors import PlannerError
 from .locomotion.astar import ReachRegion, SegmentPath, UnrollStats, WalkNode, unroll, walk_root_path
 from .locomotion.floor_plan import build_floor_guide
 from .locomotion.footsteps import Footstep, footsteps_along, step_limit_violations, within_step_limits
-from .locomotion.gait import PERIODS_S, check_walk, retime_steps
+from .locomotion.gait import PERIODS_S, WalkCheck, check_walk, retime_steps
 from .locomotion.leg_ik import leg_geometry, solve_leg_batch
 from .locomotion.motion_graph import MotionGraph
 from .locomotion.walking_pattern import Gait, WalkingPattern, generate_walk
@@ -49,12 +49,18 @@ from .model.transforms import invert_transform, make_transform, planar_poses, tr
 
 __all__ = ["WholeBodyParams", "WholeBodyPlan", "plan_whole_body", "REACH_DISTANCES_M", "OUTPUT_DT_S",
            "WHOLE_BODY_SCHEMA", "TimedAction", "plan_action_at", "STAND_DROP_M", "CorrectiveWalk", "corrective_walk",
-           "walk_leg", "stand_up"]
+           "walk_leg", "stand_up", "MIN_STAND_KNEE_RAD", "LEG_DRIVE_SHARE"]
 
 WHOLE_BODY_SCHEMA = 1
 OUTPUT_DT_S = 0.01
 STAND_UP_S = 0.5  # from the walk's last posture to the one the action starts from (before re-timing)
 SLOWER_GAITS = 3  # a walk that asks too much of a joint is re-made at up to this many longer periods
+# A leg re-laid from measured feet keeps the plan's gait and may ask up to this share of a joint's duty-derated line
+# (the servo mapping then slows it uniformly to the servos' velocity limits: x1.10-1.11 in the shipped scenes); more,
+# and it is refused. It is not re-made at a longer period: in the physics twin the slower gaits sag and fall
+# (pour_table, bw_humanoid: legs at the gait's 0.6 s stand, re-made at 0.65 or 0.7 s they fall in the third leg;
+# open loop, the whole walk at 1.0 s falls) while the uniformly slowed legs stand.
+LEG_DRIVE_SHARE = 1.3
 STAND_DROP_M = 0.005  # a legged robot acts with its root this far below its straight-legged height
 # root-to-target distance on the floor from which each action is tried (pointing works from further away)
 REACH_DISTANCES_M = {"point": (0.30, 0.90), "reach": (0.08, 0.24), "press": (0.08, 0.24), "pour": (0.08, 0.26)}
@@ -180,15 +186,24 @@ def _body_radius(robot: Robot, q: np.ndarray) -> float:
 
 
 APPROACH_M = 0.15
+LEG_LIMIT_SLACK_RAD = 0.01  # a standing leg's IK past a joint limit by this much is held at the limit
+MIN_STAND_KNEE_RAD = 0.15  # a standing knee's least bend (at STAND_DROP_M, bw_humanoid's is about 0.3 rad)
+STAND_LOWER_STEP_M = 0.005  # the stand-up's root lowered by this much while a knee would straighten
+STAND_LOWER_MAX_M = 0.06
 FALLBACK_PLACEMENTS = 3  # placements re-planned with the joint-space fallback, when the blending space failed at all
 FALLBACK_AFTER_SHARE = 0.5  # ... or once this share of the time limit is spent
 WALK_CHECK_STRIDE = 3  # walking samples checked (every third at 100 Hz)
 
 
-def _walk_collision(checker: CollisionChecker, walk: WalkingPattern) -> float | None:
-    """The first time (s) at which the walking body collides, None when it never does (at the check stride)."""
+def _walk_collision(checker: CollisionChecker, walk: WalkingPattern,
+                    near: tuple[CollisionChecker, ReachRegion] | None = None) -> float | None:
+    """The first time (s) at which the walking body collides, None when it never does (at the check stride);
+    with ``near`` (a checker, a region), that checker within APPROACH_M of the region."""
+    close = (near[1].distances_to(walk.root_in_world[:, :2, 3]) < APPROACH_M if near is not None
+             else np.zeros(len(walk.t_s), dtype=bool))
     for k in range(0, len(walk.t_s), WALK_CHECK_STRIDE):
-        if checker.at(walk.root_in_world[k]).collides(walk.q[k]):
+        c = near[0] if near is not None and close[k] else checker
+        if c.at(walk.root_in_world[k]).collides(walk.q[k]):
             return float(walk.t_s[k])
     return None
 
@@ -199,22 +214,49 @@ def _slower(gait: Gait) -> Gait | None:
     return replace(gait, period_s=longer[0]) if longer else None
 
 
-def _stance_legs(robot: Robot, walk: WalkingPattern, roots: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """``q`` (N, n_q) with the legs solved by IK for the root poses ``roots`` (N, 4, 4), the soles where the walk's
-    last steps put them."""
+def _walk_within(robot: Robot, steps: list[Footstep], q_upper: np.ndarray, gait: Gait, drive: JointDrive | None,
+                 arm_cycle: np.ndarray | None = None, share: float = 1.0, slower: int = SLOWER_GAITS
+                 ) -> tuple[WalkingPattern, WalkCheck | None]:
+    """The walk over ``steps`` with ``gait``, re-made at up to ``slower`` longer periods while it asks more of a
+    joint than ``share`` of what ``drive`` allows (never stretched afterwards); with the last check (None without a
+    drive)."""
+    g: Gait | None = gait
+    for _ in range(slower + 1):
+        assert g is not None
+        walk = generate_walk(robot, retime_steps(steps, g), q_upper, arm_cycle=arm_cycle, gait=g)
+        check = check_walk(robot, walk, drive) if drive is not None else None
+        if check is None or check.within(share) or not check.reachable:
+            break
+        g = _slower(g)
+        if g is None:
+            break
+    return walk, check
+
+
+def _stance_legs(robot: Robot, soles: np.ndarray, roots: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``q`` (N, n_q) with the legs solved by IK for the root poses ``roots`` (N, 4, 4), the soles at ``soles``
+    (one x, y, z, yaw per leg, in ``robot.legs`` order). A solution past a joint limit by at most
+    LEG_LIMIT_SLACK_RAD (the IK's rounding at a limit) is held at the limit; further, :class:`PlannerError`: the
+    legs cannot stand there."""
     out = q.copy()
     for k, name in enumerate(robot.legs):
         g = leg_geometry(robot, name)
-        x, y, z, yaw = walk.feet_in_world[-1, k]
-        soles = np.repeat(planar_poses(np.array([x]), np.array([y]), float(z), np.array([yaw])), len(roots), axis=0)
-        out[:, list(g.q_indices)] = solve_leg_batch(g, roots, soles)[0]
-    return out
+        x, y, z, yaw = soles[k]
+        at = np.repeat(planar_poses(np.array([x]), np.array([y]), float(z), np.array([yaw])), len(roots), axis=0)
+        out[:, list(g.q_indices)] = solve_leg_batch(g, roots, at)[0]
+    excess = np.maximum(robot.tree.lower - out, out - robot.tree.upper).max(axis=0)
+    if excess.max() > LEG_LIMIT_SLACK_RAD:
+        j = int(np.argmax(excess))
+        raise PlannerError(f"the legs cannot stand there: {robot.joint_names[j]} would pass its limit by "
+                           f"{excess[j]:.3f} rad")
+    return np.clip(out, robot.tree.lower, robot.tree.upper)
 
 
-def _transition(robot: Robot, walk: WalkingPattern, q_last: np.ndarray, root_last: np.ndarray,
+def _transition(robot: Robot, soles: np.ndarray, q_last: np.ndarray, root_last: np.ndarray,
                 q_action0: np.ndarray, base: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """(q, roots), ``n + 1`` samples from the walk's end to the action's start: the root blends to ``base``, the
-    legs follow by IK with the soles planted, the rest of the body blends in joint space."""
+    """(q, roots), ``n + 1`` samples from (``q_last``, ``root_last``) to ``q_action0``'s posture at ``base``: the
+    root blends to ``base``, the legs follow by IK with the soles planted at ``soles``, the rest of the body blends
+    in joint space."""
     u = np.linspace(0.0, 1.0, n + 1)
     s = u * u * (3 - 2 * u)
     q = (1 - s[:, None]) * q_last + s[:, None] * q_action0
@@ -222,7 +264,7 @@ def _transition(robot: Robot, walk: WalkingPattern, q_last: np.ndarray, root_las
     yaw0 = math.atan2(root_last[1, 0], root_last[0, 0])
     yaw1 = yaw0 + (math.atan2(base[1, 0], base[0, 0]) - yaw0 + math.pi) % (2 * math.pi) - math.pi
     roots = planar_poses(p[:, 0], p[:, 1], p[:, 2], (1 - s) * yaw0 + s * yaw1)
-    return _stance_legs(robot, walk, roots, q), roots
+    return _stance_legs(robot, soles, roots, q), roots
 
 
 @dataclass(frozen=True)
@@ -274,10 +316,13 @@ class CorrectiveWalk:
 
 def corrective_walk(robot: Robot, feet_now: list[tuple[float, float, float]], q_now: np.ndarray,
                     placement: tuple[float, float, float], gait: Gait, drive: JointDrive | None = None,
-                    body_checker: CollisionChecker | None = None, clearance_m: float = 0.01) -> CorrectiveWalk:
+                    body_checker: CollisionChecker | None = None, clearance_m: float = 0.01,
+                    root_now: np.ndarray | None = None) -> CorrectiveWalk:
     """The steps that take the robot from its feet (left, right: x, y, yaw on the floor, as measured) to stand at
     ``placement``, with ``gait``, then the stand-up with the soles planted, re-timed under ``drive``; checked
-    against ``body_checker`` with ``clearance_m``. Raises :class:`PlannerError` when the legs cannot walk it or
+    against ``body_checker`` with ``clearance_m``. With ``root_now`` (the root where the robot stands), the steps
+    begin with the crouch from there into the walk's first posture, the soles planted (the walk's pelvis is
+    lower than a standing one's). Raises :class:`PlannerError` when the legs cannot walk it or
     the body would come too close to an obstacle."""
     if robot.steps is None or len(robot.legs) != 2:
         raise PlannerError(f"robot {robot.name!r} has no legs to step with")
@@ -292,11 +337,13 @@ def corrective_walk(robot: Robot, feet_now: list[tuple[float, float, float]], q_
     steps = footsteps_along(path, robot.steps)
     now = {"left": (lx, ly, lyaw), "right": (rx, ry, ryaw)}
     steps[:2] = [Footstep(f.side, *now[f.side], f.t_s) for f in steps[:2]]  # the stance: the feet as they are
-    steps = retime_steps(steps, gait)
-    walk = generate_walk(robot, steps, q_now, gait=gait)
+    walk, check = _walk_within(robot, steps, q_now, gait, drive, share=LEG_DRIVE_SHARE, slower=0)
+    steps = retime_steps(steps, walk.gait or gait)
     if walk.ik_unreachable or walk.limit_violations:
         raise PlannerError(f"the legs cannot make the corrective steps ({walk.ik_unreachable} samples out of reach, "
                            f"{walk.limit_violations} outside the joint limits)")
+    if check is not None and not check.within(LEG_DRIVE_SHARE):
+        raise PlannerError(f"the corrective steps ask too much of a joint: {check.describe()}")
     if body_checker is not None:
         hit = _walk_collision(body_checker.with_clearance(clearance_m), walk)
         if hit is not None:
@@ -306,18 +353,24 @@ def corrective_walk(robot: Robot, feet_now: list[tuple[float, float, float]], q_
     base[2, 3] -= STAND_DROP_M
     t_w = np.arange(0.0, float(walk.t_s[-1]) + 1e-9, OUTPUT_DT_S)
     q_w, r_w = _resample(walk.t_s, walk.q, t_w), _resample(walk.t_s, walk.root_in_world, t_w)
-    q_up, r_up, _ = _stand_up(robot, walk, q_w[-1], r_w[-1], q_now, base, drive)
+    q_up, r_up, _ = _stand_up(robot, walk.feet_in_world[-1], q_w[-1], r_w[-1], q_now, base, drive)
     q = np.concatenate([q_w, q_up[1:]])
     roots = np.concatenate([r_w, r_up[1:]])
+    if root_now is not None:
+        q_down, r_down, _ = _stand_up(robot, walk.feet_in_world[0], q_now, root_now, q_w[0], r_w[0], drive,
+                                      lower_ok=False)
+        q, roots = np.concatenate([q_down, q[1:]]), np.concatenate([r_down, roots[1:]])
     return CorrectiveWalk(np.arange(len(q)) * OUTPUT_DT_S, q, roots, steps, base)
 
 
 def walk_leg(robot: Robot, feet_now: list[tuple[float, float, float]], ahead: list[Footstep], q_upper: np.ndarray,
              gait: Gait, arm_cycle: np.ndarray | None = None, body_checker: CollisionChecker | None = None,
-             clearance_m: float = 0.01) -> WalkingPattern:
+             clearance_m: float = 0.01, drive: JointDrive | None = None) -> WalkingPattern:
     """A walk from the feet as they are (left, right: x, y, yaw, measured) over the next planned footsteps
     ``ahead`` (world): each step placed within the step limits from the foot before it as actually placed, so a
-    drift is taken back over the following steps. Checked against ``body_checker`` with ``clearance_m``; raises
+    drift is taken back over the following steps; refused when it asks more of a joint than LEG_DRIVE_SHARE of
+    what ``drive`` allows.
+    Checked against ``body_checker`` with ``clearance_m``; raises
     :class:`PlannerError` when the legs cannot walk it or the body would come too close to an obstacle."""
     if robot.steps is None or len(robot.legs) != 2 or not ahead:
         raise PlannerError("a walk leg needs legs, step limits and at least one footstep ahead")
@@ -326,10 +379,12 @@ def walk_leg(robot: Robot, feet_now: list[tuple[float, float, float]], ahead: li
     steps = [Footstep(first, *now[first], 0.0), Footstep(other, *now[other], 0.0)]
     for f in ahead:
         steps.append(within_step_limits(steps[-1], Footstep(f.side, f.x_m, f.y_m, f.yaw_rad, 0.0), robot.steps))
-    walk = generate_walk(robot, retime_steps(steps, gait), q_upper, arm_cycle=arm_cycle, gait=gait)
+    walk, check = _walk_within(robot, steps, q_upper, gait, drive, arm_cycle, LEG_DRIVE_SHARE, slower=0)
     if walk.ik_unreachable or walk.limit_violations:
         raise PlannerError(f"the legs cannot walk the next steps ({walk.ik_unreachable} samples out of reach, "
                            f"{walk.limit_violations} outside the joint limits)")
+    if check is not None and not check.within(LEG_DRIVE_SHARE):
+        raise PlannerError(f"the next steps ask too much of a joint: {check.describe()}")
     if body_checker is not None:
         hit = _walk_collision(body_checker.with_clearance(clearance_m), walk)
         if hit is not None:
@@ -343,17 +398,43 @@ def stand_up(robot: Robot, walk: WalkingPattern, q_target: np.ndarray, base: np.
     """(t, q, roots) every OUTPUT_DT_S from the end of ``walk`` to standing at ``base`` with the upper body in
     ``q_target``'s posture, the soles planted, re-timed under ``drive``."""
     q_last, root_last = walk.q[-1], walk.root_in_world[-1]
-    q, roots, _ = _stand_up(robot, walk, q_last, root_last, q_target, base, drive)
+    q, roots, _ = _stand_up(robot, walk.feet_in_world[-1], q_last, root_last, q_target, base, drive)
     return np.arange(len(q)) * OUTPUT_DT_S, q, roots
 
 
-def _stand_up(robot: Robot, walk: WalkingPattern, q_last: np.ndarray, root_last: np.ndarray, q_target: np.ndarray,
-              base: np.ndarray, drive: JointDrive | None) -> tuple[np.ndarray, np.ndarray, float]:
-    """(q, roots, re-timing) every OUTPUT_DT_S from the walk's last posture to standing at ``base`` with the upper
-    body in ``q_target``'s posture: the soles planted (legs by IK), re-timed under ``drive`` when given."""
+def _standing_base(robot: Robot, soles: np.ndarray, base: np.ndarray, lower_ok: bool) -> np.ndarray:
+    """``base``, or lower (by STAND_LOWER_STEP_M, at most STAND_LOWER_MAX_M) where ``soles`` stand so wide that a
+    leg would straighten its knee past MIN_STAND_KNEE_RAD; :class:`PlannerError` when it would and ``lower_ok``
+    is false (a planned stand-up: the action was planned at ``base``) or no height works."""
+    out = base.copy()
+    for _ in range(int(round(STAND_LOWER_MAX_M / STAND_LOWER_STEP_M)) + 1):
+        knees = []
+        for k, name in enumerate(robot.legs):
+            g = leg_geometry(robot, name)
+            x, y, z, yaw = soles[k]
+            q_leg, ok = solve_leg_batch(g, out[None], planar_poses(np.array([x]), np.array([y]), float(z),
+                                                                   np.array([yaw])))
+            knees.append(float(abs(q_leg[0, 3])) if ok[0] else 0.0)
+        if min(knees) >= MIN_STAND_KNEE_RAD:
+            return out
+        if not lower_ok:
+            break
+        out[2, 3] -= STAND_LOWER_STEP_M
+    raise PlannerError(f"the legs cannot stand with the soles where the walk left them: a knee would straighten "
+                       f"({min(knees):.2f} rad) at {out[2, 3]:.3f} m")
+
+
+def _stand_up(robot: Robot, soles: np.ndarray, q_last: np.ndarray, root_last: np.ndarray, q_target: np.ndarray,
+              base: np.ndarray, drive: JointDrive | None, lower_ok: bool = True
+              ) -> tuple[np.ndarray, np.ndarray, float]:
+    """(q, roots, re-timing) every OUTPUT_DT_S from (``q_last``, ``root_last``) to standing at ``base`` (lower
+    when ``lower_ok`` and the soles stand wide, see :func:`_standing_base`) with the upper body in ``q_target``'s
+    posture: the soles planted at ``soles`` (legs by IK), re-timed under ``drive`` when given. Also the crouch
+    from standing into a walk's first posture."""
+    base = _standing_base(robot, soles, base, lower_ok)
     n_up = int(round(STAND_UP_S / OUTPUT_DT_S))
     t_src = np.linspace(0.0, STAND_UP_S, n_up + 1)
-    q_src, r_src = _transition(robot, walk, q_last, root_last, q_target, base, n_up)
+    q_src, r_src = _transition(robot, soles, q_last, root_last, q_target, base, n_up)
     ratio = 1.0
     if drive is not None:
         v_max, a_max = path_bounds(robot, drive, q_src, r_src)
@@ -362,7 +443,7 @@ def _stand_up(robot: Robot, walk: WalkingPattern, q_last: np.ndarray, root_last:
     else:
         q_up, s_up = q_src, t_src
     r_up = _resample(t_src, r_src, s_up)
-    return _stance_legs(robot, walk, r_up, q_up), r_up, ratio  # the soles exactly where they are
+    return _stance_legs(robot, soles, r_up, q_up), r_up, ratio  # the soles exactly where they are
 
 
 def _standing_placement(steps: list[Footstep]) -> tuple[float, float, float]:
@@ -393,8 +474,10 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
     q_stand = robot.home()
     gait = p.gait if p.gait is not None or not robot.legged or robot.steps is None else Gait.of(robot)
     upper_checker = upper_checker.with_clearance(p.clearance_m)
-    # the walk keeps room for the drift a closed-loop execution takes back over its legs
+    # the walk keeps room for the drift a closed-loop execution takes back over its legs; its last steps (within
+    # APPROACH_M of the reach region) the clearance alone: there the execution steps to the placement anew
     walk_checker = body_checker.with_clearance(p.clearance_m + p.walk_drift_allowance_m)
+    approach_checker = body_checker.with_clearance(p.clearance_m)
     # a legged robot stands up where the walk put it, just short of straight knees (the feet stand wider than the
     # hips: fully straight legs would not reach them)
     stance_drop = STAND_DROP_M if robot.legged else 0.0
@@ -441,7 +524,8 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
             t_w = np.arange(0.0, t_walk_end + 1e-9, OUTPUT_DT_S)
             q_w = _resample(walk.t_s, walk.q, t_w)
             r_w = _resample(walk.t_s, walk.root_in_world, t_w)
-            q_up, r_up, retimed["stand"] = _stand_up(robot, walk, q_w[-1], r_w[-1], plan.q[0], base, drive)
+            q_up, r_up, retimed["stand"] = _stand_up(robot, walk.feet_in_world[-1], q_w[-1], r_w[-1], plan.q[0],
+                                                       base, drive, lower_ok=False)
             legs = sorted(j for leg in robot.legs.values() for j in leg.q_indices)
             q_act = plan.q.copy()
             q_act[:, legs] = q_up[-1, legs]  # the action's legs are the stance's
@@ -476,8 +560,12 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
     region = ReachRegion((float(target[0]), float(target[1])), lo, hi)
     deadline_at = t_begin + p.time_limit_s
 
+    # the route keeps the walk's own room (its clearance and drift allowance) beyond the sway and the feet
+    route_margin = p.sweep_margin_m + p.walk_drift_allowance_m
+    approach_margin = p.approach_margin_m + p.clearance_m
+
     # a cheap first test: the body's bounding cylinder against the obstacles' bounding spheres
-    body_radius = _body_radius(robot, q_stand) + p.sweep_margin_m
+    body_radius = _body_radius(robot, q_stand) + max(route_margin, approach_margin)
     o = body_checker.obstacle_set
     o_xy, o_r = np.asarray(o.center)[:, :2], np.asarray(o.radius)
     base_z = robot.base_height_m
@@ -490,7 +578,7 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
         bases = planar_poses(poses_xyyaw[:, 0], poses_xyyaw[:, 1], base_z, poses_xyyaw[:, 2])
         # the final approach may pass closer (slow steps next to the action's obstacles); the walk is checked anyway
         near = region.distances_to(poses_xyyaw[:, :2]) < APPROACH_M
-        for mask, margin in ((~near, p.sweep_margin_m), (near, p.approach_margin_m + p.clearance_m)):
+        for mask, margin in ((~near, route_margin), (near, approach_margin)):
             if mask.any() and body_checker.first_collision_at(q_stand, bases[mask], margin) >= 0:
                 return True
         return False
@@ -514,18 +602,10 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
             return finish(plan, base, [], root_path, None, []), plan
         t0 = time.perf_counter()
         assert gait is not None
-        g: Gait | None = gait
-        why = ""
-        for _ in range(SLOWER_GAITS + 1):  # the walk within the joints' limits: re-made slower, never stretched
-            assert g is not None
-            walk = generate_walk(robot, retime_steps(steps, g), q_stand, arm_cycle=arm_cycle, gait=g)
-            check = check_walk(robot, walk, drive) if drive is not None else None
-            if check is None or check.ok or not check.reachable:
-                break
-            why = f"the walk asks too much of a joint even at a {g.period_s:.2f} s step: {check.describe()}"
-            g = _slower(g)
-            if g is None:
-                break
+        walk, check = _walk_within(robot, steps, q_stand, gait, drive, arm_cycle)
+        why = "" if check is None or check.ok else (f"the walk asks too much of a joint even at a "
+                                                     f"{walk.gait.period_s if walk.gait else 0:.2f} s step: "
+                                                     f"{check.describe()}")
         stats["ms_pattern"] += (time.perf_counter() - t0) * 1e3
         # the legs, the sway of the pelvis and the feet beside the route: the walk itself is checked
         if walk.ik_unreachable or walk.limit_violations:
@@ -534,10 +614,15 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
         elif check is not None and not check.ok:
             pass  # why says it
         else:
-            hit = _walk_collision(walk_checker, walk)
+            hit = _walk_collision(walk_checker, walk, (approach_checker, region))
             if hit is None:
-                return finish(plan, base, retime_steps(steps, walk.gait or g or gait), root_path, walk, segments), plan
-            why = f"the walk there collides at t={hit:.2f} s"
+                try:
+                    return finish(plan, base, retime_steps(steps, walk.gait or gait), root_path, walk,
+                                  segments), plan
+                except PlannerError as exc:  # the stand-up at the placement
+                    why = str(exc)
+            else:
+                why = f"the walk there collides at t={hit:.2f} s"
         stats["walks_rejected"] = stats.get("walks_rejected", 0) + 1
         return None, replace(plan, success=False, reason=why)
     fallback_at = t_begin + FALLBACK_AFTER_SHARE * p.time_limit_s

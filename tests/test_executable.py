@@ -4,6 +4,8 @@ only where it must be, soles planted while standing up, clearance from obstacles
 from __future__ import annotations
 
 import math
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,12 +14,13 @@ import planner
 from blendwalk.action import plan_scene_action
 from blendwalk.config import load_robot_config
 from blendwalk.limits import DUTY_SHARE, derived_limits, joint_drive
+from blendwalk.locomotion import gait_for
 from planner.locomotion.footsteps import footsteps_along
 from planner.locomotion.gait import check_walk, choose_gait, retime_steps
-from planner.locomotion.walking_pattern import Gait, generate_walk, load_shares
+from planner.locomotion.walking_pattern import Gait, WalkingPattern, generate_walk, load_shares
 from planner.model.drive import speed_torque_ratio, static_torques
 from planner.model.timing import retime
-from planner.whole_body import STAND_DROP_M
+from planner.whole_body import LEG_DRIVE_SHARE, MIN_STAND_KNEE_RAD, STAND_DROP_M, stand_up, walk_leg
 from tests.conftest import SCENES
 
 
@@ -135,3 +138,59 @@ def test_derived_limits_say_where_they_come_from(cfg, capsys) -> None:  # type: 
     assert main(["check", "bw_humanoid"]) == 0
     out = capsys.readouterr().out
     assert "no-load speed at 12 V (e-manual)" in out and "l_knee" in out and "at load" in out
+
+
+def test_a_joint_space_path_ending_on_a_corner_is_re_timed_not_crawled() -> None:
+    # a joint-space fallback's arm path (the planner's, kept as data) that turns 84 degrees four samples before it
+    # comes to rest: TOPP-RA's spline curves hard there and used to crawl (1.36 s re-timed to 718 s)
+    d = np.load(Path(__file__).parent / "data" / "crawl_path.npz")
+    r = retime(d["t_s"], d["q"], d["v_max"], d["a_max"])
+    assert r.duration_ratio < 2.0, r.duration_ratio
+    v = np.abs(np.diff(r.q, axis=0)) / np.diff(r.t_s)[:, None]
+    assert np.all(v <= d["v_max"] * 1.05)
+    assert np.allclose(r.q[-1], d["q"][-1])
+
+
+def _short_walk(robot: planner.Robot, gait: Gait) -> WalkingPattern:
+    s = np.linspace(0.0, 1.0, 20)
+    path = np.column_stack([s, 0.3 * s, np.zeros(20), np.zeros(20)])
+    assert robot.steps is not None
+    return generate_walk(robot, retime_steps(footsteps_along(path, robot.steps), gait), robot.home(), gait=gait)
+
+
+def test_a_stand_up_on_wide_soles_lowers_the_root_instead_of_locking_the_knees(cfg) -> None:  # type: ignore[no-untyped-def]
+    robot = cfg.robot
+    walk = _short_walk(robot, Gait.of(robot))
+    feet = walk.feet_in_world.copy()
+    feet[-1, 0, 1] += 0.05  # the left sole 5 cm further out, the right 5 cm: a stance a drifted walk can leave
+    feet[-1, 1, 1] -= 0.05
+    wide = replace(walk, feet_in_world=feet)
+    x, y = feet[-1, :, 0].mean(), feet[-1, :, 1].mean()
+    base = robot.base_pose(float(x), float(y), 0.0)
+    base[2, 3] -= STAND_DROP_M
+    _, q, roots = stand_up(robot, wide, robot.home(), base)
+    assert roots[-1][2, 3] < base[2, 3] - 1e-3  # lower than asked
+    for side in ("l", "r"):
+        assert abs(q[-1, robot.joint_names.index(f"{side}_knee")]) >= MIN_STAND_KNEE_RAD - 1e-6
+    for k, leg in enumerate(robot.legs.values()):  # the soles stay planted where the walk left them
+        sole = robot.tree.fk(q[-1], roots[-1])[leg.sole_link, :3, 3]
+        assert np.linalg.norm(sole[:2] - feet[-1, k, :2]) < 2e-3
+
+
+def test_a_walk_leg_keeps_its_gait_and_is_refused_when_far_beyond_its_drives(cfg) -> None:  # type: ignore[no-untyped-def]
+    robot = cfg.robot
+    drive = joint_drive(cfg)
+    gait = gait_for(robot, drive)  # the fastest gait these drives allow
+    walk = _short_walk(robot, gait)
+    assert check_walk(robot, walk, drive).ok
+    feet = [(float(x), float(y), float(yaw)) for x, y, _, yaw in walk.feet_in_world[0]]
+    assert robot.steps is not None
+    path = np.column_stack([np.linspace(0, 1, 20), np.linspace(0, 0.3, 20), np.zeros(20), np.zeros(20)])
+    ahead = retime_steps(footsteps_along(path, robot.steps), gait)[2:]
+    little = replace(drive, no_load_speed_rad_s=drive.no_load_speed_rad_s * 0.9)  # a little over: kept as it is
+    assert not check_walk(robot, walk, little).ok and check_walk(robot, walk, little).within(LEG_DRIVE_SHARE)
+    leg = walk_leg(robot, feet, ahead, robot.home(), gait, drive=little)
+    assert leg.gait == gait  # the same gait: the servo mapping slows it uniformly, it is not re-made slower
+    far = replace(drive, no_load_speed_rad_s=drive.no_load_speed_rad_s * 0.5)
+    with pytest.raises(planner.PlannerError, match="ask too much of a joint"):
+        walk_leg(robot, feet, ahead, robot.home(), gait, drive=far)

@@ -69,4 +69,4 @@ def test_demo_runs_and_draws(tmp_path: Path) -> None:
     assert len(log["/plan"]) == 1 and len(log["/joint_commands"]) > 100 and len(log["/joint_states"]) > 100
     kinds = [e["kind"] for e in log["/events"]]
     assert kinds[:3] == ["phase", "servo_map", "start"] and kinds[-1] == "stop"  # the walk's phase first
-    assert kinds.count("stop") == kinds.count("phase") >= 2  # the walk, then the action re-planned where it stands
+    assert kinds.count("stop") == kinds.count("phase") >= 3  # the walk's legs, the stand-up, the action

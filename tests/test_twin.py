@@ -167,6 +167,7 @@ def test_a_dry_run_with_the_twin_is_deterministic(humanoid_cfg, tmp_path: Path) 
 def test_after_the_walk_the_action_is_replanned_where_the_body_stands(humanoid_cfg, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     from blendwalk.limits import joint_drive
     from blendwalk.planfile import footstep_rows, gait_summary
+    from planner.whole_body import LEG_DRIVE_SHARE
 
     scene = planner.load_scene(SCENES / "light_switch.toml")
     placed = plan_scene_action(scene, humanoid_cfg.robot, seed=0, drive=joint_drive(humanoid_cfg))
@@ -176,15 +177,18 @@ def test_after_the_walk_the_action_is_replanned_where_the_body_stands(humanoid_c
     result, verdict = dry_run_plan(humanoid_cfg, motion, footstep_rows(wb.footsteps), tmp_path / "loop.mcap",
                                    {"gait": gait_summary(wb)})
     assert verdict is not None and result.run is not None
-    assert [p.name for p, _, _ in result.run.phases] == ["walk", "action"] and result.run.completed
+    names = [p.name for p, _, _ in result.run.phases]
+    assert result.run.completed and names[-2:] == ["stand", "action"], result.run.replan_note
+    assert set(names[:-2]) == {"walk"} and len(names) - 2 >= (len(wb.footsteps) - 2) // 5  # legs of 5 steps
     assert verdict.replanned and verdict.placement_source == "physics twin"
     assert verdict.open_loop_drift_m is not None and verdict.open_loop_drift_m > verdict.placement_error_m
     assert verdict.placement_error_m < 0.005 and verdict.heading_error_deg < 1.0  # planned where it stands
     assert not verdict.fell and not verdict.unplanned_contacts
     assert verdict.hand_error_m is not None and verdict.hand_error_m < 0.01
-    assert result.limit_violations == 0 and result.scaling.stretch <= 1.05
+    # a leg re-laid from drifted feet may be slowed uniformly by the servo mapping (never re-made at a slower gait)
+    assert result.limit_violations == 0 and result.scaling.stretch <= LEG_DRIVE_SHARE
     assert verdict.executed_s <= 1.3 * float(wb.t_s[-1])
     from blendwalk.log import read_log
 
     kinds = [e["kind"] for e in read_log(tmp_path / "loop.mcap")["/events"]]
-    assert kinds.count("phase") == 2 and "placement" in kinds  # planned and measured placements are logged
+    assert kinds.count("phase") == len(names) and "placement" in kinds  # planned and measured placements logged

@@ -46,7 +46,11 @@ class WalkCheck:
 
     @property
     def ok(self) -> bool:
-        return self.reachable and self.speed_ratio <= 1.0 and self.acceleration_ratio <= 1.0
+        return self.within(1.0)
+
+    def within(self, share: float) -> bool:
+        """Reachable, and both ratios at most ``share``."""
+        return self.reachable and self.speed_ratio <= share and self.acceleration_ratio <= share
 
     def describe(self) -> str:
         if not self.reachable:
