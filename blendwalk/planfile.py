@@ -57,7 +57,8 @@ def save_plan(path: Path, plan: PlanFile) -> Path:
     return path
 
 
-def load_plan(path: Path) -> PlanFile:
+def load_plan(path: str | Path) -> PlanFile:
+    path = Path(path)
     if not path.is_file():
         raise UserError(f"{path}: no such plan file")
     try:

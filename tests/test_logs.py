@@ -94,3 +94,23 @@ def test_review_of_the_demo_log(tmp_path: Path) -> None:
     missing = subprocess.run([sys.executable, "-m", "blendwalk", "review", str(tmp_path / "none.mcap")], cwd=ROOT,
                              capture_output=True, text=True, timeout=120)
     assert missing.returncode == 2 and "no such log file" in missing.stderr and "Traceback" not in missing.stderr
+
+
+def test_review_says_a_run_whose_action_was_not_run_did_not_complete(tmp_path: Path) -> None:
+    from blendwalk.review import review_log
+
+    path = tmp_path / "skipped.mcap"
+    log = TrajectoryLog(path)
+    log.write("/events", {"t_s": 0.0, "kind": "servo_map", "data": {"rate_hz": 100.0, "servos": [
+        {"id": 1, "joint": "r_el", "model": "XM430-W350", "min_tick": 1000, "max_tick": 3000,
+         "max_ticks_per_s": 2500.0, "rad_per_tick": 0.0015}]}})
+    for k in range(3):
+        log.write("/joint_commands", {"t_s": k * 0.01, "goals": {"1": 2048}})
+        log.write("/joint_states", {"t_s": k * 0.01, "servos": {"1": {"present_position": 2048}}})
+    log.write("/events", {"t_s": 0.03, "kind": "stop", "data": {"reason": "completed", "completed": True}})
+    why = "the action was not run: the robot stands 80 mm from the planned placement"
+    log.write("/events", {"t_s": 0.03, "kind": "phase_skipped", "data": {"name": "action", "why": why}})
+    log.close()
+    summary = review_log(path)
+    assert not summary.run_completed and not summary.ok  # every streamed phase completed, but not the plan
+    assert summary.stop_reason == why
