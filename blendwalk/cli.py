@@ -27,8 +27,8 @@ def _say(quiet: bool) -> Callable[[str], None]:
 def cmd_demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
 
-    run_demo(Path(args.out), _say(args.quiet))
-    return 0
+    done = run_demo(Path(args.out), _say(args.quiet))
+    return 0 if done["ok"] else 1  # the body fell, touched what it should not, or the run did not complete
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -719,7 +719,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     p = sub.add_parser("demo", help="run the demo on the embedded default data",
-                       description="Load the light-switch scene and the default robot, check collisions, draw pictures.",
+                       description="Plan the light-switch scene (paper Fig. 1) for the default robot: walk to the "
+                                   "wall, press the switch behind the plant; dry-run it on the simulated bus with "
+                                   "the robot's body behind it (the physics twin), print what the body did, write "
+                                   "pictures, a GIF of the body's run and an MCAP log. Exit code 1 when the body "
+                                   "falls, touches what it should not, or the run does not complete.",
                        epilog="example:\n  blendwalk demo --out out/demo",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="out/demo", help="folder for the pictures and logs (default: out/demo)")

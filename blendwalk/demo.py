@@ -91,9 +91,9 @@ def run_demo(out_dir: Path, say: Callable[[str], None]) -> dict[str, object]:
         f"torque {rep.torque_on_exit} at the end")
     assert verdict is not None and result.twin is not None
     say(format_verdict(verdict))
-    if not verdict.ok:
-        say("NOTE: a robot would not carry this plan out as planned (see above). Making plans executable is the "
-            "open issue 'Plans the robot can execute'; until it lands the demo still exits 0.")
+    completed = result.run.completed if result.run is not None else rep.completed
+    if not verdict.ok or not completed or result.limit_violations:
+        say("FAILED: a robot would not carry this plan out (see above); the pictures and the log show what happened.")
     video, _ = render_twin_video(out_dir / "light_switch_body.gif", result.twin, motion, pf.footsteps)
     say(f"pictures: {walk_png}\n          {views}\n          {search}\n          {video}  (the body's run)")
     say(f"plan: {plan_path}  (blendwalk render {plan_path} draws it again, with an animation)")
@@ -101,4 +101,5 @@ def run_demo(out_dir: Path, say: Callable[[str], None]) -> dict[str, object]:
     say(f"review it: blendwalk review {log_path}")
     return {"views": str(views), "search": str(search), "walk": str(walk_png), "log": str(log_path),
             "plan": str(plan_path), "video": str(video), "verdict": verdict.as_dict(),
-            "residual_m": plan.residual_m, "seconds": time.perf_counter() - t0, "violations": result.limit_violations}
+            "residual_m": plan.residual_m, "seconds": time.perf_counter() - t0, "violations": result.limit_violations,
+            "ok": bool(verdict.ok and completed and result.limit_violations == 0)}
