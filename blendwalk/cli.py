@@ -209,6 +209,7 @@ def cmd_sim_serve(args: argparse.Namespace) -> int:
     import sim
 
     from .config import load_robot_config
+    from .fault_flags import faults_from_args
 
     cfg = load_robot_config(args.robot)
     twin = None
@@ -217,6 +218,9 @@ def cmd_sim_serve(args: argparse.Namespace) -> int:
             raise UserError("--backdrive moves released servos by hand: it does not go with --physics")
         twin = _serve_twin(cfg, args.scene)
     simbus = sim_bus_for(cfg.servo_map, args.wire_timing, body=twin)
+    faults = faults_from_args(args, cfg.servo_map)
+    if faults is not None:
+        simbus.faults = faults
     if args.backdrive:
         simbus.backdrive = _backdrive_from(Path(args.backdrive), cfg)
     server = sim.PtyServer(simbus).start()
@@ -433,6 +437,7 @@ def _motion_of_plan_file(pf: Any, cfg: Any) -> Any:
 def cmd_dry_run(args: argparse.Namespace) -> int:
     from .config import load_robot_config
     from .dryrun import dry_run_plan
+    from .fault_flags import faults_from_args
     from .physics import PlannedMotion, format_verdict
     from .planfile import footstep_rows, gait_summary, load_plan, require_plan_fits
 
@@ -455,14 +460,17 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
     placement = "none" if args.open_loop else args.placement_from
     if placement == "twin" and args.no_physics:
         placement = "none"
+    faults = faults_from_args(args, cfg.servo_map)
     result, verdict = dry_run_plan(cfg, motion, steps, log_path, summary, args.rate, physics=not args.no_physics,
-                                   placement_from=placement)
+                                   placement_from=placement, faults=faults)
     rep = result.report
     completed = result.run.completed if result.run is not None else rep.completed
+    retries = sum(r.retries for _, r, _ in result.run.phases) if result.run is not None else rep.retries
     why = (result.run.skipped if result.run is not None and result.run.skipped else rep.stopped_reason)
     print(f"dry run of {label} on the simulated bus: {rep.cycles} cycles at {args.rate:g} Hz, "
           f"{'completed' if completed else 'stopped: ' + why}, re-timed x{result.scaling.stretch:.2f}, "
-          f"{result.limit_violations} limit violations, torque {rep.torque_on_exit}; log: {log_path.resolve()}")
+          f"{result.limit_violations} limit violations, {rep.missed_cycles} missed cycles, {retries} retried "
+          f"exchanges, torque {rep.torque_on_exit}; log: {log_path.resolve()}")
     if verdict is not None and result.twin is not None:
         print(format_verdict(verdict))
         if args.video:
@@ -707,6 +715,8 @@ def cmd_review(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .fault_flags import add_fault_arguments
+
     parser = argparse.ArgumentParser(
         prog="blendwalk",
         description="Plan humanlike actions (point, reach, press, pour) for Dynamixel humanoids among obstacles.",
@@ -782,7 +792,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "run stopped, broke a limit, fell or touched what it should not.",
                        epilog="examples:\n  blendwalk dry-run out/light_switch.npz --log out/run.mcap\n"
                               "  blendwalk dry-run point_over --video out/point_over.mp4\n"
-                              "  blendwalk dry-run out/plan.npz --no-physics     # the bus only, no body",
+                              "  blendwalk dry-run out/plan.npz --no-physics     # the bus only, no body\n"
+                              "  blendwalk dry-run out/plan.npz --overload 14@2.5   # a servo overloads mid-walk",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("source", help="a plan file (.npz) or a scene")
     p.add_argument("--robot", help="robot TOML or shipped name (default: the plan's or the scene's)")
@@ -798,6 +809,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--open-loop", action="store_true",
                    help="do not re-plan the action after the walk: the plan file as it is")
     p.add_argument("--video", metavar="PATH", help="render the body's run to a video (.mp4 or .gif)")
+    add_fault_arguments(p)
     p.set_defaults(func=cmd_dry_run)
 
     p = sub.add_parser("bench", help="run a benchmark (JSON out, a table printed)",
@@ -916,6 +928,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--backdrive", metavar="CLIP.robot.npz",
                    help="a simulated person moves released (torque-off) servos along this recorded clip, from the "
                         "moment each is released: try 'blendwalk record' without a robot")
+    add_fault_arguments(q)
     q.set_defaults(func=cmd_sim_serve)
 
     p = sub.add_parser("scan", help="list the servos on a port",

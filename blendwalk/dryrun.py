@@ -118,13 +118,16 @@ def stream_to_bus(bus: DynamixelBus, trajectory: ServoTrajectory, servo_map: Ser
 
 @contextlib.contextmanager
 def sim_session(servo_map: ServoMap, twin: sim.PhysicsTwin | None, name: str, p_gain: int | None = None,
-                ) -> Iterator[tuple[DynamixelBus, ManualClock, sim.SimBus]]:
+                faults: sim.Faults | None = None) -> Iterator[tuple[DynamixelBus, ManualClock, sim.SimBus]]:
     """A simulated bus with the servo map's servos (driving ``twin`` when given) in simulated time, and the driver's
     bus open on it through the real SDK. ``p_gain``: every X-series servo's Position P Gain instead of its default
-    (a stiffer or softer servo than the model: a robustness check)."""
+    (a stiffer or softer servo than the model: a robustness check); ``faults``: what the bus injects (times in
+    simulated seconds from the start)."""
     clock = ManualClock()
     simbus = sim.SimBus([(s.id, s.model.name) for s in servo_map.servos], servo_map.bus.protocol,
                         servo_map.bus.baud_rate, clock=clock, body=twin)
+    if faults is not None:
+        simbus.faults = faults
     if p_gain is not None:
         for servo in simbus.servos.values():
             if servo.table.has(Item.POSITION_P_GAIN):
@@ -200,10 +203,11 @@ def plan_message(summary: Mapping[str, Any], motion: PlannedMotion) -> dict[str,
 def dry_run_plan(cfg: RobotConfig, motion: PlannedMotion, footsteps: np.ndarray, log_path: Path,
                  summary: Mapping[str, Any], rate_hz: float = DEFAULT_RATE_HZ, physics: bool = True,
                  name: str = "dryrun", placement_from: str = "twin", p_gain: int | None = None,
-                 ) -> tuple[DryRunResult, BodyVerdict | None]:
+                 faults: sim.Faults | None = None) -> tuple[DryRunResult, BodyVerdict | None]:
     """Dry-run a plan on the simulated bus — with the physics twin's body behind it unless ``physics`` is False —
     into an MCAP log, in phases: after the walk the action is re-planned where the robot stands, measured from
-    ``placement_from`` ("twin", "odometry" or "none"); returns the run and the body's verdict."""
+    ``placement_from`` ("twin", "odometry" or "none"), with ``faults`` injected by the bus; returns the run and the
+    body's verdict."""
     if placement_from not in ("twin", "odometry", "none"):
         raise ValueError(f"placement_from must be twin, odometry or none, got {placement_from!r}")
     twin = build_twin(cfg, motion) if physics else None
@@ -217,7 +221,7 @@ def dry_run_plan(cfg: RobotConfig, motion: PlannedMotion, footsteps: np.ndarray,
     with TrajectoryLog(log_path) as log:
         log.write("/plan", plan_message(summary, motion), log.stamp(0.0))
         write_footsteps(log, footsteps)
-        with sim_session(cfg.servo_map, twin, name, p_gain) as (bus, clock, simbus):
+        with sim_session(cfg.servo_map, twin, name, p_gain, faults) as (bus, clock, simbus):
 
             def stream(b: DynamixelBus, trajectory: Any, lg: TrajectoryLog | None, on_exit: str,
                        extra: StreamHooks | None) -> StreamReport:

@@ -28,7 +28,8 @@ class ReviewSummary:
     max_tracking_error_deg: dict[str, float] = field(default_factory=dict)
     max_temperature_c: dict[str, float] = field(default_factory=dict)  # NaN where the log has no temperatures
     limit_violations: int = 0
-    missed_cycles: int = 0
+    missed_cycles: int = 0  # over every phase's stream
+    retries: int = 0  # exchanges the bus retried (missed or corrupt status packets), over every phase
     stop_reason: str = ""
     run_completed: bool = False  # the stream reached the end of the trajectory (the stop event says so)
     torque_at_stop: str = ""
@@ -93,7 +94,8 @@ def review_log(path: Path, out_dir: Path | None = None) -> ReviewSummary:
     if stops:
         last = stops[-1]["data"]
         summary.stop_reason = str(last.get("reason", ""))
-        summary.missed_cycles = int(last.get("missed_cycles", 0))
+        summary.missed_cycles = sum(int(e["data"].get("missed_cycles", 0)) for e in stops)
+        summary.retries = sum(int(e["data"].get("retries", 0)) for e in stops)
         summary.torque_at_stop = str(last.get("torque", ""))
         summary.run_completed = bool(last.get("completed", summary.stop_reason == "completed"))
     else:
@@ -257,7 +259,8 @@ def format_summary(s: ReviewSummary) -> str:
     lines = [f"log {s.log} ({'complete' if s.complete else 'INCOMPLETE: the run was cut short'}): {s.commands} "
              f"commands, {s.states} state reads over {s.duration_s:.2f} s",
              f"stop: {s.stop_reason}" + (f" (torque {s.torque_at_stop})" if s.torque_at_stop else "")
-             + f"; missed cycles: {s.missed_cycles}; limit violations: {s.limit_violations}",
+             + f"; missed cycles: {s.missed_cycles}; retried exchanges: {s.retries}; limit violations: "
+             f"{s.limit_violations}",
              f"{'joint':<16}{'max tracking error [deg]':>26}{'max temperature [C]':>22}"]
     lines += [f"{j:<16}{e:>26.2f}{s.max_temperature_c.get(j, float('nan')):>22.1f}"
               for j, e in s.max_tracking_error_deg.items()]

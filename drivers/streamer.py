@@ -85,6 +85,7 @@ class StreamReport:
     stop_policy: str = ""  # the policy the stop applied: on_exit after a completed motion, on_fault otherwise
     unreached: dict[int, str] = field(default_factory=dict)  # servo ID -> why the stop could not apply its policy
     periods_s: list[float] = field(default_factory=list)
+    retries: int = 0  # exchanges the bus retried (a status packet missed or corrupt) during the run
 
 
 def check_trajectory(traj: TrajectoryLike, servo_ids: Sequence[int]) -> str:
@@ -141,6 +142,7 @@ class Streamer:
         self.hooks = hooks or StreamHooks()
         self.state_items = tuple(state_items)
         self.fast_read = fast_read
+        self._retries_at_start = 0  # the bus's retry count when the current run began
 
     # -- the invariants -------------------------------------------------------------------------
     def safe_goal(self, dxl_id: int, desired: float, previous: int, speed_share: float = 1.0) -> tuple[int, bool, bool]:
@@ -203,6 +205,7 @@ class Streamer:
         times = np.asarray(traj.times_s, dtype=float)
         goals_in = np.asarray(traj.goal_ticks, dtype=float)
         report = StreamReport()
+        self._retries_at_start = self.bus.retry_count
         present = self.bus.read_items(ids, (Item.PRESENT_POSITION,), fast=self.fast_read)
         previous = {i: int(present[i][Item.PRESENT_POSITION]) for i in ids}
         outside = [i for i in ids if not self.limits[i].min_tick <= previous[i] <= self.limits[i].max_tick]
@@ -336,6 +339,7 @@ class Streamer:
         if report.unreached:
             self._event("stop_failed", unreached={str(k): v for k, v in report.unreached.items()},
                         torque=report.torque_on_exit)
+        report.retries = self.bus.retry_count - self._retries_at_start
         self._event("stop", reason=reason, completed=report.completed, policy=policy, torque=report.torque_on_exit,
                     unreached=sorted(report.unreached), cycles=report.cycles, missed_cycles=report.missed_cycles,
-                    clamped_goals=report.clamped_goals, limited_steps=report.limited_steps)
+                    clamped_goals=report.clamped_goals, limited_steps=report.limited_steps, retries=report.retries)

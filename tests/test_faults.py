@@ -274,3 +274,33 @@ def test_a_second_phase_ramps_from_the_goal_the_servos_hold() -> None:
     for _, dxl_id, goal in simbus.goal_log:
         assert abs(goal - last[dxl_id]) <= 15  # 1500 ticks/s at 100 Hz
         last[dxl_id] = goal
+
+
+def test_faults_from_the_command_line_strike_when_asked_and_bad_ones_are_refused(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from blendwalk.log import read_log
+
+    plan = _plan_file(tmp_path, times=np.linspace(0.0, 2.0, 21))  # standing still for 2 s
+    log = tmp_path / "overload.mcap"
+    assert main(["dry-run", str(plan), "--no-physics", "--log", str(log), "--overload", "14@0.5"]) == 1
+    out = capsys.readouterr().out
+    assert "stopped" in out and "servo 14" in out and "overload" in out.lower()
+    stop = [e for e in read_log(log)["/events"] if e["kind"] == "stop"][-1]
+    assert not stop["data"]["completed"] and 0.4 <= stop["t_s"] <= 0.8  # at the time asked, not before
+    log = tmp_path / "vanish.mcap"
+    assert main(["dry-run", str(plan), "--no-physics", "--log", str(log), "--vanish", "1.0"]) == 1
+    assert "port" in capsys.readouterr().out.lower()
+    for argv, words in ((["--silent", "99@1"], "no servo with ID 99"), (["--silent", "3"], "expected ID@SECONDS"),
+                        (["--overload", "3@soon"], "expected a time in seconds"), (["--drop", "1.5"], "between 0 and 1"),
+                        (["--vanish", "-1"], "0 or more")):
+        assert words in _one_error(capsys, ["dry-run", str(plan), "--no-physics", *argv])
+
+
+def test_a_lossy_bus_is_retried_and_the_retries_are_counted_in_the_log(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from blendwalk.review import review_log
+
+    plan = _plan_file(tmp_path, times=np.linspace(0.0, 1.0, 11))
+    log = tmp_path / "lossy.mcap"
+    assert main(["dry-run", str(plan), "--no-physics", "--log", str(log), "--drop", "0.05"]) == 0
+    assert "retried exchanges" in capsys.readouterr().out
+    summary = review_log(log)
+    assert summary.run_completed and summary.retries > 0  # 5 % of the replies lost: retried, counted, completed
