@@ -357,7 +357,7 @@ def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = 
 
 
 def _plan_summary(scene: Any, robot_name: str, placed: Any) -> dict[str, Any]:
-    from .planfile import gait_summary, walk_speed_m_s
+    from .planfile import cruise_speed_m_s, gait_summary, walk_speed_m_s
 
     plan = placed.plan
     wb = placed.whole_body
@@ -370,7 +370,7 @@ def _plan_summary(scene: Any, robot_name: str, placed: Any) -> dict[str, Any]:
             "walk": {"steps": max(len(wb.footsteps) - 2, 0), "handover_s": wb.handover_t_s,
                      "graph_expansions": int(wb.stats.get("expansions", 0)),
                      "zmp_margin_min_mm": _zmp_margin_mm(placed), "upper_body_only": wb.upper_body_only,
-                     "speed_m_s": walk_speed_m_s(wb)},
+                     "speed_m_s": walk_speed_m_s(wb), "cruise_speed_m_s": cruise_speed_m_s(wb)},
             "gait": gait_summary(wb), "retiming": dict(wb.retiming),
             "whole_body_ms": wb.stats.get("ms_total", 0.0)}
 
@@ -407,7 +407,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     elif plan.success:
         walk = summary["walk"]
         how = ("in place (no legs)" if walk["upper_body_only"] else
-               f"after {walk['steps']} steps ({walk['handover_s']:.1f} s, ZMP margin >= "
+               f"after {walk['steps']} steps ({walk['handover_s']:.1f} s; {walk['speed_m_s']:.3f} m/s, "
+               f"{walk['cruise_speed_m_s'] or 0.0:.3f} m/s between the first and last landing; ZMP margin >= "
                f"{walk['zmp_margin_min_mm']:.0f} mm)" if walk["steps"] else "from the start placement")
         print(f"{scene.name}: {scene.target.action} planned {how}; {summary['duration_s']:.2f} s in all, residual "
               f"{summary['residual_mm']:.2f} mm, {plan.stats.expansions} action expansions, "

@@ -15,7 +15,7 @@ from retarget import joint_mismatch, times_problem
 from .errors import UserError
 
 __all__ = ["PlanFile", "save_plan", "load_plan", "plan_file_of", "footstep_rows", "PLAN_SCHEMA", "require_plan_fits",
-           "gait_summary", "walk_speed_m_s"]
+           "gait_summary", "walk_speed_m_s", "cruise_speed_m_s"]
 
 PLAN_SCHEMA = 2  # 2: the whole body (root poses per sample, footsteps, the walk's root path, the hand-over time)
 _READABLE = (1, 2)
@@ -127,6 +127,22 @@ def walk_speed_m_s(wb: Any) -> float | None:
     x0, y0 = 0.5 * (a[0].x_m + a[1].x_m), 0.5 * (a[0].y_m + a[1].y_m)
     x1, y1 = 0.5 * (b[0].x_m + b[1].x_m), 0.5 * (b[0].y_m + b[1].y_m)
     return math.hypot(x1 - x0, y1 - y0) / float(wb.walk.t_s[-1])
+
+
+def cruise_speed_m_s(wb: Any) -> float | None:
+    """The walk's speed between its first and its last landing (straight distance of the root over that time:
+    the start and the end holds left out), None with fewer than two steps."""
+    if wb.walk is None or len(wb.footsteps) < 4:
+        return None
+    import numpy as np
+
+    walk = wb.walk
+    i0, i1 = (int(np.searchsorted(walk.t_s, s.t_s)) for s in (wb.footsteps[2], wb.footsteps[-1]))
+    i1 = min(i1, len(walk.t_s) - 1)
+    if i1 <= i0:
+        return None
+    p0, p1 = walk.root_in_world[i0, :2, 3], walk.root_in_world[i1, :2, 3]
+    return float(np.linalg.norm(p1 - p0) / (walk.t_s[i1] - walk.t_s[i0]))
 
 
 def gait_summary(wb: Any) -> dict[str, float] | None:

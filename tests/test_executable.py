@@ -125,6 +125,10 @@ def test_the_light_switch_plan_is_timed_within_the_drives_stands_up_planted_and_
     assert clearance.min() >= 0.01 - 1e-3, clearance.min()
     assert wb.retiming["action"] < 1.6  # slowed where it had to be, not stretched four times over
     assert math.isfinite(wb.retiming["stand"])
+    from blendwalk.planfile import cruise_speed_m_s, walk_speed_m_s
+
+    overall, cruise = walk_speed_m_s(wb), cruise_speed_m_s(wb)
+    assert overall is not None and cruise is not None and 0.05 < overall < cruise < 0.15  # holds left out: faster
 
 
 def test_derived_limits_say_where_they_come_from(cfg, capsys) -> None:  # type: ignore[no-untyped-def]
