@@ -174,12 +174,27 @@ class DynamixelBus:
             return out
 
     def _answers(self, dxl_id: int) -> bool:
-        """One ping without retries: used to name the servo behind a failed group read."""
-        try:
-            _, result, _ = self._port_call("ping", self.packet.ping, self.port, dxl_id, dxl_id=dxl_id)
-        except PortError:
-            return False
-        return bool(result == COMM_SUCCESS)
+        """A ping with the bus's retries: used to name the servo behind a failed group read (a single ping on a
+        lossy bus blames whichever servo's reply happened to be lost)."""
+        for _ in range(self.retries + 1):
+            try:
+                _, result, _ = self._port_call("ping", self.packet.ping, self.port, dxl_id, dxl_id=dxl_id)
+            except PortError:
+                return False
+            if result == COMM_SUCCESS:
+                return True
+        return False
+
+    def _silent_in(self, ids: Sequence[int], lacking: Sequence[int]) -> int | None:
+        """The servo behind a sync read that failed every attempt. A plain sync read reads the replies one by one
+        and leaves the first missing one empty: the servos each attempt lacked are the suspects, the most often
+        lacking first, confirmed by pings with the bus's retries (on a lossy bus a healthy servo's reply is lost now
+        and then, a silent one's always). A fast sync read's replies come as one packet: every servo is pinged."""
+        suspects = sorted({i for i in lacking if i >= 0}, key=lambda i: (-list(lacking).count(i), list(ids).index(i)))
+        for dxl_id in suspects + [i for i in ids if i not in suspects]:
+            if not self._answers(dxl_id):
+                return dxl_id
+        return None
 
     # -- discovery -------------------------------------------------------------------------------
     def ping(self, dxl_id: int) -> ServoInfo:
@@ -299,17 +314,19 @@ class DynamixelBus:
                 for dxl_id in ids:
                     group.addParam(dxl_id)
             attempt = 0
+            lacking: list[int] = []  # per failed attempt, the servo whose reply it lacked (plain sync read)
             while True:
                 result = self._port_call("sync read", group.fastSyncRead if fast else group.txRxPacket)
                 if result == COMM_SUCCESS:
                     break
+                if not fast:
+                    lacking += [next((i for i in ids if len(group.data_dict.get(i, ())) < length), -1)]
                 if result in _RETRYABLE and attempt < self.retries:
                     attempt += 1
                     self.retry_count += 1
                     self._port_call("sync read", self.port.clearPort)
                     continue
-                missing = [i for i in ids if not self._answers(i)]
-                raise CommError("sync read failed", missing[0] if missing else None, self._text(result))
+                raise CommError("sync read failed", self._silent_in(ids, lacking), self._text(result))
             for dxl_id in ids:
                 raw[dxl_id] = bytes(group.data_dict[dxl_id])
         out: dict[int, dict[Item, int]] = {}

@@ -304,3 +304,19 @@ def test_a_lossy_bus_is_retried_and_the_retries_are_counted_in_the_log(tmp_path,
     assert "retried exchanges" in capsys.readouterr().out
     summary = review_log(log)
     assert summary.run_completed and summary.retries > 0  # 5 % of the replies lost: retried, counted, completed
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_on_a_lossy_bus_the_servo_that_went_silent_is_the_one_named(fast: bool) -> None:
+    from drivers import CommError
+
+    simbus, bus, _ = open_sim_bus(ids=tuple(range(1, 9)), seed=3)
+    simbus.faults.drop_status_rate = 0.2  # one reply in five lost: a single ping blamed a healthy servo
+    simbus.faults.silent_ids = {6}
+    named = []
+    for _ in range(25):
+        with pytest.raises(CommError) as err:
+            bus.read_items(tuple(range(1, 9)), (Item.PRESENT_POSITION,), fast=fast)
+        named.append(err.value.servo_id)
+    assert named.count(6) >= 24, named  # its own missing reply (sync read) or pings with the bus's retries
+    bus.close()
