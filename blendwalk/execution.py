@@ -22,7 +22,14 @@ import numpy as np
 import planner
 from drivers import DynamixelBus, Item, StreamHooks, StreamReport
 from planner.locomotion.walking_pattern import Gait
-from planner.whole_body import OUTPUT_DT_S, WholeBodyParams, corrective_walk, plan_action_at, stand_up, walk_leg
+from planner.whole_body import (
+    WholeBodyParams,
+    corrective_walk,
+    plan_action_at,
+    stand_up,
+    walk_leg,
+    walk_samples,
+)
 from retarget.servo_mapping import TimeScaling, to_servo_trajectory
 
 from .action import upper_body_links
@@ -124,12 +131,6 @@ class ExecutedRun:
         times = np.concatenate(t)
         keep = np.concatenate([[True], np.diff(times) > 1e-9])
         return PlannedMotion(robot, scene, times[keep], np.concatenate(q)[keep], np.concatenate(roots)[keep], handover)
-
-
-def _resample(t_src: np.ndarray, values: np.ndarray, t_out: np.ndarray) -> np.ndarray:
-    flat = values.reshape(len(t_src), -1)
-    out = np.stack([np.interp(t_out, t_src, flat[:, j]) for j in range(flat.shape[1])], axis=1)
-    return out.reshape((len(t_out), *values.shape[1:]))
 
 
 def split_at_handover(motion: PlannedMotion) -> list[Phase]:
@@ -247,9 +248,7 @@ def _walk_in_legs(bus: DynamixelBus, cfg: RobotConfig, motion: PlannedMotion, pl
                            f"({why}); standing up after {j - 2} steps")
             break
         walk = leg
-        t = np.arange(0.0, float(walk.t_s[-1]) + 1e-9, OUTPUT_DT_S)
-        if not stream_phase(Phase("walk", t, _resample(walk.t_s, walk.q, t), _resample(walk.t_s, walk.root_in_world,
-                                                                                            t))):
+        if not stream_phase(Phase("walk", *walk_samples(walk))):
             return False
         j += n
     assert walk is not None

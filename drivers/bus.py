@@ -8,6 +8,7 @@ exactly the same code.
 from __future__ import annotations
 
 import termios
+from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -190,8 +191,9 @@ class DynamixelBus:
         and leaves the first missing one empty: the servos each attempt lacked are the suspects, the most often
         lacking first, confirmed by pings with the bus's retries (on a lossy bus a healthy servo's reply is lost now
         and then, a silent one's always). A fast sync read's replies come as one packet: every servo is pinged."""
-        suspects = sorted({i for i in lacking if i >= 0}, key=lambda i: (-list(lacking).count(i), list(ids).index(i)))
-        for dxl_id in suspects + [i for i in ids if i not in suspects]:
+        times_lacking = Counter(i for i in lacking if i >= 0)
+        suspects = [i for i, _ in times_lacking.most_common()]  # ties in the order first lacking (the read's order)
+        for dxl_id in suspects + [i for i in ids if i not in times_lacking]:
             if not self._answers(dxl_id):
                 return dxl_id
         return None

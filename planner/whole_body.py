@@ -49,7 +49,7 @@ from .model.transforms import invert_transform, make_transform, planar_poses, tr
 
 __all__ = ["WholeBodyParams", "WholeBodyPlan", "plan_whole_body", "REACH_DISTANCES_M", "OUTPUT_DT_S",
            "WHOLE_BODY_SCHEMA", "TimedAction", "plan_action_at", "STAND_DROP_M", "CorrectiveWalk", "corrective_walk",
-           "walk_leg", "stand_up", "MIN_STAND_KNEE_RAD", "LEG_DRIVE_SHARE"]
+           "walk_leg", "stand_up", "MIN_STAND_KNEE_RAD", "LEG_DRIVE_SHARE", "walk_samples"]
 
 WHOLE_BODY_SCHEMA = 1
 OUTPUT_DT_S = 0.01
@@ -109,6 +109,12 @@ def _resample(t_src: np.ndarray, values: np.ndarray, t_out: np.ndarray) -> np.nd
     flat = values.reshape(len(t_src), -1)
     out = np.stack([np.interp(t_out, t_src, flat[:, j]) for j in range(flat.shape[1])], axis=1)
     return out.reshape((len(t_out), *values.shape[1:]))
+
+
+def walk_samples(walk: WalkingPattern) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, q, roots) of ``walk`` every OUTPUT_DT_S from its start, as it is streamed."""
+    t = np.arange(0.0, float(walk.t_s[-1]) + 1e-9, OUTPUT_DT_S)
+    return t, _resample(walk.t_s, walk.q, t), _resample(walk.t_s, walk.root_in_world, t)
 
 
 _WARM: set[tuple[str, str, str]] = set()
@@ -337,22 +343,11 @@ def corrective_walk(robot: Robot, feet_now: list[tuple[float, float, float]], q_
     steps = footsteps_along(path, robot.steps)
     now = {"left": (lx, ly, lyaw), "right": (rx, ry, ryaw)}
     steps[:2] = [Footstep(f.side, *now[f.side], f.t_s) for f in steps[:2]]  # the stance: the feet as they are
-    walk, check = _walk_within(robot, steps, q_now, gait, drive, share=LEG_DRIVE_SHARE, slower=0)
+    walk = _walk_from_feet(robot, steps, q_now, gait, drive, None, body_checker, clearance_m, "the corrective steps")
     steps = retime_steps(steps, walk.gait or gait)
-    if walk.ik_unreachable or walk.limit_violations:
-        raise PlannerError(f"the legs cannot make the corrective steps ({walk.ik_unreachable} samples out of reach, "
-                           f"{walk.limit_violations} outside the joint limits)")
-    if check is not None and not check.within(LEG_DRIVE_SHARE):
-        raise PlannerError(f"the corrective steps ask too much of a joint: {check.describe()}")
-    if body_checker is not None:
-        hit = _walk_collision(body_checker.with_clearance(clearance_m), walk)
-        if hit is not None:
-            raise PlannerError(f"the corrective steps would come within {clearance_m * 1000:.0f} mm of an obstacle "
-                               f"at t={hit:.2f} s")
     base = robot.base_pose(*_standing_placement(steps))
     base[2, 3] -= STAND_DROP_M
-    t_w = np.arange(0.0, float(walk.t_s[-1]) + 1e-9, OUTPUT_DT_S)
-    q_w, r_w = _resample(walk.t_s, walk.q, t_w), _resample(walk.t_s, walk.root_in_world, t_w)
+    _, q_w, r_w = walk_samples(walk)
     q_up, r_up, _ = _stand_up(robot, walk.feet_in_world[-1], q_w[-1], r_w[-1], q_now, base, drive)
     q = np.concatenate([q_w, q_up[1:]])
     roots = np.concatenate([r_w, r_up[1:]])
@@ -379,17 +374,25 @@ def walk_leg(robot: Robot, feet_now: list[tuple[float, float, float]], ahead: li
     steps = [Footstep(first, *now[first], 0.0), Footstep(other, *now[other], 0.0)]
     for f in ahead:
         steps.append(within_step_limits(steps[-1], Footstep(f.side, f.x_m, f.y_m, f.yaw_rad, 0.0), robot.steps))
+    return _walk_from_feet(robot, steps, q_upper, gait, drive, arm_cycle, body_checker, clearance_m, "the next steps")
+
+
+def _walk_from_feet(robot: Robot, steps: list[Footstep], q_upper: np.ndarray, gait: Gait, drive: JointDrive | None,
+                    arm_cycle: np.ndarray | None, body_checker: CollisionChecker | None, clearance_m: float,
+                    what: str) -> WalkingPattern:
+    """The walk over ``steps`` (the first two: the feet as they are) at ``gait``, within LEG_DRIVE_SHARE of
+    ``drive`` (never re-made slower) and ``clearance_m`` from ``body_checker``'s obstacles; :class:`PlannerError`
+    saying what ``what`` cannot do otherwise."""
     walk, check = _walk_within(robot, steps, q_upper, gait, drive, arm_cycle, LEG_DRIVE_SHARE, slower=0)
     if walk.ik_unreachable or walk.limit_violations:
-        raise PlannerError(f"the legs cannot walk the next steps ({walk.ik_unreachable} samples out of reach, "
+        raise PlannerError(f"the legs cannot make {what} ({walk.ik_unreachable} samples out of reach, "
                            f"{walk.limit_violations} outside the joint limits)")
     if check is not None and not check.within(LEG_DRIVE_SHARE):
-        raise PlannerError(f"the next steps ask too much of a joint: {check.describe()}")
+        raise PlannerError(f"{what} ask too much of a joint: {check.describe()}")
     if body_checker is not None:
         hit = _walk_collision(body_checker.with_clearance(clearance_m), walk)
         if hit is not None:
-            raise PlannerError(f"the next steps would come within {clearance_m * 1000:.0f} mm of an obstacle "
-                               f"at t={hit:.2f} s")
+            raise PlannerError(f"{what} would come within {clearance_m * 1000:.0f} mm of an obstacle at t={hit:.2f} s")
     return walk
 
 
@@ -521,9 +524,7 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
             handover = 0.0
         else:
             t_walk_end = float(walk.t_s[-1])
-            t_w = np.arange(0.0, t_walk_end + 1e-9, OUTPUT_DT_S)
-            q_w = _resample(walk.t_s, walk.q, t_w)
-            r_w = _resample(walk.t_s, walk.root_in_world, t_w)
+            _, q_w, r_w = walk_samples(walk)
             q_up, r_up, retimed["stand"] = _stand_up(robot, walk.feet_in_world[-1], q_w[-1], r_w[-1], plan.q[0],
                                                        base, drive, lower_ok=False)
             legs = sorted(j for leg in robot.legs.values() for j in leg.q_indices)
