@@ -466,12 +466,16 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
                                    placement_from=placement, faults=faults)
     rep = result.report
     completed = result.run.completed if result.run is not None else rep.completed
-    retries = sum(r.retries for _, r, _ in result.run.phases) if result.run is not None else rep.retries
+    reports = [r for _, r, _ in result.run.phases] if result.run is not None else [rep]
+    retries = sum(r.retries for r in reports)
+    faulted = sum(r.exchange_faults for r in reports)
+    missed_reads = sum(sum(r.missed_reads.values()) for r in reports)
     why = (result.run.skipped if result.run is not None and result.run.skipped else rep.stopped_reason)
     print(f"dry run of {label} on the simulated bus: {rep.cycles} cycles at {args.rate:g} Hz, "
           f"{'completed' if completed else 'stopped: ' + why}, re-timed x{result.scaling.stretch:.2f}, "
           f"{result.limit_violations} limit violations, {rep.missed_cycles} missed cycles, {retries} retried "
-          f"exchanges, torque {rep.torque_on_exit}; log: {log_path.resolve()}")
+          f"exchanges ({faulted} status packets missed or corrupt, {missed_reads} state reads missed), torque "
+          f"{rep.torque_on_exit}; log: {log_path.resolve()}")
     if verdict is not None and result.twin is not None:
         print(format_verdict(verdict))
         if args.video:

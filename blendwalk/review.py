@@ -30,6 +30,9 @@ class ReviewSummary:
     limit_violations: int = 0
     missed_cycles: int = 0  # over every phase's stream
     retries: int = 0  # exchanges the bus retried (missed or corrupt status packets), over every phase
+    # exchanges whose status packet was missed or corrupt, by servo ("?": not known, a fast sync read's packet)
+    exchange_faults: dict[str, int] = field(default_factory=dict)
+    missed_reads: dict[str, int] = field(default_factory=dict)  # cycles whose state read failed, by servo
     stop_reason: str = ""
     run_completed: bool = False  # the stream reached the end of the trajectory (the stop event says so)
     torque_at_stop: str = ""
@@ -104,6 +107,12 @@ def review_log(path: Path, out_dir: Path | None = None) -> ReviewSummary:
     if skipped:  # a planned phase never streamed: the run did not do what was planned
         summary.run_completed = False
         summary.stop_reason = str(skipped[-1]["data"].get("why", "a planned phase was not run"))
+    for kind, into in (("exchange_fault", summary.exchange_faults), ("read_missed", summary.missed_reads)):
+        for e in events:
+            if e.get("kind") == kind:
+                who = e["data"].get("servo")
+                key = "?" if who is None else str(who)
+                into[key] = into.get(key, 0) + 1
     summary.errors = [f"{e['t_s']:.3f} s {e['kind']}: {e['data']}" for e in events if _is_error(e)]
     summary.errors += _mismatches(data.get("/plan", []), servos, cmds)
     t_cmd = np.array([c["t_s"] for c in cmds])
@@ -255,12 +264,20 @@ def _planned_versus_simulated(out_dir: Path, stem: str, plan: dict[str, Any], tr
     return str(out.resolve())
 
 
+def _fault_line(what: str, by_servo: dict[str, int]) -> str:
+    order = sorted(by_servo.items(), key=lambda kv: (-kv[1], kv[0]))
+    return f"{what}: {sum(by_servo.values())} (by servo: " + ", ".join(
+        f"{'fast sync read' if k == '?' else k} {n}" for k, n in order) + ")"
+
+
 def format_summary(s: ReviewSummary) -> str:
     lines = [f"log {s.log} ({'complete' if s.complete else 'INCOMPLETE: the run was cut short'}): {s.commands} "
              f"commands, {s.states} state reads over {s.duration_s:.2f} s",
              f"stop: {s.stop_reason}" + (f" (torque {s.torque_at_stop})" if s.torque_at_stop else "")
              + f"; missed cycles: {s.missed_cycles}; retried exchanges: {s.retries}; limit violations: "
              f"{s.limit_violations}",
+             *([_fault_line("status packets missed or corrupt", s.exchange_faults)] if s.exchange_faults else []),
+             *([_fault_line("state reads missed", s.missed_reads)] if s.missed_reads else []),
              f"{'joint':<16}{'max tracking error [deg]':>26}{'max temperature [C]':>22}"]
     lines += [f"{j:<16}{e:>26.2f}{s.max_temperature_c.get(j, float('nan')):>22.1f}"
               for j, e in s.max_tracking_error_deg.items()]

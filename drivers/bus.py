@@ -29,7 +29,7 @@ from .control_table import ControlTable, HardwareError, Item, control_table, mod
 from .errors import BaudRateError, BusError, CommError, HardwareFault, PortError, ServoError
 from .port import SUPPORTED_BAUD_RATES, make_port_handler
 
-__all__ = ["DynamixelBus", "ServoInfo", "DEFAULT_RETRIES"]
+__all__ = ["DynamixelBus", "ServoInfo", "ExchangeFault", "DEFAULT_RETRIES"]
 
 DEFAULT_RETRIES = 2
 _RETRYABLE = (COMM_RX_TIMEOUT, COMM_RX_CORRUPT)
@@ -38,6 +38,9 @@ _RETRYABLE = (COMM_RX_TIMEOUT, COMM_RX_CORRUPT)
 PORT_FAILURES: tuple[type[Exception], ...] = (OSError, termios.error)
 _OPEN_FAILURES: tuple[type[Exception], ...] = (OSError, termios.error, ValueError)  # pyserial: ValueError for bad settings
 _ALERT = 0x80
+_EXCHANGE_NAMES = {"readTxRx": "read", "writeTxRx": "write", "read1ByteTxRx": "read", "read2ByteTxRx": "read",
+                   "read4ByteTxRx": "read", "write1ByteTxRx": "write", "write2ByteTxRx": "write",
+                   "write4ByteTxRx": "write", "reboot": "reboot", "ping": "ping"}
 WATCHDOG_UNIT_MS = 20
 RETURN_DELAY_UNIT_US = 2
 
@@ -47,6 +50,17 @@ class ServoInfo:
     id: int
     model_number: int
     model: str  # "" when the model number is unknown
+
+
+@dataclass(frozen=True)
+class ExchangeFault:
+    """One exchange whose status packet did not come back, or came back corrupt."""
+
+    what: str  # the exchange: "ping", "read", "write", "sync read", ...
+    servo_id: int | None  # whose status packet (None: not known, as for a fast sync read's single packet)
+    kind: str  # "no reply" or "corrupt"
+    sdk_result: str  # the SDK's words
+    retried: bool  # the bus tried again (False: the retries were spent, the exchange failed)
 
 
 def _signed(value: int, size: int) -> int:
@@ -84,6 +98,9 @@ class DynamixelBus:
         self.retries = retries
         self.tables: dict[int, ControlTable] = {i: control_table(m) for i, m in (models or {}).items()}
         self.retry_count = 0
+        # every exchange that lost or garbled its status packet, as it happens (the streamer logs them)
+        self.on_exchange_fault: Callable[[ExchangeFault], None] | None = None
+        self.exchange_fault_count = 0
         self.alerts: set[int] = set()  # servos whose status packets carried the alert bit
         # the first port failure, kept: later calls report it (the SDK would say "Port is in use!" because its
         # busy flag stays set after an exception mid-exchange)
@@ -150,6 +167,12 @@ class DynamixelBus:
                 if bits:
                     raise HardwareFault(f"hardware error {HardwareError(bits)!r}", dxl_id, "", bits)
 
+    def _exchange_fault(self, what: str, dxl_id: int | None, result: int, retried: bool) -> None:
+        self.exchange_fault_count += 1
+        if self.on_exchange_fault is not None:
+            kind = "corrupt" if result == COMM_RX_CORRUPT else "no reply"
+            self.on_exchange_fault(ExchangeFault(what, dxl_id, kind, self._text(result), retried))
+
     def _port_call(self, what: str, fn: Callable[..., Any], *args: Any, dxl_id: int | None = None) -> Any:
         """Call something that touches the port. Any failure of the port itself becomes a :class:`PortError`
         naming its true cause; it is kept, and every later call raises it again instead of touching the port."""
@@ -166,12 +189,16 @@ class DynamixelBus:
         """Call an SDK TxRx function with bounded retries on a missed or corrupt status packet."""
         attempt = 0
         while True:
-            out = self._port_call(getattr(fn, "__name__", "exchange"), fn, self.port, dxl_id, *args, dxl_id=dxl_id)
+            what = _EXCHANGE_NAMES.get(getattr(fn, "__name__", ""), "exchange")
+            out = self._port_call(what, fn, self.port, dxl_id, *args, dxl_id=dxl_id)
             result = out[-2] if isinstance(out, tuple) and len(out) == 3 else out[0]
-            if result in _RETRYABLE and attempt < self.retries:
-                attempt += 1
-                self.retry_count += 1
-                continue
+            if result in _RETRYABLE:
+                retry = attempt < self.retries
+                self._exchange_fault(what, dxl_id, result, retry)
+                if retry:
+                    attempt += 1
+                    self.retry_count += 1
+                    continue
             return out
 
     def _answers(self, dxl_id: int) -> bool:
@@ -184,6 +211,8 @@ class DynamixelBus:
                 return False
             if result == COMM_SUCCESS:
                 return True
+            if result in _RETRYABLE:
+                self._exchange_fault("ping", dxl_id, result, True)
         return False
 
     def _silent_in(self, ids: Sequence[int], lacking: Sequence[int]) -> int | None:
@@ -321,9 +350,15 @@ class DynamixelBus:
                 result = self._port_call("sync read", group.fastSyncRead if fast else group.txRxPacket)
                 if result == COMM_SUCCESS:
                     break
+                missing: int | None = None
                 if not fast:
-                    lacking += [next((i for i in ids if len(group.data_dict.get(i, ())) < length), -1)]
-                if result in _RETRYABLE and attempt < self.retries:
+                    missing = next((i for i in ids if len(group.data_dict.get(i, ())) < length), -1)
+                    lacking.append(missing)
+                retry = result in _RETRYABLE and attempt < self.retries
+                if result in _RETRYABLE:
+                    self._exchange_fault("fast sync read" if fast else "sync read",
+                                         missing if missing is not None and missing >= 0 else None, result, retry)
+                if retry:
                     attempt += 1
                     self.retry_count += 1
                     self._port_call("sync read", self.port.clearPort)

@@ -14,28 +14,39 @@ of the velocity limit.
 The safe stop: after a completed motion the torque is held or released per ``on_exit``; on
 Ctrl-C, a bus error, a hardware error or a crash, per ``on_fault`` (hold, by default: a
 standing robot released mid-motion falls). The policy is applied servo by servo, going on
-past a servo that does not answer; each servo's bus watchdog, armed for the run, is
+past a servo that does not answer (tried STOP_ATTEMPTS times); each servo's bus watchdog, armed for the run, is
 disarmed only once its policy is applied, so a servo the stop could not reach is stopped
 by its watchdog. The report names the servos the stop could not reach.
+
+A lossy bus: the bus retries an exchange whose status packet is lost or corrupt; every such
+exchange is reported as an ``exchange_fault`` event (which exchange, whose packet, retried or
+not). A state read that fails all its retries costs that cycle's state (a ``read_missed``
+event naming the servo); the motion goes on, and stops only when one servo misses
+``max_missed_reads`` cycles in a row, naming it.
 """
 
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 
-from .bus import DynamixelBus
+from .bus import DynamixelBus, ExchangeFault
 from .clock import Clock, MonotonicClock
 from .control_table import HardwareError, Item
-from .errors import BusError, DriverError, HardwareFault
+from .errors import BusError, CommError, DriverError, HardwareFault, PortError
 
 __all__ = ["ServoLimits", "StreamHooks", "StreamReport", "Streamer", "TrajectoryLike", "ON_EXIT", "check_trajectory"]
 
 ON_EXIT = ("release", "hold")
+# setting up and stopping, an exchange is tried this many times (each with the bus's retries) before giving up: on a
+# lossy bus a healthy servo's acknowledgement is lost now and then
+STOP_ATTEMPTS = 4
+DEFAULT_MAX_MISSED_READS = 3  # cycles in a row one servo's state may be missing before the run stops (30 ms at 100 Hz)
 
 
 class TrajectoryLike(Protocol):
@@ -86,6 +97,8 @@ class StreamReport:
     unreached: dict[int, str] = field(default_factory=dict)  # servo ID -> why the stop could not apply its policy
     periods_s: list[float] = field(default_factory=list)
     retries: int = 0  # exchanges the bus retried (a status packet missed or corrupt) during the run
+    exchange_faults: int = 0  # exchanges whose status packet was missed or corrupt (retried or not), each logged
+    missed_reads: dict[int, int] = field(default_factory=dict)  # servo ID (-1: not known) -> state reads missed
 
 
 def check_trajectory(traj: TrajectoryLike, servo_ids: Sequence[int]) -> str:
@@ -122,7 +135,7 @@ class Streamer:
                  clock: Clock | None = None, read_every: int = 1, on_exit: str = "release", watchdog_ms: int = 200,
                  start_speed_share: float = 0.25, error_check_every: int = 10, hooks: StreamHooks | None = None,
                  state_items: Sequence[Item] = (Item.PRESENT_POSITION,), fast_read: bool = True,
-                 on_fault: str = "hold") -> None:
+                 on_fault: str = "hold", max_missed_reads: int = DEFAULT_MAX_MISSED_READS) -> None:
         for name, value in (("on_exit", on_exit), ("on_fault", on_fault)):
             if value not in ON_EXIT:
                 raise DriverError(f"{name} must be one of {', '.join(ON_EXIT)}, got {value!r}")
@@ -142,7 +155,12 @@ class Streamer:
         self.hooks = hooks or StreamHooks()
         self.state_items = tuple(state_items)
         self.fast_read = fast_read
+        if not (isinstance(max_missed_reads, int) and max_missed_reads >= 1):
+            raise DriverError(f"max_missed_reads must be a whole number >= 1, got {max_missed_reads!r}")
+        self.max_missed_reads = max_missed_reads
         self._retries_at_start = 0  # the bus's retry count when the current run began
+        self._faults_at_start = 0
+        self._miss_streak: Counter[int] = Counter()  # servo ID (-1: not known) -> state reads missed in a row
 
     # -- the invariants -------------------------------------------------------------------------
     def safe_goal(self, dxl_id: int, desired: float, previous: int, speed_share: float = 1.0) -> tuple[int, bool, bool]:
@@ -173,24 +191,64 @@ class Streamer:
         if self.hooks.on_command is not None:
             self.hooks.on_command(self.clock.now(), dict(goals))
 
-    def _read_state(self, ids: Sequence[int]) -> None:
-        state = self.bus.read_items(ids, self.state_items, fast=self.fast_read)
-        if self.hooks.on_state is not None:
+    def _on_exchange_fault(self, fault: ExchangeFault) -> None:
+        self._event("exchange_fault", what=fault.what, servo=fault.servo_id, fault=fault.kind, retried=fault.retried,
+                    sdk=fault.sdk_result)
+
+    def _tolerant_read(self, ids: Sequence[int], items: Sequence[Item], report: StreamReport
+                       ) -> dict[int, dict[Item, int]] | None:
+        """A state read during the motion: None when it failed all its retries (the cycle's state is missed);
+        raises :class:`CommError` once one servo has missed ``max_missed_reads`` cycles in a row."""
+        try:
+            state = self.bus.read_items(ids, items, fast=self.fast_read)
+        except PortError:
+            raise
+        except CommError as exc:
+            who = exc.servo_id if exc.servo_id is not None else -1
+            for other in list(self._miss_streak):
+                if other != who:
+                    del self._miss_streak[other]
+            self._miss_streak[who] += 1
+            report.missed_reads[who] = report.missed_reads.get(who, 0) + 1
+            streak = self._miss_streak[who]
+            self._event("read_missed", servo=exc.servo_id, in_a_row=streak, sdk=exc.sdk_result)
+            if streak >= self.max_missed_reads:
+                raise CommError(f"{streak} state reads in a row failed", exc.servo_id, exc.sdk_result) from None
+            return None
+        self._miss_streak.clear()
+        return state
+
+    def _read_state(self, ids: Sequence[int], report: StreamReport) -> None:
+        state = self._tolerant_read(ids, self.state_items, report)
+        if state is not None and self.hooks.on_state is not None:
             self.hooks.on_state(self.clock.now(), state)
+
+    def _insist(self, fn: Callable[..., Any], *args: Any) -> Any:
+        """``fn(*args)``, tried STOP_ATTEMPTS times while the servo does not answer (a port failure: at once)."""
+        for attempt in range(STOP_ATTEMPTS):
+            try:
+                return fn(*args)
+            except PortError:
+                raise
+            except CommError:
+                if attempt == STOP_ATTEMPTS - 1:
+                    raise
+        raise AssertionError("unreachable")
 
     def _held_goals(self, ids: Sequence[int]) -> dict[int, int]:
         """The goals of the servos whose torque is on, where they lie within the limits."""
         if not all(self.bus.table(i).has(Item.TORQUE_ENABLE) for i in ids):
             return {}
-        rows = {i: (self.bus.read(i, Item.TORQUE_ENABLE), self.bus.read(i, Item.GOAL_POSITION)) for i in ids}
+        rows = {i: (self._insist(self.bus.read, i, Item.TORQUE_ENABLE),
+                    self._insist(self.bus.read, i, Item.GOAL_POSITION)) for i in ids}
         return {i: goal for i, (torque, goal) in rows.items()
                 if torque and self.limits[i].min_tick <= goal <= self.limits[i].max_tick}
 
-    def _check_hardware(self, ids: Sequence[int]) -> None:
+    def _check_hardware(self, ids: Sequence[int], report: StreamReport) -> None:
         if not all(self.bus.table(i).has(Item.HARDWARE_ERROR_STATUS) for i in ids):
             return
-        errors = self.bus.read_items(ids, (Item.HARDWARE_ERROR_STATUS,), fast=self.fast_read)
-        for dxl_id, row in errors.items():
+        errors = self._tolerant_read(ids, (Item.HARDWARE_ERROR_STATUS,), report)
+        for dxl_id, row in (errors or {}).items():
             bits = row[Item.HARDWARE_ERROR_STATUS]
             if bits:
                 raise HardwareFault(f"hardware error {HardwareError(bits)!r}", dxl_id, "", bits)
@@ -206,7 +264,17 @@ class Streamer:
         goals_in = np.asarray(traj.goal_ticks, dtype=float)
         report = StreamReport()
         self._retries_at_start = self.bus.retry_count
-        present = self.bus.read_items(ids, (Item.PRESENT_POSITION,), fast=self.fast_read)
+        self._faults_at_start = self.bus.exchange_fault_count
+        self._miss_streak.clear()
+        saved_hook, self.bus.on_exchange_fault = self.bus.on_exchange_fault, self._on_exchange_fault
+        try:
+            return self._play(ids, times, goals_in, report)
+        finally:
+            self.bus.on_exchange_fault = saved_hook
+
+    def _play(self, ids: tuple[int, ...], times: np.ndarray, goals_in: np.ndarray,
+              report: StreamReport) -> StreamReport:
+        present = self._insist(self.bus.read_items, ids, (Item.PRESENT_POSITION,), self.fast_read)
         previous = {i: int(present[i][Item.PRESENT_POSITION]) for i in ids}
         outside = [i for i in ids if not self.limits[i].min_tick <= previous[i] <= self.limits[i].max_tick]
         if not outside:  # a servo already holding a goal (a run in phases) ramps from that goal, not from where it is
@@ -223,9 +291,11 @@ class Streamer:
             return report
         self._event("start", ids=list(ids), samples=len(times), rate_hz=self.rate_hz, present=dict(previous))
         try:
-            self.bus.torque(ids, True)
+            for dxl_id in ids:
+                self._insist(self.bus.torque, (dxl_id,), True)
             if self.watchdog_ms > 0:
-                self.bus.set_watchdog(ids, self.watchdog_ms)
+                for dxl_id in ids:
+                    self._insist(self.bus.set_watchdog, (dxl_id,), self.watchdog_ms)
                 self._event("watchdog_armed", timeout_ms=self.watchdog_ms)
             self._run(ids, times, goals_in, previous, report)
             report.completed = True
@@ -277,9 +347,9 @@ class Streamer:
             previous.update(goals)
             report.cycles += 1
             if self.read_every and report.cycles % self.read_every == 0:
-                self._read_state(ids)
+                self._read_state(ids, report)
             if self.error_check_every and report.cycles % self.error_check_every == 0:
-                self._check_hardware(ids)
+                self._check_hardware(ids, report)
             return reached
 
         first = {i: float(goals_in[0, c]) for c, i in enumerate(ids)}
@@ -315,7 +385,7 @@ class Streamer:
         report.stop_policy = policy
         for dxl_id in ids:
             try:
-                self._stop_one(dxl_id, policy, last_goals[dxl_id])
+                self._insist(self._stop_one, dxl_id, policy, last_goals[dxl_id])
             except BusError as exc:
                 report.unreached[dxl_id] = str(exc)
         done = "released" if policy == "release" else "held"
@@ -340,6 +410,9 @@ class Streamer:
             self._event("stop_failed", unreached={str(k): v for k, v in report.unreached.items()},
                         torque=report.torque_on_exit)
         report.retries = self.bus.retry_count - self._retries_at_start
+        report.exchange_faults = self.bus.exchange_fault_count - self._faults_at_start
         self._event("stop", reason=reason, completed=report.completed, policy=policy, torque=report.torque_on_exit,
                     unreached=sorted(report.unreached), cycles=report.cycles, missed_cycles=report.missed_cycles,
-                    clamped_goals=report.clamped_goals, limited_steps=report.limited_steps, retries=report.retries)
+                    clamped_goals=report.clamped_goals, limited_steps=report.limited_steps, retries=report.retries,
+                    exchange_faults=report.exchange_faults,
+                    missed_reads={str(k): v for k, v in sorted(report.missed_reads.items())})

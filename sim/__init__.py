@@ -16,7 +16,7 @@ if not os.environ.get("DISPLAY"):
     os.environ.setdefault("MUJOCO_GL", "osmesa")
 
 from .body import BodyModel, build_body, on_the_floor
-from .bus import Body, Faults, PortVanished, SimBus
+from .bus import Body, Faults, InjectedFault, PortVanished, SimBus
 from .errors import SimError
 from .motors import MOTORS, MotorSpec, motor_spec
 from .pty_server import PtyServer
@@ -29,4 +29,4 @@ install_url_handler()
 __all__ = ["Faults", "MotionModel", "PortVanished", "PtyServer", "SimBus", "SimError", "SimSerial", "SimServo",
            "install_url_handler", "register", "unregister", "url_for", "Body", "BodyModel", "build_body",
            "on_the_floor", "MOTORS", "MotorSpec", "motor_spec", "FirmwareState", "RECORD_PERIOD_S", "ContactEvent",
-           "ImuReading", "PhysicsTwin", "TwinServo", "TwinTrace"]
+           "ImuReading", "InjectedFault", "PhysicsTwin", "TwinServo", "TwinTrace"]

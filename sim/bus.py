@@ -14,14 +14,14 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 from drivers.control_table import HardwareError, Item, control_table
 
 from . import protocol as pr
 from .servo import MotionModel, SimServo
 
-__all__ = ["SimBus", "Faults", "PortVanished", "Body"]
+__all__ = ["SimBus", "Faults", "PortVanished", "Body", "InjectedFault"]
 
 BITS_PER_BYTE = 10
 CONTROL_PERIOD_S = 0.001  # the servos' control loop
@@ -44,6 +44,14 @@ class Faults:
     silent_at_s: dict[int, float] = field(default_factory=dict)  # servo ID -> when it stops answering
     overload_at_s: dict[int, float] = field(default_factory=dict)  # servo ID -> when it reports an overload
     vanish_at_s: float | None = None  # when the port vanishes
+
+
+class InjectedFault(NamedTuple):
+    """A status packet the bus dropped or corrupted: when (bus clock), whose, how."""
+
+    t_s: float
+    servo_id: int
+    kind: str  # "dropped" or "corrupted"
 
 
 class Body(Protocol):
@@ -77,6 +85,7 @@ class SimBus:
         self.lock = threading.Lock()
         self.received_packets = 0
         self.goal_log: list[tuple[float, int, int]] = []  # (time, id, goal) of every accepted goal write
+        self.fault_log: list[InjectedFault] = []  # every status packet the faults dropped or corrupted
         # a person moving the limbs: time since a servo's torque went off -> {id: position in ticks}, applied to
         # servos with torque off (kinesthetic teaching on the simulator)
         self.backdrive: Callable[[float], Mapping[int, float]] | None = None
@@ -174,18 +183,22 @@ class SimBus:
                     delay = s.settings()[2] * RETURN_DELAY_UNIT_S if s is not None else 0.0
                     if self.wire_timing:
                         wire_t += delay + len(reply) * self.byte_time_s()
-                    reply = self._maybe_fault(reply)
+                    reply = self._maybe_fault(reply, t)
                     if reply:
                         out.append((wire_t, reply))
             self._wire_busy_until = wire_t
             return out
 
-    def _maybe_fault(self, reply: bytes) -> bytes:
+    def _maybe_fault(self, reply: bytes, t: float) -> bytes:
+        """The reply as the faults leave it; each dropped or corrupted one goes into ``fault_log``."""
+        sender = reply[4] if self.protocol == 2.0 else reply[2]
         if self.faults.drop_status_rate and self.rng.random() < self.faults.drop_status_rate:
+            self.fault_log.append(InjectedFault(t, sender, "dropped"))
             return b""
         if self.faults.corrupt_status_rate and self.rng.random() < self.faults.corrupt_status_rate:
             b = bytearray(reply)
             b[-1] ^= 0x5A
+            self.fault_log.append(InjectedFault(t, sender, "corrupted"))
             return bytes(b)
         return reply
 

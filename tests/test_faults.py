@@ -296,7 +296,7 @@ def test_faults_from_the_command_line_strike_when_asked_and_bad_ones_are_refused
 
 
 def test_a_lossy_bus_is_retried_and_the_retries_are_counted_in_the_log(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
-    from blendwalk.review import review_log
+    from blendwalk.review import format_summary, review_log
 
     plan = _plan_file(tmp_path, times=np.linspace(0.0, 1.0, 11))
     log = tmp_path / "lossy.mcap"
@@ -304,6 +304,8 @@ def test_a_lossy_bus_is_retried_and_the_retries_are_counted_in_the_log(tmp_path,
     assert "retried exchanges" in capsys.readouterr().out
     summary = review_log(log)
     assert summary.run_completed and summary.retries > 0  # 5 % of the replies lost: retried, counted, completed
+    assert sum(summary.exchange_faults.values()) >= summary.retries  # each one logged (fast sync reads: "?")
+    assert "status packets missed or corrupt" in format_summary(summary)
 
 
 @pytest.mark.parametrize("fast", [False, True])
@@ -320,3 +322,63 @@ def test_on_a_lossy_bus_the_servo_that_went_silent_is_the_one_named(fast: bool) 
         named.append(err.value.servo_id)
     assert named.count(6) >= 24, named  # its own missing reply (sync read) or pings with the bus's retries
     bus.close()
+
+
+def _stream_with_events(simbus, bus, limits, seconds: float = 1.0):  # type: ignore[no-untyped-def]
+    events: list[tuple[float, str, dict]] = []  # type: ignore[type-arg]
+    hooks = StreamHooks(on_event=lambda t, kind, data: events.append((t, kind, dict(data))))
+    ids = tuple(lim.id for lim in limits)
+    t = np.linspace(0.0, seconds, 11)
+    traj = ServoTrajectory(t, ids, np.linspace(2000.0, 2200.0, len(t))[:, None].repeat(len(ids), axis=1))
+    report = Streamer(bus, limits, 100.0, clock=simbus.clock, hooks=hooks).play(traj)
+    return report, events
+
+
+def test_every_lost_or_corrupt_status_packet_is_logged_with_its_servo() -> None:
+    simbus, bus, _ = open_sim_bus(ids=(1, 2, 3, 4), seed=5)
+    simbus.faults.drop_status_rate, simbus.faults.corrupt_status_rate = 0.05, 0.03
+    limits = [ServoLimits(i, 1000, 3000, 1500.0) for i in (1, 2, 3, 4)]
+    report, events = _stream_with_events(simbus, bus, limits)
+    logged = [(t, d["servo"], d["fault"]) for t, kind, d in events if kind == "exchange_fault"]
+    injected = simbus.fault_log
+    assert report.completed and len(injected) > 10
+    assert report.exchange_faults == len(logged) == len(injected)  # one logged fault per packet lost or garbled
+    for fault, (t, servo, kind) in zip(injected, logged, strict=True):
+        assert servo == (None if fault.servo_id == 0xFE else fault.servo_id)  # a fast sync read: one packet for all
+        assert kind == ("no reply" if fault.kind == "dropped" else "corrupt")
+        assert fault.t_s <= t <= fault.t_s + 0.1
+    stop = [d for _, kind, d in events if kind == "stop"][-1]
+    assert stop["exchange_faults"] == len(injected) and stop["retries"] == report.retries
+    bus.close()
+
+
+def test_a_missed_state_read_costs_one_cycle_a_silent_servo_stops_the_run_by_name() -> None:
+    limits = [ServoLimits(i, 1000, 3000, 1500.0) for i in (1, 2, 3)]
+    simbus, bus, _ = open_sim_bus(seed=2)
+    bus.retries = 0  # every lost reply costs its read
+    simbus.faults.drop_status_rate = 0.05
+    report, events = _stream_with_events(simbus, bus, limits)
+    assert report.completed and sum(report.missed_reads.values()) > 0  # lost now and then: the motion went on
+    assert any(kind == "read_missed" for _, kind, _ in events)
+    bus.close()
+    simbus, bus, _ = open_sim_bus(seed=2)
+    simbus.faults.silent_at_s[2] = simbus.t0_s + 0.5
+    report, events = _stream_with_events(simbus, bus, limits)
+    assert not report.completed and "3 state reads in a row failed (servo 2)" in report.stopped_reason
+    misses = [(t, d) for t, kind, d in events if kind == "read_missed"]
+    assert [d["servo"] for _, d in misses] == [2, 2, 2] and [d["in_a_row"] for _, d in misses] == [1, 2, 3]
+    stop_t = [t for t, kind, _ in events if kind == "stop"][-1] - simbus.t0_s
+    assert 0.5 <= stop_t <= 0.8, stop_t
+    assert report.unreached.keys() == {2} and report.stop_policy == "hold"  # the others hold, the silent one cannot
+    bus.close()
+
+
+def test_on_a_lossy_bus_the_safe_stop_still_reaches_every_servo() -> None:
+    limits = [ServoLimits(i, 1000, 3000, 1500.0) for i in (1, 2, 3, 4)]
+    for seed in range(10):  # three replies in ten lost: an acknowledgement lost after all the bus's retries, often
+        simbus, bus, _ = open_sim_bus(ids=(1, 2, 3, 4), seed=seed)
+        simbus.faults.drop_status_rate = 0.3
+        report, _ = _stream_with_events(simbus, bus, limits, seconds=0.3)
+        assert report.unreached == {}, (seed, report.unreached)
+        assert all(simbus.servos[i].read_item(Item.BUS_WATCHDOG) == 0 for i in (1, 2, 3, 4))  # each one stopped
+        bus.close()
