@@ -27,10 +27,10 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import register_schema
 
-__all__ = ["TrajectoryLog", "read_log", "is_complete", "TOPICS", "FOXGLOVE_TOPICS", "write_footsteps"]
+__all__ = ["TrajectoryLog", "read_log", "read_log_checked", "is_complete", "TOPICS", "FOXGLOVE_TOPICS", "write_footsteps"]
 
 _CHUNK_BYTES = 16 * 1024
-TOPICS = {
+TOPICS: dict[str, dict[str, Any]] = {
     "/plan": {"type": "object", "properties": {"summary": {"type": "object"}, "joint_names": {"type": "array"},
                                                "times_s": {"type": "array"}, "q_rad": {"type": "array"}}},
     "/joint_commands": {"type": "object", "properties": {"t_s": {"type": "number"}, "goals": {"type": "object"}}},
@@ -98,24 +98,89 @@ class TrajectoryLog:
         self.close()
 
 
-def read_log(path: str | Path) -> dict[str, list[dict[str, Any]]]:
-    """All messages by topic, in file order. Reads a complete log, or everything a killed run left
-    before the chunk it was writing (the reader stops at the first incomplete record)."""
+_JSON_TYPES: dict[str, tuple[type, ...]] = {"object": (dict,), "array": (list,), "string": (str,),
+                                            "number": (int, float), "boolean": (bool,)}
+_SERVO_MAP_KEYS = ("id", "min_tick", "max_tick", "max_ticks_per_s", "rad_per_tick")
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and v == v and abs(v) != float("inf")
+
+
+def _malformed(topic: str, msg: Any) -> str:
+    """"" when ``msg`` has the shape its topic's schema (and the review) expects; otherwise what is wrong."""
+    if not isinstance(msg, dict):
+        return f"a {type(msg).__name__}, not an object"
+    properties: dict[str, dict[str, str]] = TOPICS.get(topic, {}).get("properties", {})
+    for key, spec in properties.items():
+        if key in msg and not (isinstance(msg[key], _JSON_TYPES[spec["type"]])
+                               and not (spec["type"] == "number" and not _number(msg[key]))):
+            return f"{key} is {str(msg[key])[:40]!r}, not a {spec['type']}"
+    if topic == "/joint_commands":
+        goals = msg.get("goals")
+        if not _number(msg.get("t_s")) or not isinstance(goals, dict) or not all(
+                isinstance(v, int) and not isinstance(v, bool) for v in goals.values()):
+            return "a command needs t_s and goals {servo ID: tick}"
+    if topic == "/joint_states":
+        servos = msg.get("servos")
+        if not _number(msg.get("t_s")) or not isinstance(servos, dict) or not all(
+                isinstance(row, dict) and all(_number(v) for v in row.values()) for row in servos.values()):
+            return "a state needs t_s and servos {servo ID: {item: value}}"
+    if topic == "/events":
+        if not _number(msg.get("t_s")) or not isinstance(msg.get("kind"), str) or not isinstance(msg.get("data"), dict):
+            return "an event needs t_s, kind and data"
+        data = msg["data"]
+        if msg["kind"] == "servo_map" and not (
+                _number(data.get("rate_hz")) and data["rate_hz"] > 0 and isinstance(data.get("servos"), list)
+                and all(isinstance(s, dict) and all(_number(s.get(k)) for k in _SERVO_MAP_KEYS)
+                        and isinstance(s.get("joint"), str) for s in data["servos"])):
+            return "a servo_map event needs rate_hz > 0 and servos with " + ", ".join(_SERVO_MAP_KEYS) + ", joint"
+    return ""
+
+
+def read_log_checked(path: str | Path) -> tuple[dict[str, list[dict[str, Any]]], list[str]]:
+    """All well-formed messages by topic, in file order, and what is damaged: a record that fails its CRC or cannot
+    be parsed before the end of the file (what follows it is lost), a message that is not JSON or not of its
+    topic's shape (left out). A log a killed run left, cut short at its end, is not damaged: see :func:`is_complete`."""
     out: dict[str, list[dict[str, Any]]] = {t: [] for t in TOPICS}
+    damage: list[str] = []
+    malformed: dict[str, tuple[int, str]] = {}
     topics: dict[int, str] = {}
-    with Path(path).open("rb") as fh:
+    p = Path(path)
+    size = p.stat().st_size
+    with p.open("rb") as fh:
         try:
-            for record in StreamReader(fh).records:
+            for record in StreamReader(fh, validate_crcs=True).records:
                 if isinstance(record, Channel):
                     topics[record.id] = record.topic
                 elif isinstance(record, Message):
                     topic = topics.get(record.channel_id, "?")
                     if topic in FOXGLOVE_TOPICS:  # protobuf, for Foxglove: not needed by the review
                         continue
-                    out.setdefault(topic, []).append(json.loads(record.data))
-        except (EndOfFile, McapError, EOFError, ValueError, OSError, struct_error):
-            pass  # a truncated tail: keep what was complete
-    return out
+                    try:
+                        msg = json.loads(record.data)
+                        why = _malformed(topic, msg)
+                    except (ValueError, RecursionError) as exc:
+                        why = f"not JSON ({type(exc).__name__})"
+                    if why:
+                        n, first = malformed.get(topic, (0, why))
+                        malformed[topic] = (n + 1, first)
+                    else:
+                        out.setdefault(topic, []).append(msg)
+        except (EndOfFile, McapError, EOFError, ValueError, OSError, struct_error, UnicodeDecodeError) as exc:
+            at = fh.tell()
+            if not isinstance(exc, EndOfFile | EOFError) or at < size:
+                damage.append(f"the file is damaged near byte {at} of {size} ({type(exc).__name__}: "
+                              f"{str(exc)[:80]}); what follows is lost")
+    damage += [f"{n} malformed message(s) on {topic} left out (the first: {first})"
+               for topic, (n, first) in malformed.items()]
+    return out, damage
+
+
+def read_log(path: str | Path) -> dict[str, list[dict[str, Any]]]:
+    """All well-formed messages by topic, in file order (:func:`read_log_checked` without its report). Reads a
+    complete log, or everything a killed run left before the chunk it was writing."""
+    return read_log_checked(path)[0]
 
 
 def is_complete(path: str | Path) -> bool:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -71,8 +72,18 @@ def load_plan(path: str | Path) -> PlanFile:
             plan = PlanFile(str(z["robot"]), str(z["scene"]), tuple(str(n) for n in z["joint_names"]), z["times_s"],
                             z["q_rad"], json.loads(str(z["summary"])), **extra,
                             handover_t_s=float(z["handover_t_s"]) if "handover_t_s" in z.files else 0.0)
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
-        raise UserError(f"{path}: not a blendwalk plan file ({exc})") from None
+    except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        raise UserError(f"{path}: not a blendwalk plan file, or a damaged one ({type(exc).__name__}: "
+                        f"{str(exc)[:120]}); re-run 'blendwalk plan'") from None
+    _check_fields(path, plan)
+    return plan
+
+
+def _check_fields(path: Path, plan: PlanFile) -> None:
+    """Every field of a plan read from a file: shape, dtype, finite, times increasing; :class:`UserError` naming the
+    field otherwise."""
+    if not isinstance(plan.summary, dict):
+        raise UserError(f"{path}: summary: expected a JSON object, got {type(plan.summary).__name__}")
     problem = times_problem(plan.times_s)
     if problem:
         raise UserError(f"{path}: times_s: {problem}")
@@ -84,7 +95,19 @@ def load_plan(path: str | Path) -> PlanFile:
     dup = sorted({n for n in plan.joint_names if plan.joint_names.count(n) > 1})
     if dup:
         raise UserError(f"{path}: joint_names: {', '.join(dup)} named more than once")
-    return plan
+    n = len(plan.times_s)
+    for name, arr, shapes in (("root_in_world", plan.root_in_world, ((0, 4, 4), (n, 4, 4))),
+                              ("footsteps", plan.footsteps, None), ("root_path", plan.root_path, None)):
+        width = _EMPTY[name].shape[1:]
+        ok_shape = arr.shape in shapes if shapes is not None else (arr.ndim == 1 + len(width) and arr.shape[1:] == width)
+        if not ok_shape:
+            want = " or ".join(str(s) for s in shapes) if shapes is not None else f"(rows, {', '.join(map(str, width))})"
+            raise UserError(f"{path}: {name} is {arr.shape}; expected {want}")
+        if not np.issubdtype(arr.dtype, np.number) or not np.all(np.isfinite(arr)):
+            raise UserError(f"{path}: {name} must hold finite numbers (dtype {arr.dtype})")
+    t0, t1 = float(plan.times_s[0]), float(plan.times_s[-1])
+    if not (np.isfinite(plan.handover_t_s) and t0 <= plan.handover_t_s <= t1):
+        raise UserError(f"{path}: handover_t_s is {plan.handover_t_s}; expected a time within the plan [{t0}, {t1}] s")
 
 
 def require_plan_fits(source: str | Path, joint_names: tuple[str, ...] | list[str], times_s: np.ndarray,

@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from .errors import UserError
-from .log import is_complete, read_log
+from .log import is_complete, read_log_checked
 
 __all__ = ["ReviewSummary", "review_log", "format_summary"]
 
@@ -37,6 +37,7 @@ class ReviewSummary:
     run_completed: bool = False  # the stream reached the end of the trajectory (the stop event says so)
     torque_at_stop: str = ""
     errors: list[str] = field(default_factory=list)
+    damage: list[str] = field(default_factory=list)  # what of the file could not be read (see read_log_checked)
     pictures: list[str] = field(default_factory=list)
     body: dict[str, Any] | None = None  # the physics twin's verdict (a dry run with the body), or None
 
@@ -83,7 +84,10 @@ def review_log(path: Path, out_dir: Path | None = None) -> ReviewSummary:
     """Read a log, check it, and draw its plots (when ``out_dir`` is given)."""
     if not path.is_file():
         raise UserError(f"{path}: no such log file")
-    data = read_log(path)
+    try:
+        data, damage = read_log_checked(path)
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read the log ({exc.strerror or exc})") from None
     events = data.get("/events", [])
     maps = [e for e in events if e.get("kind") == "servo_map"]
     if not maps:
@@ -91,7 +95,7 @@ def review_log(path: Path, out_dir: Path | None = None) -> ReviewSummary:
     servos = maps[0]["data"]["servos"]
     rate = float(maps[0]["data"]["rate_hz"])
     cmds, states = data.get("/joint_commands", []), data.get("/joint_states", [])
-    summary = ReviewSummary(str(path), is_complete(path), len(cmds), len(states),
+    summary = ReviewSummary(str(path), is_complete(path) and not damage, len(cmds), len(states),
                             float(cmds[-1]["t_s"] - cmds[0]["t_s"]) if cmds else 0.0)
     stops = [e for e in events if e.get("kind") == "stop"]
     if stops:
@@ -115,6 +119,7 @@ def review_log(path: Path, out_dir: Path | None = None) -> ReviewSummary:
                 into[key] = into.get(key, 0) + 1
     summary.errors = [f"{e['t_s']:.3f} s {e['kind']}: {e['data']}" for e in events if _is_error(e)]
     summary.errors += _mismatches(data.get("/plan", []), servos, cmds)
+    summary.damage = damage
     t_cmd = np.array([c["t_s"] for c in cmds])
     t_state = np.array([s["t_s"] for s in states])
     per_servo = {}
@@ -271,7 +276,9 @@ def _fault_line(what: str, by_servo: dict[str, int]) -> str:
 
 
 def format_summary(s: ReviewSummary) -> str:
-    lines = [f"log {s.log} ({'complete' if s.complete else 'INCOMPLETE: the run was cut short'}): {s.commands} "
+    state = "complete" if s.complete else ("DAMAGED: " + "; ".join(s.damage) if s.damage
+                                           else "INCOMPLETE: the run was cut short")
+    lines = [f"log {s.log} ({state}): {s.commands} "
              f"commands, {s.states} state reads over {s.duration_s:.2f} s",
              f"stop: {s.stop_reason}" + (f" (torque {s.torque_at_stop})" if s.torque_at_stop else "")
              + f"; missed cycles: {s.missed_cycles}; retried exchanges: {s.retries}; limit violations: "

@@ -14,6 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
+from planner.errors import ConfigError
+from planner.model.config_fields import read_utf8
+
 from .errors import RetargetError
 
 __all__ = ["BvhError", "BvhJoint", "BvhMotion", "read_bvh", "parse_bvh", "write_bvh", "CHANNEL_NAMES",
@@ -139,9 +142,10 @@ def matrices_to_euler(order: str, R: np.ndarray) -> np.ndarray:
 def read_bvh(path: str | Path) -> BvhMotion:
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8", errors="strict")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise BvhError(p, 0, f"cannot read the file: {exc}") from None
+        text = read_utf8(p, "a BVH file (UTF-8 text)")
+    except ConfigError as exc:  # its field is "<line N>" for a byte that is not UTF-8, "<file>" otherwise
+        line = int(exc.field[6:-1]) if exc.field.startswith("<line ") else 0
+        raise BvhError(p, line, f"cannot read the file: {exc.got}") from None
     return parse_bvh(text, p)
 
 
@@ -255,9 +259,12 @@ def parse_bvh(text: str, path: Path | None = None) -> BvhMotion:
         raise err(i + 1, "expected MOTION")
     i += 1
     frames_line = lines[i].split() if i < len(lines) else []
-    if len(frames_line) != 2 or frames_line[0] != "Frames:" or not frames_line[1].isdigit():
-        raise err(i + 1, "expected 'Frames: N'")
+    if len(frames_line) != 2 or frames_line[0] != "Frames:" or not (frames_line[1].isascii()
+                                                                     and frames_line[1].isdigit()):
+        raise err(i + 1, "expected 'Frames: N' (N a whole number of frames, in ASCII digits)")
     n_frames = int(frames_line[1])
+    if n_frames < 1:
+        raise err(i + 1, "'Frames: 0': the clip has no motion; a clip needs at least one frame")
     i += 1
     ft = lines[i].split() if i < len(lines) else []
     if len(ft) != 3 or ft[:2] != ["Frame", "Time:"]:

@@ -38,6 +38,9 @@ __all__ = ["ON_EXIT_CHOICES", "PROTOCOLS", "BusConfig", "ServoMap", "ServoSpec",
 ON_EXIT_CHOICES = ("release", "hold")
 PROTOCOLS = (1.0, 2.0)
 MAX_SERVO_ID = 252
+# Below these a motion would stream for hours (a limit of 1e-9 rad/s never ends): a typo, not a servo setting.
+MIN_VELOCITY_RAD_S = 0.05
+MIN_ACCELERATION_RAD_S2 = 0.05
 
 
 @dataclass(frozen=True)
@@ -130,9 +133,13 @@ def load_servo_map(path: str | Path, joint_limits: Mapping[str, tuple[float, flo
         lo, hi = f.number("min_position_rad"), f.number("max_position_rad")
         if lo >= hi:
             raise f.error("min_position_rad", f"a value below max_position_rad ({hi})", lo)
+        if bus.baud_rate not in model.baud_rates:
+            raise bf.error("baud_rate", f"a rate the {model.name} (servo {joint!r}) can be set to: "
+                           + ", ".join(str(b) for b in model.baud_rates), bus.baud_rate)
         spec = ServoSpec(joint, sid, model, f.integer("zero_offset_ticks", 0), direction, lo, hi,
-                         f.number("max_velocity_rad_s", positive=True),
-                         f.number("max_acceleration_rad_s2", positive=True) if f.has("max_acceleration_rad_s2") else None)
+                         f.number("max_velocity_rad_s", minimum=MIN_VELOCITY_RAD_S),
+                         f.number("max_acceleration_rad_s2", minimum=MIN_ACCELERATION_RAD_S2)
+                         if f.has("max_acceleration_rad_s2") else None)
         for key, angle in (("min_position_rad", lo), ("max_position_rad", hi)):
             tick = spec.rad_to_tick(angle)
             if not 0 <= tick <= model.max_tick:

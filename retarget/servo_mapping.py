@@ -21,6 +21,7 @@ from .servo_map import ServoMap
 __all__ = ["ServoTrajectory", "TimeScaling", "to_servo_trajectory", "time_scale", "joint_mismatch", "times_problem"]
 
 _LIMIT_SLACK_RAD = 1e-9
+MAX_DURATION_S = 3600.0  # a trajectory longer than an hour is refused: a limit set wrong, not a motion
 
 
 @dataclass(frozen=True)
@@ -141,6 +142,11 @@ def to_servo_trajectory(times_s: np.ndarray, q: np.ndarray, joint_names: Sequenc
     vmax = np.array([s.max_velocity_rad_s for s in specs])
     amax = np.array([math.inf if s.max_acceleration_rad_s2 is None else s.max_acceleration_rad_s2 for s in specs])
     new_t, scaling = time_scale(np.asarray(times_s, dtype=float), qs, vmax, amax, [s.joint for s in specs])
+    if new_t[-1] - new_t[0] > MAX_DURATION_S:
+        raise RetargetError(f"re-timed to the servo map's limits the trajectory would last {new_t[-1] - new_t[0]:.3g} s "
+                            f"(x{scaling.stretch:.3g}, set by joint {scaling.limiting_joint!r}'s {scaling.limit} limit at "
+                            f"t={scaling.at_time_s:.2f} s), more than the {MAX_DURATION_S:g} s a trajectory may last: check "
+                            "that limit in the servo map")
     ticks = np.empty(qs.shape, dtype=np.int64)
     for k, s in enumerate(specs):
         m = s.model

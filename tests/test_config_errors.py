@@ -58,6 +58,21 @@ ROBOT_CASES = [
     ("typo in a field name", "direction = 1", "directoin = 1", r"directoin: expected a known field"),
     ("bad protocol", "protocol = 2.0", "protocol = 3.0", r"bus\.protocol: expected 1\.0 or 2\.0"),
     ("missing URDF", 'urdf = "bw_humanoid.urdf"', 'urdf = "nope.urdf"', r"robot\.urdf: expected a path to an existing file"),
+    # what the files mean, not only their syntax (check runs what the later stages rely on)
+    ("end effector off the arm", 'end_effector = "r_hand_tip"', 'end_effector = "torso"',
+     r"robot\.arms\.right\.end_effector: expected a link at the end of the chain, below joint 'r_el' \(got 'torso'\)"),
+    ("arm joints out of order", '["r_sho_pitch", "r_sho_roll", "r_sho_yaw", "r_el"]',
+     '["r_sho_pitch", "r_el", "r_sho_yaw", "r_sho_roll"]', r"robot\.arms\.right\.joints: expected joints in order"),
+    ("a leg joint in an arm", '["l_sho_pitch", "l_sho_roll", "l_sho_yaw", "l_el"]',
+     '["l_sho_pitch", "l_sho_roll", "l_sho_yaw", "l_el", "l_knee"]', r"robot\.arms\.left\.joints: expected joints in order"),
+    ("a foot lift of a kilometre", "foot_lift_m = 0.03", "foot_lift_m = 1e9",
+     r"robot\.steps\.foot_lift_m: expected a number <= 1"),
+    ("a baud rate the servo cannot be set to", "baud_rate = 1000000", "baud_rate = 123",
+     r"bus\.baud_rate: expected a rate the XM430-W350 .* can be set to: 9600, 57600"),
+    ("protocol 1.0 with X-series servos", "protocol = 2.0", "protocol = 1.0",
+     r"model: expected a model that speaks protocol 1\.0 \(XM430-W350 speaks 2\.0\)"),
+    ("a velocity limit that never ends", "max_velocity_rad_s = 3.854", "max_velocity_rad_s = 1e-9",
+     r"servos\.r_sho_pitch\.max_velocity_rad_s: expected a number >= 0\.05"),
 ]
 
 
@@ -69,6 +84,24 @@ def test_robot_config_errors(tmp_path: Path, label: str, old: str, new: str, pat
     text = _one_line(info.value)
     assert text.startswith(str(path)), text
     assert re.search(pattern, text), text
+
+
+def test_files_that_are_not_utf8_or_not_files_at_all(tmp_path: Path) -> None:
+    path = _copy_robot(tmp_path)
+    path.write_bytes(path.read_bytes().replace(b'name = "bw_humanoid"', b'name = "bw_humano\xff"'))
+    with pytest.raises(planner.ConfigError, match=r"<line 5>: expected UTF-8 text \(got byte 0xff at offset \d+"):
+        load_robot_config(path)
+    other = tmp_path / "other"
+    other.mkdir()
+    robot = _copy_robot(other)
+    urdf = other / "bw_humanoid.urdf"
+    urdf.write_bytes(urdf.read_bytes().replace(b"<robot", b"<!-- \xfe -->\n<robot", 1))
+    with pytest.raises(planner.ConfigError, match=r"bw_humanoid\.urdf: <line \d+>: expected UTF-8 text"):
+        load_robot_config(robot)
+    for bad, why in ((str(tmp_path / "a\0b.toml"), "the path contains a NUL byte"),
+                     (str(tmp_path / ("x" * 5000)), "the path is too long"), (str(tmp_path), "not a regular file")):
+        with pytest.raises(planner.ConfigError, match=why):
+            load_robot_config(bad)
 
 
 # -- URDF ---------------------------------------------------------------------------------
@@ -85,6 +118,10 @@ URDF_CASES = [
      r"joint\[head_pan\]\.limit: expected a <limit> element"),
     ("bad joint type", 'name="head_pan" type="revolute"', 'name="head_pan" type="ball"',
      r"joint\[head_pan\]\.type: expected one of revolute, continuous, prismatic, fixed"),
+    ("origin of 1e308", '<origin xyz="0.0000 0.0000 0.1200"', '<origin xyz="0.0 1e308 0.12"',
+     r"joint\[head_pan\]\.origin\.xyz: expected offsets within \+-10 m"),
+    ("a prismatic joint", 'name="head_pan" type="revolute"', 'name="head_pan" type="prismatic"',
+     r"joint\[head_pan\]\.type: expected revolute, continuous or fixed"),
     ("missing mesh", '<geometry><sphere radius="0.0400"/></geometry>',
      '<geometry><mesh filename="meshes/head.stl"/></geometry>',
      r"link\[head\]\.collision\[0\]\.geometry\.mesh\.filename: expected a mesh file that exists"),
@@ -143,6 +180,10 @@ SCENE_CASES = [
      r"obstacle\[6\]\.type: expected one of 'box', 'sphere', 'cylinder', 'mesh', 'pointcloud'"),
     ("duplicate obstacle name", 'name = "bottle"', 'name = "cup"', r"obstacle\[4\]\.name: expected unique obstacle names"),
     ("bad TOML", "[target]", "[target", r"<syntax>: expected valid TOML"),
+    ("a coordinate of 1e308", "xyz_m = [1.05, 0.0, 0.28]", "xyz_m = [1.05, 1e308, 0.28]",
+     r"obstacle\[0\]\.xyz_m: expected a list of 3 numbers within \+-100"),
+    ("a target a kilometre away", "position_m = [0.90, -0.08, 0.40]", "position_m = [1000.0, -0.08, 0.40]",
+     r"target\.position_m: expected a list of 3 numbers within \+-100"),
 ]
 
 
@@ -154,6 +195,44 @@ def test_scene_errors(tmp_path: Path, label: str, old: str, new: str, pattern: s
     text = _one_line(info.value)
     assert text.startswith(str(path)), text
     assert re.search(pattern, text), text
+
+
+def _ply(vertices: int, faces: list[list[int]], binary: bool = True) -> bytes:
+    import struct
+
+    head = (f"ply\nformat {'binary_little_endian' if binary else 'ascii'} 1.0\nelement vertex {vertices}\n"
+            "property float x\nproperty float y\nproperty float z\n"
+            f"element face {len(faces)}\nproperty list uchar uint vertex_indices\nend_header\n").encode()
+    points = [(0.0, 0.0, 0.0), (0.1, 0.0, 0.0), (0.0, 0.1, 0.0)]
+    if not binary:
+        return head + "".join(f"{x} {y} {z}\n" for x, y, z in points).encode() + "".join(
+            f"{len(f)} {' '.join(map(str, f))}\n" for f in faces).encode()
+    return head + b"".join(struct.pack("<3f", *p) for p in points) + b"".join(
+        struct.pack(f"<B{len(f)}I", len(f), *f) for f in faces)
+
+
+@pytest.mark.parametrize(("data", "pattern"), [
+    (_ply(3, [[0, 1, 4_000_000_000]]), r"face\[0\] of cabinet\.ply\) \(got 4000000000\)"),  # open3d: a segfault
+    (_ply(1_000_000_000, [[0, 1, 2]], binary=False), r"at most 5,000,000 .*\(got 1,000,000,000\)"),  # open3d: 23 GB
+    (_ply(400_000, [[0, 1, 2]]), r"expected at least 4,800,001 bytes for the elements the header announces"),
+    (_ply(3, [[0, 1]]), r"expected at least 3 vertex indices \(face\[0\] of cabinet\.ply\)"),
+    (b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n", r"a PLY header ending in 'end_header'"),
+])
+def test_a_bad_ply_is_refused_before_anything_reads_it(tmp_path: Path, data: bytes, pattern: str) -> None:
+    scene = _copy_scene(tmp_path, "point_over")
+    (tmp_path / "assets" / "cabinet.ply").write_bytes(data)
+    with pytest.raises(planner.ConfigError) as info:
+        planner.load_scene(scene)
+    text = _one_line(info.value)
+    assert text.startswith(f"{scene}: obstacle[0].file: expected"), text
+    assert re.search(pattern, text), text
+
+
+def test_a_good_ply_of_triangles_and_quads_is_read_whole(tmp_path: Path) -> None:
+    scene = _copy_scene(tmp_path, "point_over")
+    (tmp_path / "assets" / "cabinet.ply").write_bytes(_ply(3, [[0, 1, 2], [0, 1, 2, 1]]))  # a quad: two triangles
+    obstacle = planner.load_scene(scene).obstacles[0]
+    assert obstacle.triangle_count == 3
 
 
 def test_empty_mesh_and_empty_cloud_files(tmp_path: Path) -> None:

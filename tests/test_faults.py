@@ -382,3 +382,64 @@ def test_on_a_lossy_bus_the_safe_stop_still_reaches_every_servo() -> None:
         assert report.unreached == {}, (seed, report.unreached)
         assert all(simbus.servos[i].read_item(Item.BUS_WATCHDOG) == 0 for i in (1, 2, 3, 4))  # each one stopped
         bus.close()
+
+
+# -- 7. bad input never crashes (the fuzzer: tests/test_fuzz.py) -----------------------------------------
+
+def test_a_bvh_without_frames_is_refused_in_one_line() -> None:
+    from retarget import RetargetError
+    from retarget.bvh import parse_bvh
+
+    text = (Path(__file__).resolve().parent.parent / "configs/actions/point/point_00_straight.bvh").read_text()
+    for frames, words in (("Frames: 0", "the clip has no motion"), ("Frames: \u00b2", "in ASCII digits")):
+        with pytest.raises(RetargetError, match=words):
+            parse_bvh(text.replace(next(ln for ln in text.splitlines() if ln.startswith("Frames:")), frames))
+
+
+def test_a_plan_file_is_checked_field_by_field(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from blendwalk.planfile import load_plan
+
+    good = load_plan(_plan_file(tmp_path))
+    for field, value, words in (("root_in_world", np.zeros((2, 4, 4)), "root_in_world is (2, 4, 4)"),
+                                ("footsteps", np.full((1, 5), np.nan), "footsteps must hold finite numbers"),
+                                ("handover_t_s", float("nan"), "handover_t_s is nan"),
+                                ("summary", [1, 2], "summary: expected a JSON object")):
+        path = tmp_path / f"bad_{field}.npz"
+        save_plan(path, PlanFile(**{**good.__dict__, field: value}))
+        assert words in _one_error(capsys, ["dry-run", str(path), "--no-physics"])
+
+
+def test_a_trajectory_of_hours_is_refused_not_streamed_for_ever() -> None:
+    cfg = load_robot_config("bw_humanoid")
+    t = np.array([0.0, 7200.0])
+    q = np.repeat(cfg.robot.home()[None], 2, axis=0)
+    with pytest.raises(RetargetError, match="would last 7.2e\\+03 s .* more than the 3600 s"):
+        to_servo_trajectory(t, q, cfg.robot.joint_names, cfg.servo_map)
+
+
+def test_a_log_damaged_mid_file_reads_as_damaged_with_what_was_recovered(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from blendwalk.review import review_log
+
+    log = tmp_path / "run.mcap"
+    assert main(["dry-run", str(_plan_file(tmp_path, times=np.linspace(0.0, 2.0, 21))), "--no-physics",
+                 "--log", str(log)]) == 0
+    whole = review_log(log)
+    data = bytearray(log.read_bytes())
+    middle = len(data) // 2
+    data[middle:middle + 16] = bytes(16)
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data))
+    summary = review_log(damaged)
+    assert whole.complete and not whole.damage
+    assert not summary.complete and summary.damage and "damaged near byte" in summary.damage[0]
+    assert 0 < summary.commands < whole.commands  # what came before the damage is kept
+    assert main(["review", str(damaged), "--out", str(tmp_path)]) == 1
+    assert "DAMAGED" in capsys.readouterr().out
+
+
+def test_a_start_too_far_from_the_target_is_refused_before_the_floor_grid_is_built(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    scene = tmp_path / "far.toml"
+    scene.write_text((SCENES / "light_switch.toml").read_text().replace("xy_m = [0.0, 0.0]", "xy_m = [-90.0, -90.0]")
+                     .replace('robot = "../robots/', f'robot = "{ROBOTS}/').replace('"assets/', f'"{SCENES}/assets/'))
+    assert "floor's grid would need 2,385,370 cells (at most 1,000,000); start the robot nearer" in \
+        _one_error(capsys, ["plan", str(scene), "--out", str(tmp_path / "far.npz")])

@@ -18,6 +18,7 @@ from scipy.spatial import cKDTree
 
 from ..errors import SceneError
 from ..model.transforms import invert_transform, transform_points
+from .mesh_files import read_mesh, read_point_cloud
 
 __all__ = [
     "OBSTACLE_KINDS",
@@ -311,14 +312,12 @@ class PointCloudObstacle(Obstacle):
 
 
 def load_mesh_file(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices and triangles of a mesh file read with open3d (may be empty)."""
-    o3d = _open3d()
-    mesh = o3d.io.read_triangle_mesh(str(path))
-    return np.asarray(mesh.vertices, dtype=float), np.asarray(mesh.triangles, dtype=np.int64)
+    """Vertices and triangles of a mesh file (may be empty), checked before it is read
+    (:func:`~planner.collision.mesh_files.read_mesh`); a bad file raises :class:`ConfigError` naming it."""
+    return read_mesh(path)
 
 
 def load_point_cloud_file(path: Path) -> np.ndarray:
-    o3d = _open3d()
-    cloud = o3d.io.read_point_cloud(str(path))
-    return np.asarray(cloud.points, dtype=float)
+    """Points of a point-cloud file, checked before it is read (:func:`~planner.collision.mesh_files.read_point_cloud`)."""
+    return read_point_cloud(path)
 

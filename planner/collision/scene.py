@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..model.config_fields import Fields, load_toml
 from ..model.transforms import make_transform
 from .obstacles import (
@@ -53,6 +54,11 @@ from .obstacles import (
 __all__ = ["ACTIONS", "Placement", "Scene", "Target", "load_scene"]
 
 ACTIONS = ("point", "reach", "press", "pour")
+# Bounds that keep a run finite (a 1e308 coordinate would size the floor guide's grid and the walk search): a scene is
+# a room or a floor, not a city.
+MAX_EXTENT_M = 100.0
+MAX_ANGLE_DEG = 3600.0
+MAX_MESH_SCALE = 1000.0
 
 
 @dataclass(frozen=True)
@@ -94,8 +100,8 @@ class Scene:
 
 
 def _pose(f: Fields) -> np.ndarray:
-    xyz = f.vector("xyz_m", 3, (0.0, 0.0, 0.0))
-    rpy = np.radians(f.vector("rpy_deg", 3, (0.0, 0.0, 0.0)))
+    xyz = f.vector("xyz_m", 3, (0.0, 0.0, 0.0), limit=MAX_EXTENT_M)
+    rpy = np.radians(f.vector("rpy_deg", 3, (0.0, 0.0, 0.0), limit=MAX_ANGLE_DEG))
     return make_transform(xyz, rpy)
 
 
@@ -106,34 +112,50 @@ def _obstacle(f: Fields, index: int) -> Obstacle:
     pose = _pose(f)
     if kind == "box":
         f.reject_unknown(common + ["size_m"])
-        return BoxObstacle(name, pose, f.vector("size_m", 3, positive=True))
+        return BoxObstacle(name, pose, f.vector("size_m", 3, positive=True, limit=MAX_EXTENT_M))
     if kind == "sphere":
         f.reject_unknown(common + ["radius_m"])
-        return SphereObstacle(name, pose, f.number("radius_m", positive=True))
+        return SphereObstacle(name, pose, f.number("radius_m", positive=True, maximum=MAX_EXTENT_M))
     if kind == "cylinder":
         f.reject_unknown(common + ["radius_m", "height_m"])
-        return CylinderObstacle(name, pose, f.number("radius_m", positive=True), f.number("height_m", positive=True))
+        return CylinderObstacle(name, pose, f.number("radius_m", positive=True, maximum=MAX_EXTENT_M),
+                                f.number("height_m", positive=True, maximum=MAX_EXTENT_M))
     path = f.file("file")
     if kind == "mesh":
         f.reject_unknown(common + ["file", "scale"])
         if path.suffix.lower() not in MESH_SUFFIXES:
             raise f.error("file", "a mesh file (" + ", ".join(MESH_SUFFIXES) + ")", path.name)
-        scale = f.number("scale", 1.0, positive=True)
-        vertices, triangles = load_mesh_file(path)
+        scale = f.number("scale", 1.0, positive=True, maximum=MAX_MESH_SCALE)
+        try:
+            vertices, triangles = load_mesh_file(path)
+        except ConfigError as exc:
+            raise f.error("file", f"{exc.expected} ({exc.field} of {path.name})", exc.got) from None
         if triangles.shape[0] == 0:
             raise f.error("file", "a mesh with at least one triangle", f"{path.name}: empty or unreadable")
         if not np.all(np.isfinite(vertices)):
             raise f.error("file", "a mesh with finite vertex coordinates", f"{path.name}: NaN or inf")
+        _within_extent(f, "file", path, vertices * scale)
         return MeshObstacle(name, pose, vertices * scale, triangles, path)
     f.reject_unknown(common + ["file", "point_radius_m"])
     if path.suffix.lower() not in CLOUD_SUFFIXES:
         raise f.error("file", "a point-cloud file (" + ", ".join(CLOUD_SUFFIXES) + ")", path.name)
-    points = load_point_cloud_file(path)
+    try:
+        points = load_point_cloud_file(path)
+    except ConfigError as exc:
+        raise f.error("file", f"{exc.expected} ({exc.field} of {path.name})", exc.got) from None
     if points.shape[0] == 0:
         raise f.error("file", "a point cloud with at least one point", f"{path.name}: empty or unreadable")
     if not np.all(np.isfinite(points)):
         raise f.error("file", "a point cloud with finite coordinates", f"{path.name}: NaN or inf")
+    _within_extent(f, "file", path, points)
     return PointCloudObstacle(name, pose, points, f.number("point_radius_m", 0.005, positive=True), path)
+
+
+def _within_extent(f: Fields, key: str, path: Path, points: np.ndarray) -> None:
+    reach = float(np.abs(points).max()) if points.size else 0.0
+    if reach > MAX_EXTENT_M:
+        raise f.error(key, f"coordinates (after scale) within +-{MAX_EXTENT_M:g} m of the obstacle's origin",
+                      f"{path.name}: a point {reach:.3g} m away (a file in millimetres? set scale = 0.001)")
 
 
 def load_scene(path: str | Path) -> Scene:
@@ -148,14 +170,15 @@ def load_scene(path: str | Path) -> Scene:
     if root.has("start"):
         st = root.table("start")
         st.reject_unknown(["xy_m", "yaw_deg"])
-        xy = st.vector("xy_m", 2, (0.0, 0.0))
-        start = Placement(float(xy[0]), float(xy[1]), float(np.radians(st.number("yaw_deg", 0.0))))
+        xy = st.vector("xy_m", 2, (0.0, 0.0), limit=MAX_EXTENT_M)
+        yaw = st.number("yaw_deg", 0.0, minimum=-MAX_ANGLE_DEG, maximum=MAX_ANGLE_DEG)
+        start = Placement(float(xy[0]), float(xy[1]), float(np.radians(yaw)))
     tf = root.table("target")
     tf.reject_unknown(["action", "position_m", "orientation_rpy_deg", "arm"])
     orientation = None
     if tf.has("orientation_rpy_deg"):
-        orientation = make_transform(None, np.radians(tf.vector("orientation_rpy_deg", 3)))[:3, :3]
-    target = Target(tf.string("action", choices=ACTIONS), tf.vector("position_m", 3), orientation,
+        orientation = make_transform(None, np.radians(tf.vector("orientation_rpy_deg", 3, limit=MAX_ANGLE_DEG)))[:3, :3]
+    target = Target(tf.string("action", choices=ACTIONS), tf.vector("position_m", 3, limit=MAX_EXTENT_M), orientation,
                     tf.string("arm") if tf.has("arm") else None)
     obstacles = tuple(_obstacle(f, i) for i, f in enumerate(root.tables("obstacle", [])))
     names = [o.name for o in obstacles]

@@ -17,12 +17,14 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from ..collision.collision import CollisionChecker
+from ..errors import PlannerError
 from ..model.transforms import planar_poses
 from .astar import ReachRegion
 
 __all__ = ["FloorGuide", "build_floor_guide"]
 
 DEFAULT_CELL_M = 0.06
+MAX_CELLS = 1_000_000  # about 60 m x 60 m at 6 cm: a walk beyond that is not one the planner should attempt
 _HEADINGS = (0.0, math.pi / 2)
 
 
@@ -55,6 +57,11 @@ def build_floor_guide(body_checker: CollisionChecker, q_stand: np.ndarray, base_
     hi = np.maximum(start_xy_m, (tx, ty)) + margin_m
     nx = int(math.ceil((hi[0] - lo[0]) / cell_m)) + 1
     ny = int(math.ceil((hi[1] - lo[1]) / cell_m)) + 1
+    if nx * ny > MAX_CELLS:
+        away_m = math.hypot(tx - start_xy_m[0], ty - start_xy_m[1])
+        raise PlannerError(f"the start {tuple(round(v, 2) for v in start_xy_m)} is {away_m:.1f} m from the target: "
+                           f"the floor's grid would need {nx * ny:,} cells (at most {MAX_CELLS:,}); "
+                           "start the robot nearer the target")
     xs = lo[0] + np.arange(nx) * cell_m
     ys = lo[1] + np.arange(ny) * cell_m
     X, Y = np.meshgrid(xs, ys, indexing="ij")

@@ -16,21 +16,64 @@ import numpy as np
 
 from ..errors import ConfigError
 
-__all__ = ["Fields", "load_toml"]
+__all__ = ["Fields", "load_toml", "existing_file", "read_utf8", "MAX_PATH_CHARS", "MAX_TEXT_FILE_BYTES"]
+
+MAX_PATH_CHARS = 4096  # Linux's PATH_MAX
+MAX_NAME_CHARS = 255  # Linux's NAME_MAX, per path component
+MAX_TEXT_FILE_BYTES = 256 << 20  # a robot, scene or motion file larger than this is refused before it is read
+
+
+def existing_file(path: str | Path, expected: str) -> Path:
+    """``path`` as a Path to an existing regular file; otherwise :class:`ConfigError` saying why (no such file,
+    a NUL byte in the name, a name too long, not a regular file, not readable)."""
+    text = str(path)
+    shown = Path(text[:80] + "..." if len(text) > 80 else text.replace("\0", "\\0"))
+    if "\0" in text:
+        raise ConfigError(shown, "<file>", expected, "the path contains a NUL byte")
+    if len(text) > MAX_PATH_CHARS or any(len(part) > MAX_NAME_CHARS for part in Path(text).parts):
+        raise ConfigError(shown, "<file>", expected, f"the path is too long ({len(text)} characters; a name may have "
+                          f"{MAX_NAME_CHARS}, a path {MAX_PATH_CHARS})")
+    p = Path(text)
+    try:
+        regular = p.is_file()
+    except OSError as exc:
+        raise ConfigError(p, "<file>", expected, exc.strerror or str(exc)) from None
+    if not regular:
+        raise ConfigError(p, "<file>", expected, "no such file" if not p.exists() else "not a regular file")
+    return p
+
+
+def _decode_error(p: Path, data: bytes, exc: UnicodeDecodeError) -> ConfigError:
+    line = data.count(b"\n", 0, exc.start) + 1
+    return ConfigError(p, f"<line {line}>", "UTF-8 text", f"byte 0x{data[exc.start]:02x} at offset {exc.start} is not "
+                       "UTF-8: save the file as UTF-8")
+
+
+def read_utf8(path: str | Path, expected: str) -> str:
+    """The text of a UTF-8 file (at most MAX_TEXT_FILE_BYTES), or :class:`ConfigError` naming the offending byte's
+    line."""
+    p = existing_file(path, expected)
+    try:
+        size = p.stat().st_size
+        if size > MAX_TEXT_FILE_BYTES:
+            raise ConfigError(p, "<file>", expected, f"{size} bytes, more than the {MAX_TEXT_FILE_BYTES >> 20} MiB "
+                              "a text file may have")
+        data = p.read_bytes()
+    except OSError as exc:
+        raise ConfigError(p, "<file>", expected, exc.strerror or str(exc)) from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise _decode_error(p, data, exc) from None
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file, turning I/O and syntax problems into :class:`ConfigError`."""
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(p, "<file>", "an existing TOML file", "no such file")
+    """Read a TOML file, turning I/O, encoding and syntax problems into :class:`ConfigError`."""
+    text = read_utf8(path, "an existing TOML file")
     try:
-        with p.open("rb") as fh:
-            return tomllib.load(fh)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(p, "<syntax>", "valid TOML", str(exc)) from None
-    except OSError as exc:
-        raise ConfigError(p, "<file>", "a readable TOML file", exc.strerror or str(exc)) from None
+        raise ConfigError(Path(path), "<syntax>", "valid TOML", str(exc)) from None
 
 
 def _show(value: Any) -> str:
@@ -126,7 +169,8 @@ class Fields:
         return value
 
     def vector(self, key: str, size: int, default: Sequence[float] | None = None, *,
-               positive: bool = False) -> np.ndarray:
+               positive: bool = False, limit: float | None = None) -> np.ndarray:
+        """A list of ``size`` finite numbers (each > 0 if ``positive``; within +-``limit`` if given)."""
         value = self._get(key, _REQUIRED if default is None else list(default))
         ok = isinstance(value, list) and len(value) == size and all(
             isinstance(v, int | float) and not isinstance(v, bool) for v in value)
@@ -137,6 +181,8 @@ class Fields:
             raise self.error(key, f"a list of {size} finite numbers", value)
         if positive and np.any(arr <= 0.0):
             raise self.error(key, f"a list of {size} numbers > 0", value)
+        if limit is not None and np.any(np.abs(arr) > limit):
+            raise self.error(key, f"a list of {size} numbers within +-{limit:g}", value)
         return arr
 
     def strings(self, key: str, default: Sequence[str] | None = None) -> list[str]:

@@ -6,6 +6,7 @@ sections belong to :mod:`retarget`) that names its URDF.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -19,6 +20,9 @@ from .kinematics import KinematicTree
 from .urdf import UrdfModel, parse_urdf
 
 __all__ = ["ArmSpec", "HeadSpec", "LegSpec", "Robot", "StepLimits", "load_robot"]
+
+MAX_STEP_M = 1.0
+MAX_STEP_PERIOD_S = 10.0
 
 
 @dataclass(frozen=True)
@@ -173,7 +177,10 @@ def _mesh_bounds(model: UrdfModel) -> dict[str, tuple[np.ndarray, np.ndarray]]:
             if not p.is_file():
                 raise ConfigError(model.path, field, "a mesh file that exists (relative to the URDF)",
                                   f"{rel!r}: no such file")
-            vertices, triangles = load_mesh_file(p)
+            try:
+                vertices, triangles = load_mesh_file(p)
+            except ConfigError as exc:
+                raise ConfigError(model.path, field, f"{exc.expected} ({exc.field} of {rel})", exc.got) from None
             if triangles.shape[0] == 0:
                 raise ConfigError(model.path, field, "a mesh with at least one triangle", f"{rel!r}: empty or unreadable")
             out[shape.mesh_path] = (vertices.min(axis=0), vertices.max(axis=0))
@@ -187,6 +194,28 @@ def _q_indices(tree: KinematicTree, joints: list[str], f: Fields, key: str) -> t
             raise f.error(key, "names of movable URDF joints (" + ", ".join(tree.joint_names) + ")", repr(name))
         out.append(tree.joint_index(name))
     return tuple(out)
+
+
+def _below(tree: KinematicTree, link: int, ancestor: int) -> bool:
+    """``link`` is ``ancestor`` or lies below it in the tree."""
+    while link >= 0:
+        if link == ancestor:
+            return True
+        link = tree.parent_of_link(link) if link > 0 else -1
+    return False
+
+
+def _check_chain(tree: KinematicTree, f: Fields, key: str, joints: list[str], tip_key: str, tip: int) -> None:
+    """The joints of ``key`` form one chain from the body outward (each below the one before), and the link
+    ``tip_key`` lies below the last one."""
+    order = [tree.tree_joint_names.index(j) for j in joints]
+    for (a, ja), (b, jb) in zip(zip(joints, order, strict=True), zip(joints[1:], order[1:], strict=True), strict=False):
+        if not _below(tree, int(tree.parent_link[jb]), ja + 1):
+            raise f.error(key, "joints in order along one chain, from the body outward",
+                          f"{b!r} does not come after {a!r}")
+    if not _below(tree, tip, order[-1] + 1):
+        raise f.error(tip_key, f"a link at the end of the chain, below joint {joints[-1]!r}",
+                      repr(tree.link_names[tip]))
 
 
 def _link(tree: KinematicTree, f: Fields, key: str) -> int:
@@ -204,6 +233,10 @@ def load_robot(path: str | Path) -> Robot:
     rf = root.table("robot")
     rf.reject_unknown(["name", "urdf", "base_height_m", "legged", "arms", "head", "legs", "steps"])
     model = parse_urdf(rf.file("urdf"))
+    sliding = [j.name for j in model.joints if j.type == "prismatic"]
+    if sliding:  # every movable joint is driven by a servo, and a servo turns
+        raise ConfigError(model.path, f"joint[{sliding[0]}].type", "revolute, continuous or fixed (each movable "
+                          "joint has a servo, and a servo turns)", "prismatic")
     tree = KinematicTree(model)
     arms: dict[str, ArmSpec] = {}
     arms_f = rf.table("arms")
@@ -217,6 +250,7 @@ def load_robot(path: str | Path) -> Robot:
             raise af.error("joints", "at least 2 arm joints (shoulder to elbow)", joints)
         idx = _q_indices(tree, joints, af, "joints")
         eef = _link(tree, af, "end_effector")
+        _check_chain(tree, af, "joints", joints, "end_effector", eef)
         first_joint = tree.tree_joint_names.index(joints[0])
         shoulder = int(tree.parent_link[first_joint])
         arms[arm_name] = ArmSpec(arm_name, tuple(joints), idx, eef, af.string("end_effector"), shoulder)
@@ -237,17 +271,27 @@ def load_robot(path: str | Path) -> Robot:
             joints = g.strings("joints")
             if len(joints) != 6:
                 raise g.error("joints", "6 leg joints (hip yaw, roll, pitch, knee, ankle pitch, roll)", joints)
-            legs[leg_name] = LegSpec(leg_name, tuple(joints), _q_indices(tree, joints, g, "joints"), _link(tree, g, "sole"))
+            sole = _link(tree, g, "sole")
+            q_idx = _q_indices(tree, joints, g, "joints")
+            _check_chain(tree, g, "joints", joints, "sole", sole)
+            shared = [j for a in arms.values() for j in a.joint_names if j in joints]
+            if shared:
+                raise g.error("joints", "leg joints that are in no arm", f"{shared[0]!r} is in an arm too")
+            legs[leg_name] = LegSpec(leg_name, tuple(joints), q_idx, sole)
     if legged and len(legs) != 2:
         raise rf.error("legs", "two leg tables ([robot.legs.left], [robot.legs.right]) for a legged robot",
                        f"{len(legs)} found")
     steps = None
     if rf.has("steps"):
         sf = rf.table("steps")
-        steps = StepLimits(sf.number("max_length_m", positive=True), sf.number("max_width_m", positive=True),
-                           sf.number("min_width_m", positive=True), sf.number("max_turn_rad", positive=True),
-                           sf.number("period_s", positive=True), sf.number("double_support_ratio", minimum=0.0, maximum=0.9),
-                           sf.number("foot_lift_m", positive=True))
+        m = MAX_STEP_M  # a step, a stance or a foot lift longer than a metre is not a servo humanoid's
+        steps = StepLimits(sf.number("max_length_m", positive=True, maximum=m),
+                           sf.number("max_width_m", positive=True, maximum=m),
+                           sf.number("min_width_m", positive=True, maximum=m),
+                           sf.number("max_turn_rad", positive=True, maximum=math.pi),
+                           sf.number("period_s", positive=True, maximum=MAX_STEP_PERIOD_S),
+                           sf.number("double_support_ratio", minimum=0.0, maximum=0.9),
+                           sf.number("foot_lift_m", positive=True, maximum=m))
         if steps.min_width_m > steps.max_width_m:
             raise sf.error("min_width_m", f"a value <= max_width_m ({steps.max_width_m})", steps.min_width_m)
     base_h = rf.number("base_height_m", 0.0, minimum=0.0)

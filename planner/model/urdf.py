@@ -15,11 +15,14 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
+from .config_fields import read_utf8
 from .transforms import make_transform
 
 __all__ = ["JOINT_TYPES", "CollisionShape", "UrdfJoint", "UrdfLink", "UrdfModel", "parse_urdf", "parse_urdf_string"]
 
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
+MAX_ORIGIN_M = 10.0  # a joint or link offset beyond this is a unit mistake (millimetres) or garbage
+MAX_ORIGIN_RAD = 100.0
 SHAPE_KINDS = ("box", "cylinder", "sphere", "capsule", "mesh")
 
 
@@ -93,7 +96,12 @@ def _origin(elem: ET.Element | None, where: str, path: Path | None) -> np.ndarra
     if elem is None:
         return np.eye(4)
     xyz = _floats(elem.get("xyz"), 3, f"{where}.origin.xyz", path, (0.0, 0.0, 0.0))
+    if max(abs(v) for v in xyz) > MAX_ORIGIN_M:
+        raise ConfigError(path, f"{where}.origin.xyz", f"offsets within +-{MAX_ORIGIN_M:g} m (metres, a robot's size)",
+                          repr(elem.get("xyz")))
     rpy = _floats(elem.get("rpy"), 3, f"{where}.origin.rpy", path, (0.0, 0.0, 0.0))
+    if max(abs(v) for v in rpy) > MAX_ORIGIN_RAD:
+        raise ConfigError(path, f"{where}.origin.rpy", f"angles within +-{MAX_ORIGIN_RAD:g} rad", repr(elem.get("rpy")))
     return make_transform(np.array(xyz), np.array(rpy))
 
 
@@ -138,10 +146,7 @@ def _parse_geometry(geom: ET.Element, where: str, path: Path | None) -> tuple[st
 
 def parse_urdf(path: str | Path) -> UrdfModel:
     """Read a URDF file. Raises :class:`ConfigError` on any malformed or inconsistent content."""
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(p, "<file>", "an existing URDF file", "no such file")
-    return parse_urdf_string(p.read_text(encoding="utf-8"), p)
+    return parse_urdf_string(read_utf8(path, "an existing URDF file"), Path(path))
 
 
 def parse_urdf_string(text: str, path: Path | None = None) -> UrdfModel:
