@@ -55,6 +55,13 @@ def cmd_check(args: argparse.Namespace) -> int:
             _print_limits(cfg)
         else:
             s = planner.load_scene(shipped_scene(item))
+            if s.robot_path is not None:  # what the planner would find before searching: say it now
+                robot = load_robot_config(s.robot_path).robot
+                t = s.target
+                body = planner.CollisionChecker(robot, s.obstacles, self_collision=False)
+                for field, why in planner.scene_conflicts(robot, body, t.position_in_world_m, t.action,
+                                                          (s.start.x_m, s.start.y_m, s.start.yaw_rad)):
+                    raise planner.ConfigError(s.source, field, "a scene the robot can act in", why)
             print(f"{item}: scene {s.name!r}, action {s.target.action!r}, {len(s.obstacles)} obstacles "
                   f"({s.triangle_count} triangles): OK")
     return 0

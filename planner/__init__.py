@@ -74,7 +74,7 @@ from .model import (
     rpy_to_matrix,
     transform_points,
 )
-from .whole_body import WholeBodyParams, WholeBodyPlan, plan_whole_body
+from .whole_body import WholeBodyParams, WholeBodyPlan, plan_whole_body, scene_conflicts
 
 __all__ = [
     "ActionPlan", "PlanStats", "PlannerParams", "plan_action",
@@ -87,5 +87,5 @@ __all__ = [
     "Footstep", "footsteps_along", "step_limit_violations", "LegGeometry", "leg_geometry", "solve_leg",
     "solve_leg_batch", "ReachRegion", "SegmentPath", "WalkNode", "segment_paths", "transition_transforms", "unroll",
     "WalkingPattern", "generate_walk", "sole_rectangle", "zmp_support_margins", "PreviewController",
-    "WholeBodyParams", "WholeBodyPlan", "plan_whole_body",
+    "WholeBodyParams", "WholeBodyPlan", "plan_whole_body", "scene_conflicts",
 ]

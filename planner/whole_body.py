@@ -23,8 +23,10 @@ target's own surface.
 from __future__ import annotations
 
 import math
+import re
 import time
-from collections.abc import Callable
+from collections import Counter
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -33,7 +35,7 @@ from .actions.action_db import ActionDatabase
 from .actions.action_planner import ActionPlan, PlannerParams, plan_action
 from .actions.joint_rrt import joint_path
 from .collision.collision import CollisionChecker
-from .collision.obstacles import SphereObstacle
+from .collision.obstacles import Obstacle, SphereObstacle
 from .errors import PlannerError
 from .locomotion.astar import ReachRegion, SegmentPath, UnrollStats, WalkNode, unroll, walk_root_path
 from .locomotion.floor_plan import build_floor_guide
@@ -47,7 +49,8 @@ from .model.robot import Robot
 from .model.timing import path_bounds, retime
 from .model.transforms import invert_transform, make_transform, planar_poses, transform_points
 
-__all__ = ["WholeBodyParams", "WholeBodyPlan", "plan_whole_body", "REACH_DISTANCES_M", "OUTPUT_DT_S",
+__all__ = ["WholeBodyParams", "WholeBodyPlan", "plan_whole_body", "scene_conflicts", "FailureTally",
+           "REACH_DISTANCES_M", "OUTPUT_DT_S",
            "WHOLE_BODY_SCHEMA", "TimedAction", "plan_action_at", "STAND_DROP_M", "CorrectiveWalk", "corrective_walk",
            "walk_leg", "stand_up", "MIN_STAND_KNEE_RAD", "LEG_DRIVE_SHARE", "walk_samples"]
 
@@ -449,6 +452,87 @@ def _stand_up(robot: Robot, soles: np.ndarray, q_last: np.ndarray, root_last: np
     return _stance_legs(robot, soles, r_up, q_up), r_up, ratio  # the soles exactly where they are
 
 
+INSIDE_DEPTH_M = 0.005  # a press or reach target may lie on a surface; this deep inside a solid it cannot be touched
+SOLID_TARGET_ACTIONS = ("press", "reach")  # a pointing or pouring target may lie inside what it names (a cup)
+
+
+def scene_conflicts(robot: Robot, body_checker: CollisionChecker, target_in_world_m: np.ndarray, action: str,
+                    start: tuple[float, float, float]) -> list[tuple[str, str]]:
+    """What makes a scene impossible before any search, as (the scene's field, words naming the obstacle): the
+    robot standing at its start inside an obstacle (at rest; ``body_checker``: the whole robot against the scene), a
+    press or reach target inside a solid obstacle."""
+    out = []
+    obstacles: Sequence[Obstacle] = body_checker.obstacle_set.obstacles
+    poses = robot.tree.fk(robot.home(), robot.base_pose(*start))
+    points = np.concatenate([poses[:, :3, 3], robot.capsules.world_segments(poses)[0]])
+    target = np.asarray(target_in_world_m, dtype=float)
+    for o in obstacles:
+        if action in SOLID_TARGET_ACTIONS:
+            depth = -float(o.signed_distance(target[None])[0])
+            if depth > INSIDE_DEPTH_M:
+                out.append(("target.position_m", f"the target {tuple(round(float(v), 3) for v in target)} lies "
+                            f"{depth * 1000:.0f} mm inside obstacle {o.name!r}: a {action} target must be on its "
+                            "surface or in free space"))
+    if body_checker.at(robot.base_pose(*start)).collides(robot.home()):
+        d = [float(o.signed_distance(points).min()) for o in obstacles]
+        worst = obstacles[int(np.argmin(d))].name if obstacles else "?"
+        out.append(("start.xy_m", f"the robot at its start ({start[0]:.2f}, {start[1]:.2f}) m stands inside "
+                    f"obstacle {worst!r}: move the start"))
+    return out
+
+
+COVERAGE_SLACK_M = 0.05  # how far beyond its examples' strokes a blend may still reach (blends are not hulls)
+
+
+def coverage_conflict(robot: Robot, db: ActionDatabase, target_in_world_m: np.ndarray, base_z_m: float,
+                      start: tuple[float, float, float] | None = None) -> str:
+    """Why no placement can bring the target within the examples' reach, or "": a press or reach target higher or
+    lower than every example's stroke (the robot moves over the floor, not up or down); for a robot that cannot
+    walk (``start`` given), one farther from its shoulder than every stroke."""
+    if db.action not in SOLID_TARGET_ACTIONS or len(db.reached_m) == 0:
+        return ""
+    z = float(target_in_world_m[2]) - base_z_m
+    lo, hi = float(db.reached_m[:, 2].min()), float(db.reached_m[:, 2].max())
+    if not lo - COVERAGE_SLACK_M <= z <= hi + COVERAGE_SLACK_M:
+        return (f"the target is {target_in_world_m[2]:.2f} m above the floor; the {db.arm} arm's {db.action} examples "
+                f"reach from {lo + base_z_m:.2f} to {hi + base_z_m:.2f} m: no placement brings it within reach "
+                "(add examples at that height, or move the target)")
+    if start is not None:
+        base = robot.base_pose(*start)
+        base[2, 3] = base_z_m
+        local = transform_points(invert_transform(base), np.asarray(target_in_world_m, dtype=float)[None])[0]
+        d = np.linalg.norm(db.reached_m - local, axis=1).min()
+        if d > COVERAGE_SLACK_M:
+            return (f"the target is {d * 1000:.0f} mm from the nearest of the {db.arm} arm's {db.action} strokes and "
+                    "the robot cannot walk: move the target or the robot")
+    return ""
+
+
+class FailureTally:
+    """Why the placements failed, counted by kind (the reason's words before its figures), with the first reason of
+    each kind and the smallest inverse-blending residual."""
+
+    def __init__(self) -> None:
+        self.counts: Counter[str] = Counter()
+        self.first: dict[str, str] = {}
+        self.best_residual_m = math.inf
+
+    def add(self, reason: str, residual_m: float | None = None) -> None:
+        kind = re.split(r" \(| at t=|: \d|=|\d", reason, maxsplit=1)[0].strip().rstrip(":,") or reason
+        self.counts[kind] += 1
+        self.first.setdefault(kind, reason)
+        if residual_m is not None and kind.startswith("inverse blending") and math.isfinite(residual_m):
+            self.best_residual_m = min(self.best_residual_m, residual_m)
+
+    def describe(self) -> str:
+        parts = []
+        for kind, n in self.counts.most_common():
+            extra = f", best {self.best_residual_m * 1000:.0f} mm short" \
+                if kind.startswith("inverse blending") and math.isfinite(self.best_residual_m) else ""
+            parts.append(f"{n}: {kind}{extra}")
+        return "; ".join(parts)
+
+
 def _standing_placement(steps: list[Footstep]) -> tuple[float, float, float]:
     a, b = steps[-1], steps[-2]
     yaw = math.atan2(math.sin(a.yaw_rad) + math.sin(b.yaw_rad), math.cos(a.yaw_rad) + math.cos(b.yaw_rad))
@@ -547,6 +631,12 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
                              np.zeros((0, 4, 4)), 0.0, [], np.zeros((0, 4)), start, last, None, stats,
                              int(stats["placements_tried"]))
 
+    conflicts = [why for _, why in scene_conflicts(robot, body_checker, target, db.action, start)]
+    conflicts += [c for c in [coverage_conflict(robot, db, target, robot.base_height_m - stance_drop,
+                                                None if robot.legged and robot.steps is not None else start)] if c]
+    if conflicts:  # nothing to search for
+        return failure("; ".join(conflicts))
+    tally = FailureTally()
     if not robot.legged or robot.steps is None:  # a robot on a stand acts from where it is
         plan, base = act_at(start)
         if not plan.success and p.joint_fallback and plan.fallback_applies:
@@ -594,6 +684,7 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
             return finish(plan, base, [], np.zeros((0, 4)), None, [])
         if plan.fallback_applies:
             fallback_places.append((start, [], np.zeros((0, 4)), []))
+        tally.add(plan.reason, plan.residual_m)
         last = plan
 
     def walk_there(plan: ActionPlan, base: np.ndarray, steps: list[Footstep], root_path: np.ndarray,
@@ -642,6 +733,7 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
                 if done is not None:
                     stats["joint_fallback"] = 1
                     return done, plan
+            tally.add(f"in joint space: {plan.reason}")
             last = plan
         return None, last
 
@@ -675,6 +767,7 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
                 return done
         elif plan.fallback_applies and len(fallback_places) < FALLBACK_PLACEMENTS:
             fallback_places.append((place, steps, root_path, segments))
+        tally.add(plan.reason, plan.residual_m)
         last = plan
         if time.perf_counter() > deadline_at:
             break
@@ -688,11 +781,11 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
     done, last = try_fallbacks(last)
     if done is not None:
         return done
+    why = f" ({tally.describe()})" if tally.counts else ""
     if time.perf_counter() > deadline_at:
         return failure(f"time limit of {p.time_limit_s:.1f} s reached after {ustats.expansions} walk expansions and "
-                       f"{int(stats['placements_tried'])} placements tried", last)
+                       f"{int(stats['placements_tried'])} placements tried{why}", last)
     if stats["placements_tried"] == 0:
         return failure(f"no collision-free walk reaches within {lo:.2f}-{hi:.2f} m of the target "
                        f"({ustats.expansions} walk expansions, {ustats.swept_rejected} segments blocked)", last)
-    return failure(f"the action failed at all {int(stats['placements_tried'])} placements within reach"
-                   + (f" (last: {last.reason})" if last is not None else ""), last)
+    return failure(f"the action failed at all {int(stats['placements_tried'])} placements within reach{why}", last)

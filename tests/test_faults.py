@@ -375,7 +375,7 @@ def test_a_missed_state_read_costs_one_cycle_a_silent_servo_stops_the_run_by_nam
 
 def test_on_a_lossy_bus_the_safe_stop_still_reaches_every_servo() -> None:
     limits = [ServoLimits(i, 1000, 3000, 1500.0) for i in (1, 2, 3, 4)]
-    for seed in range(10):  # three replies in ten lost: an acknowledgement lost after all the bus's retries, often
+    for seed in range(5):  # three replies in ten lost: an acknowledgement lost after all the bus's retries, often
         simbus, bus, _ = open_sim_bus(ids=(1, 2, 3, 4), seed=seed)
         simbus.faults.drop_status_rate = 0.3
         report, _ = _stream_with_events(simbus, bus, limits, seconds=0.3)

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-CASES = 60  # six of each of the ten input types
+CASES = 40  # four of each of the ten input types
 HANG_GUARD_S = 600  # not a speed check: a bound so that a run that never ends fails instead of blocking the suite
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -70,3 +71,58 @@ def test_demo_runs_and_draws(tmp_path: Path) -> None:
     kinds = [e["kind"] for e in log["/events"]]
     assert kinds[:3] == ["phase", "servo_map", "start"] and kinds[-1] == "stop"  # the walk's phase first
     assert kinds.count("stop") == kinds.count("phase") >= 3  # the walk's legs, the stand-up, the action
+
+
+# -- failures that say why, before any search ---------------------------------------------------------------
+
+def _variant(tmp_path: Path, old: str, new: str) -> Path:
+    from tests.conftest import ROBOTS, SCENES
+
+    text = (SCENES / "light_switch.toml").read_text()
+    assert old in text
+    text = text.replace(old, new).replace('robot = "../robots/', f'robot = "{ROBOTS}/')
+    path = tmp_path / "variant.toml"
+    path.write_text(text.replace('"assets/', f'"{SCENES}/assets/'))
+    return path
+
+
+@pytest.mark.parametrize(("old", "new", "field", "words"), [
+    ("xy_m = [0.0, 0.0]", "xy_m = [1.2, 0.3]", "start.xy_m", "stands inside obstacle 'wall': move the start"),
+    ("position_m = [1.185, -0.06, 0.43]", "position_m = [1.22, 0.3, 0.43]", "target.position_m",
+     "lies 20 mm inside obstacle 'wall': a press target must be on its surface"),
+])
+def test_check_and_plan_name_a_start_or_target_inside_an_obstacle(tmp_path: Path, capsys, old: str, new: str,  # type: ignore[no-untyped-def]
+                                                                 field: str, words: str) -> None:
+    from blendwalk.cli import main
+
+    scene = _variant(tmp_path, old, new)
+    assert main(["check", str(scene)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert f"{scene}: {field}: expected a scene the robot can act in" in err and words in err
+    assert main(["plan", str(scene), "--out", str(tmp_path / "p.npz")]) == 1
+    captured = capsys.readouterr()
+    out = captured.out + captured.err
+    assert "planning failed" in out and words in out and "time limit" not in out
+
+
+def test_a_target_above_every_example_fails_at_once_naming_the_examples_reach() -> None:
+    from blendwalk.action import plan_scene_action
+    from blendwalk.config import load_robot_config
+
+    scene = planner.load_scene(SCENES / "light_switch.toml")
+    high = replace(scene, target=replace(scene.target, position_in_world_m=np.array([1.185, -0.06, 0.85])))
+    placed = plan_scene_action(high, load_robot_config("bw_humanoid").robot, seed=0)
+    assert placed is not None and not placed.plan.success
+    why = placed.plan.reason
+    assert "0.85 m above the floor; the right arm's press examples reach from 0.3" in why, why
+    assert placed.whole_body.placements_tried == 0  # nothing was searched
+
+
+def test_a_search_that_runs_out_counts_why_each_placement_failed() -> None:
+    from planner.whole_body import FailureTally
+
+    tally = FailureTally()
+    for r in ("inverse blending: out of reach (residual 412.0 mm)", "inverse blending: out of reach (residual 61.5 mm)",
+              "the walk there collides at t=3.20 s", "inverse blending: out of reach (residual 80.0 mm)"):
+        tally.add(r, float(r.split("residual ")[1].split(" mm")[0]) / 1000 if "residual" in r else None)
+    assert tally.describe() == "3: inverse blending: out of reach, best 62 mm short; 1: the walk there collides"
