@@ -126,6 +126,7 @@ def main() -> int:
         rng = np.random.default_rng(args.seed)
         rows = []
         reasons: dict[str, int] = {}
+        failures: list[dict[str, object]] = []  # each failed scene's whole reason (what its placements failed on)
         bar = progress_bar(f"{label:<16}", args.quiet)
         for k in range(args.random):
             ok, t, tried, why = runner.plan(random_scene(rng, k), prm)
@@ -133,13 +134,14 @@ def main() -> int:
             if not ok:
                 key = why.split(" after ")[0].split(" (")[0]
                 reasons[key] = reasons.get(key, 0) + 1
+                failures.append({"scene": k, "reason": why})
             bar(k + 1, args.random)
         times = np.array([r[1] for r in rows])
         solved = np.array([r[0] for r in rows])
         out[label] = {"solved_rate": float(solved.mean()), "median_s": float(np.median(times)),
                       "p95_s": float(np.percentile(times, 95)), "median_solved_s": float(np.median(times[solved]))
                       if solved.any() else float("nan"), "mean_placements": float(np.mean([r[2] for r in rows])),
-                      "failure_reasons": reasons, "scenes": args.random}
+                      "failure_reasons": reasons, "failures": failures, "scenes": args.random}
         r = out[label]
         assert isinstance(r, dict)
         print(f"{label:<16} solved {r['solved_rate']:.2f}  median {r['median_s']:.3f} s  p95 {r['p95_s']:.3f} s  "

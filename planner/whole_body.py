@@ -510,26 +510,25 @@ def coverage_conflict(robot: Robot, db: ActionDatabase, target_in_world_m: np.nd
 
 class FailureTally:
     """Why the placements failed, counted by kind (the reason's words before its figures), with the first reason of
-    each kind and the smallest inverse-blending residual."""
+    each kind and, for inverse blending, the smallest residual of that kind."""
 
     def __init__(self) -> None:
         self.counts: Counter[str] = Counter()
         self.first: dict[str, str] = {}
-        self.best_residual_m = math.inf
+        self.best_residual_m: dict[str, float] = {}
 
     def add(self, reason: str, residual_m: float | None = None) -> None:
-        kind = re.split(r" \(| at t=|: \d|=|\d", reason, maxsplit=1)[0].strip().rstrip(":,") or reason
+        kind = re.split(r" \(| at t=|: \d| \d", reason, maxsplit=1)[0].strip().rstrip(":,") or reason
         self.counts[kind] += 1
         self.first.setdefault(kind, reason)
         if residual_m is not None and kind.startswith("inverse blending") and math.isfinite(residual_m):
-            self.best_residual_m = min(self.best_residual_m, residual_m)
+            self.best_residual_m[kind] = min(self.best_residual_m.get(kind, math.inf), residual_m)
 
     def describe(self) -> str:
         parts = []
         for kind, n in self.counts.most_common():
-            extra = f", best {self.best_residual_m * 1000:.0f} mm short" \
-                if kind.startswith("inverse blending") and math.isfinite(self.best_residual_m) else ""
-            parts.append(f"{n}: {kind}{extra}")
+            best = self.best_residual_m.get(kind)
+            parts.append(f"{n}: {kind}" + (f", best {best * 1000:.0f} mm short" if best is not None else ""))
         return "; ".join(parts)
 
 
