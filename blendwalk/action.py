@@ -55,6 +55,13 @@ class PlacedPlan:
     whole_body: WholeBodyPlan
 
 
+def arms_nearest_first(robot: planner.Robot, scene: planner.Scene) -> list[str]:
+    """The robot's arms by the distance from their shoulder (the robot at rest at its start) to the target."""
+    poses = robot.tree.fk(robot.home(), robot.base_pose(scene.start.x_m, scene.start.y_m, scene.start.yaw_rad))
+    target = scene.target.position_in_world_m
+    return sorted(robot.arms, key=lambda a: float(np.linalg.norm(poses[robot.arm(a).shoulder_link, :3, 3] - target)))
+
+
 def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0, params: WholeBodyParams | None = None,
                       progress: Callable[[str], None] | None = None,
                       drive: JointDrive | None = None) -> PlacedPlan | None:
@@ -63,9 +70,17 @@ def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0,
     fastest gait the joints can follow (unless ``params`` names one), the rest re-timed where it must be."""
     if drive is not None and robot.legged and (params is None or params.gait is None):
         params = replace(params or WholeBodyParams(), gait=gait_for(robot, drive))
+    target = scene.target.position_in_world_m
+    if scene.target.arm is None and len(robot.arms) > 1:  # the arm nearer the target first, then the other
+        placed = None
+        for arm in arms_nearest_first(robot, scene):
+            placed = plan_scene_action(replace(scene, target=replace(scene.target, arm=arm)), robot, seed, params,
+                                       progress, drive)
+            if placed is not None and placed.plan.success:
+                return placed
+        return placed
     arm = scene.target.arm or next(iter(robot.arms))
     db = load_action_database(robot, scene.target.action, arm)
-    target = scene.target.position_in_world_m
     body = planner.CollisionChecker(robot, scene.obstacles, self_collision=False)
     upper = planner.CollisionChecker(robot, body.obstacle_set, links=upper_body_links(robot))
     walking = walking_for(robot)

@@ -368,7 +368,8 @@ def _plan_summary(scene: Any, robot_name: str, placed: Any) -> dict[str, Any]:
 
     plan = placed.plan
     wb = placed.whole_body
-    return {"scene": scene.name, "robot": robot_name, "action": scene.target.action, "success": plan.success,
+    return {"scene": scene.name, "robot": robot_name, "action": scene.target.action, "arm": placed.database.arm,
+            "success": plan.success,
             "reason": plan.reason, "placement": [placed.placement.x_m, placed.placement.y_m, placed.placement.yaw_rad],
             "placements_tried": placed.tried, "residual_mm": plan.residual_m * 1e3,
             "initial_colliding_samples": int(plan.initial_collisions.sum()), "expansions": plan.stats.expansions,
@@ -417,7 +418,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
                f"after {walk['steps']} steps ({walk['handover_s']:.1f} s; {walk['speed_m_s']:.3f} m/s, "
                f"{walk['cruise_speed_m_s'] or 0.0:.3f} m/s between the first and last landing; ZMP margin >= "
                f"{walk['zmp_margin_min_mm']:.0f} mm)" if walk["steps"] else "from the start placement")
-        print(f"{scene.name}: {scene.target.action} planned {how}; {summary['duration_s']:.2f} s in all, residual "
+        print(f"{scene.name}: {scene.target.action} with the {summary['arm']} arm planned {how}; "
+              f"{summary['duration_s']:.2f} s in all, residual "
               f"{summary['residual_mm']:.2f} mm, {plan.stats.expansions} action expansions, "
               f"{summary['placements_tried']} placements tried, {summary['whole_body_ms']:.0f} ms; "
               f"plan: {summary['plan_file']}")

@@ -18,6 +18,7 @@ import numpy as np
 
 import planner
 from planner.actions.action_db import DATABASE_SCHEMA, ActionDatabase, ExampleClip, build_action_database
+from retarget import BvhMotion, SkeletonMap, acting_arm, lateral_axis, mirror_motion
 from retarget.bvh import read_bvh
 from retarget.human_to_robot import load_skeleton_map, retarget_arms
 
@@ -50,7 +51,7 @@ def recorded_paths(action: str, robot: planner.Robot, folder: Path | None = None
 
 
 def _hash(paths: list[Path], robot: planner.Robot, skeleton_map: Path, arm: str) -> str:
-    h = hashlib.sha256(f"schema{DATABASE_SCHEMA}:{arm}".encode())
+    h = hashlib.sha256(f"schema{DATABASE_SCHEMA}:{arm}:mirrored-when-the-other-arm-acts".encode())
     for p in [*paths, skeleton_map]:
         h.update(p.name.encode())
         h.update(p.read_bytes())
@@ -60,6 +61,16 @@ def _hash(paths: list[Path], robot: planner.Robot, skeleton_map: Path, arm: str)
         h.update(robot.model.path.read_bytes())
     h.update(np.ascontiguousarray(robot.tree.lower).tobytes() + np.ascontiguousarray(robot.tree.upper).tobytes())
     return h.hexdigest()
+
+
+def as_example_for(motion: BvhMotion, smap: SkeletonMap, arm: str) -> BvhMotion:
+    """The clip as an example for ``arm``: mirrored through the skeleton's sagittal plane when another arm acts in
+    it (the generated clips act with the right arm; the left arm's examples are their mirror images). An arm the
+    skeleton map does not name is left as it is."""
+    wrists = {name: joints[2] for name, joints in smap.arms.items()}
+    if arm not in wrists or len(wrists) < 2 or acting_arm(motion, wrists) == arm:
+        return motion
+    return mirror_motion(motion, lateral_axis(motion, smap.left_hip, smap.right_hip))
 
 
 def load_action_database(robot: planner.Robot, action: str, arm: str = "right", folder: Path | None = None,
@@ -77,7 +88,7 @@ def load_action_database(robot: planner.Robot, action: str, arm: str = "right", 
     smap = load_skeleton_map(skeleton_map)
     clips = []
     for i, p in enumerate(paths):
-        motion = read_bvh(p)
+        motion = as_example_for(read_bvh(p), smap, arm)
         q, _ = retarget_arms(motion, smap, robot)
         clips.append(ExampleClip(p.stem, q, motion.frame_time_s))
         if progress is not None:

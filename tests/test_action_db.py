@@ -12,7 +12,7 @@ import planner
 from blendwalk.databases import DEFAULT_SKELETON_MAP, load_action_database
 from blendwalk.examples import action_specs, generate_clip
 from retarget import BvhError, load_skeleton_map, parse_bvh, read_bvh, retarget_arms, write_bvh
-from tests.conftest import ROBOTS, SHARED
+from tests.conftest import ROBOTS, ROOT, SHARED
 
 MOCAP = SHARED / "mocap" / "cmu_amc2bvh"
 
@@ -264,3 +264,35 @@ def test_legs_and_root_retarget_on_real_and_generated_walks(robot_name: str) -> 
     # a straight generated walk moves the robot forward by the human distance times the leg ratio
     root = retarget_root(generate_walk(walking_specs()[1])[0], smap, robot)
     assert root.xy_m[-1, 0] > 0.5 and abs(root.xy_m[-1, 1]) < 0.05
+
+
+# -- the other arm: mirrored examples --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("clip", [ROOT / "configs/actions/point/point_00_straight.bvh", MOCAP / "16_12.bvh"])
+def test_a_mirrored_clip_is_the_mirror_image_of_the_original_and_mirroring_twice_gives_it_back(clip: Path) -> None:
+    from retarget import lateral_axis, mirror_motion, mirror_partners, read_bvh
+
+    motion = read_bvh(clip)
+    motion = type(motion)(motion.joints, motion.frame_time_s, motion.values[:200], motion.source)
+    axis = lateral_axis(motion, "LeftUpLeg", "RightUpLeg")
+    partner = mirror_partners(motion, axis)
+    names = motion.joint_names
+    assert names[partner[names.index("LeftHand")]] == "RightHand" and partner[names.index("Spine")] == names.index("Spine")
+    M = np.ones(3)
+    M[axis] = -1.0
+    P, Q = motion.positions(), mirror_motion(motion, axis).positions()
+    scale = float(np.abs(P - P[:, :1]).max())  # the figure's size
+    error = np.abs((Q[:, partner] - Q[:, :1]) - (P - P[:, :1]) * M).max() / scale
+    # every joint lands on its partner's mirror image: exactly on the generated skeleton, as near as a real
+    # subject's unequal sides allow on a capture
+    assert error < (1e-9 if clip.parent.name == "point" else 0.15), error
+    back = mirror_motion(mirror_motion(motion, axis), axis).positions()
+    assert np.abs(back - P).max() < 1e-9 * scale
+
+
+def test_the_left_arm_database_is_the_right_arms_mirrored_its_strokes_on_the_left(humanoid) -> None:  # type: ignore[no-untyped-def]
+    from blendwalk.databases import load_action_database
+
+    left, right = (load_action_database(humanoid, "press", a, cache_dir=None) for a in ("left", "right"))
+    assert (left.reached_m[:, 1] > 0.02).all() and (right.reached_m[:, 1] < -0.02).all()
+    assert np.allclose(left.reached_m * [1, -1, 1], right.reached_m, atol=2e-3)  # a symmetric robot: mirror strokes

@@ -215,7 +215,7 @@ def test_planning_on_a_cold_compile_cache_is_not_cut_short_by_compiling(tmp_path
     proc = subprocess.run([sys.executable, "-m", "blendwalk", "plan", "light_switch", "--out", str(tmp_path / "p.npz"),
                            "--quiet"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "press planned after" in proc.stdout
+    assert "press with the right arm planned after" in proc.stdout
 
 
 def test_where_the_blending_space_is_blocked_the_whole_body_planner_falls_back_to_joint_space() -> None:

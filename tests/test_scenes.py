@@ -126,3 +126,20 @@ def test_a_search_that_runs_out_counts_why_each_placement_failed() -> None:
               "the walk there collides at t=3.20 s", "inverse blending: out of reach (residual 80.0 mm)"):
         tally.add(r, float(r.split("residual ")[1].split(" mm")[0]) / 1000 if "residual" in r else None)
     assert tally.describe() == "3: inverse blending: out of reach, best 62 mm short; 1: the walk there collides"
+
+
+def test_a_target_on_the_left_with_no_arm_named_is_pressed_with_the_left_arm(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from blendwalk.cli import main
+    from tests.conftest import ROBOTS
+
+    text = (SCENES / "light_switch.toml").read_text()
+    for old, new in (("position_m = [1.185, -0.06, 0.43]", "position_m = [1.185, 0.06, 0.43]"),
+                     ('arm = "right"\n', ""), ("xyz_m = [1.194, -0.06, 0.43]", "xyz_m = [1.194, 0.06, 0.43]"),
+                     ("xyz_m = [1.12, -0.12, 0.0]", "xyz_m = [1.12, 0.12, 0.0]"),  # the whole scene mirrored
+                     ('robot = "../robots/', f'robot = "{ROBOTS}/'), ('"assets/', f'"{SCENES}/assets/')):
+        assert old in text
+        text = text.replace(old, new)
+    scene = tmp_path / "mirrored.toml"
+    scene.write_text(text)
+    assert main(["plan", str(scene), "--out", str(tmp_path / "p.npz"), "--quiet"]) == 0
+    assert "press with the left arm planned" in capsys.readouterr().out
