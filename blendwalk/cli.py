@@ -115,11 +115,12 @@ def cmd_database(args: argparse.Namespace) -> int:
     import planner
 
     from .config import load_robot_config
-    from .databases import load_action_database
+    from .databases import DEFAULT_SKELETON_MAP, load_action_database
     from .render import render_database
 
     robot = load_robot_config(args.robot).robot
     db = load_action_database(robot, args.action, args.arm, Path(args.clips) if args.clips else None,
+                              skeleton_map=Path(args.map) if args.map else DEFAULT_SKELETON_MAP,
                               progress=_progress(args.quiet, "retarget"))
     say = _say(args.quiet)
     say(f"{db.action} database for {robot.name} ({db.arm} arm): {db.n_examples} examples, {db.n_frames} frames, "
@@ -145,27 +146,31 @@ def cmd_retarget(args: argparse.Namespace) -> int:
     import numpy as np
 
     from retarget import load_skeleton_map, read_bvh, retarget_arms
-    from retarget.human_to_robot import retarget_legs
+    from retarget.human_to_robot import fit_skeleton, retarget_legs
 
     from .config import load_robot_config
     from .databases import DEFAULT_SKELETON_MAP
 
     robot = load_robot_config(args.robot).robot
     smap = load_skeleton_map(Path(args.map) if args.map else DEFAULT_SKELETON_MAP)
-    report: dict[str, dict[str, float]] = {}
+    report: dict[str, dict[str, Any]] = {}
     for item in args.files:
         path = Path(item)
         if not path.is_file():
             raise UserError(f"{path}: no such BVH file")
         motion = read_bvh(path)
+        fit = fit_skeleton(motion, smap)
         q, arms = retarget_arms(motion, smap, robot)
         row = {f"{name}_arm_mean_mm": r.mean_deviation_m * 1e3 for name, r in arms.items()}
         row.update({f"{name}_arm_max_mm": float(r.residual_m.max() * 1e3) for name, r in arms.items()})
         if robot.legged and smap.legs:
-            q, legs = retarget_legs(motion, smap, robot, q_start=None)
+            q_legs, legs = retarget_legs(motion, smap, robot, q_start=None)
+            leg_joints = sorted(j for leg in robot.legs.values() for j in leg.q_indices)
+            q[:, leg_joints] = q_legs[:, leg_joints]  # arms and legs together
             row.update({f"{name}_leg_mean_mm": r.mean_deviation_m * 1e3 for name, r in legs.items()})
         row["frames"] = motion.n_frames
-        report[path.name] = row
+        report[path.name] = {**row, "map": smap.name, "up_axis": fit.up_axis, "unit_m": fit.unit_m,
+                             "unit": fit.unit}
         if args.out:
             out = Path(args.out) / f"{path.stem}.npz"
             out.parent.mkdir(parents=True, exist_ok=True)
@@ -173,10 +178,11 @@ def cmd_retarget(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(report, indent=2))
         return 0
-    keys = sorted({k for row in report.values() for k in row if k != "frames"})
-    print(f"{'clip':<28}{'frames':>8}" + "".join(f"{k:>20}" for k in keys))
+    keys = sorted({k for row in report.values() for k in row if k.endswith("_mm")})
+    print(f"{'clip':<28}{'frames':>8}{'up':>4}{'unit':>20}" + "".join(f"{k:>20}" for k in keys))
     for name, row in report.items():
-        print(f"{name:<28}{int(row['frames']):>8}" + "".join(f"{row.get(k, float('nan')):>20.2f}" for k in keys))
+        print(f"{name:<28}{int(row['frames']):>8}{row['up_axis']:>4}{row['unit']:>20}"
+              + "".join(f"{row.get(k, float('nan')):>20.2f}" for k in keys))
     print("deviation: distance between the robot's hand (or ankle) and the human's path scaled to the robot's limbs")
     return 0
 
@@ -979,6 +985,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", default="bw_humanoid", help="robot TOML or shipped name (default bw_humanoid)")
     p.add_argument("--arm", default="right", help="the acting arm (default right)")
     p.add_argument("--clips", help="folder holding <action>/*.bvh (default: configs/actions)")
+    p.add_argument("--map", help="skeleton map TOML naming the clips' joints (default configs/retarget/cmu.toml; "
+                                 "the up axis and the unit are found in each clip)")
     p.add_argument("--png", help="write the hand-path picture here")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=cmd_database)

@@ -12,7 +12,8 @@ robot's hand and its target. Works for any number of arm joints.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import difflib
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +26,8 @@ from planner.model.robot import Robot
 from .bvh import BvhMotion
 from .errors import RetargetError
 
-__all__ = ["SkeletonMap", "load_skeleton_map", "LimbRetarget", "retarget_arms", "body_frames", "retarget_legs",
+__all__ = ["SkeletonMap", "SkeletonFit", "fit_skeleton", "UNITS_M",
+           "load_skeleton_map", "LimbRetarget", "retarget_arms", "body_frames", "retarget_legs",
            "RootPath", "retarget_root"]
 
 UP_AXES = ("x", "y", "z")
@@ -76,6 +78,60 @@ def _to_z_up(points: np.ndarray, up_axis: str) -> np.ndarray:
     if up_axis == "y":  # (x, y, z) -> (z, x, y)
         return points[..., [2, 0, 1]]
     return points[..., [1, 2, 0]]
+
+
+# what a BVH length unit may be, in metres (a person's leg, hip to ankle, is about LEG_M): the one that makes the
+# file's leg that long is reported
+UNITS_M = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "CMU (inch / 0.45)": 0.0254 / 0.45}
+LEG_M = 0.85
+
+
+@dataclass(frozen=True)
+class SkeletonFit:
+    """How a skeleton map fits a file: the map (with the up axis found in the file), the axis, the unit."""
+
+    smap: SkeletonMap
+    up_axis: str
+    unit_m: float
+    unit: str
+
+
+def _named(motion: BvhMotion, smap: SkeletonMap) -> list[tuple[str, str]]:
+    out = [("the left hip", smap.left_hip), ("the right hip", smap.right_hip)]
+    for kind, limbs, parts in (("arm", smap.arms, ("shoulder", "elbow", "wrist")),
+                               ("leg", smap.legs, ("hip", "knee", "ankle"))):
+        for limb, names in limbs.items():
+            out += [(f"the {limb} {kind}'s {part}", name) for part, name in zip(parts, names, strict=True)]
+    return out
+
+
+def fit_skeleton(motion: BvhMotion, smap: SkeletonMap) -> SkeletonFit:
+    """Check that the file has every joint the map names (else one :class:`RetargetError` naming the body parts
+    missing and the file's closest joint names), find its up axis (from the ankles to the hips, at the first frame;
+    the map's when it maps no legs) and its length unit (the leg's length)."""
+    have = set(motion.joint_names)
+    missing = [(part, name) for part, name in dict.fromkeys(_named(motion, smap)) if name not in have]
+    if missing:
+        where = motion.source or "the file"
+        said = "; ".join(f"{part} {name!r} (closest: " + (", ".join(repr(c) for c in difflib.get_close_matches(
+            name, motion.joint_names, n=3, cutoff=0.3)) or "none") + ")" for part, name in missing)
+        raise RetargetError(f"{where}: the skeleton map {smap.name!r} names joints this file does not have: {said}; "
+                            "write a map for this skeleton (see configs/retarget/cmu.toml) and pass it with --map")
+    up, unit_m, unit = smap.up_axis, 1.0, "m"
+    if smap.legs:
+        P = motion.positions()[0]
+        hips = 0.5 * (P[motion.joint_index(smap.left_hip)] + P[motion.joint_index(smap.right_hip)])
+        ankles = np.mean([P[motion.joint_index(names[2])] for names in smap.legs.values()], axis=0)
+        rise = hips - ankles
+        k = int(np.argmax(np.abs(rise)))
+        if rise[k] < 0:
+            raise RetargetError(f"{motion.source or 'the file'}: the figure stands on its head along the "
+                                f"{'xyz'[k]} axis at the first frame (its ankles above its hips)")
+        up = "xyz"[k]
+        leg = float(np.mean([_human_leg_length(motion, names) for names in smap.legs.values()]))
+        unit = min(UNITS_M, key=lambda u: abs(float(np.log(max(leg * UNITS_M[u], 1e-12) / LEG_M))))
+        unit_m = UNITS_M[unit]
+    return SkeletonFit(replace(smap, up_axis=up), up, unit_m, unit)
 
 
 def body_frames(motion: BvhMotion, smap: SkeletonMap, positions: np.ndarray | None = None) -> np.ndarray:
@@ -201,6 +257,7 @@ def _arm_geometry(robot: Robot, arm: str) -> tuple[int, int, int, float, float]:
 def _prepare(motion: BvhMotion, smap: SkeletonMap, robot: Robot, q_start: np.ndarray | None,
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Joint positions (z up), body frames, and the robot configurations to fill (frames, n_q)."""
+    smap = fit_skeleton(motion, smap).smap
     positions = motion.positions()
     R_body = body_frames(motion, smap, positions)
     Q = np.tile(robot.home() if q_start is None else q_start, (motion.n_frames, 1))
@@ -270,6 +327,7 @@ def retarget_root(motion: BvhMotion, smap: SkeletonMap, robot: Robot) -> RootPat
     """The pelvis path on the floor, scaled by the ratio of the robot's leg length to the human's."""
     if not smap.legs or not robot.legs:
         raise RetargetError("retargeting the root needs legs in both the skeleton map and the robot")
+    smap = fit_skeleton(motion, smap).smap
     leg = next(iter(robot.legs))
     names = smap.legs.get(leg) or next(iter(smap.legs.values()))
     human = _human_leg_length(motion, names)

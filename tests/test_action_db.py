@@ -296,3 +296,64 @@ def test_the_left_arm_database_is_the_right_arms_mirrored_its_strokes_on_the_lef
     left, right = (load_action_database(humanoid, "press", a, cache_dir=None) for a in ("left", "right"))
     assert (left.reached_m[:, 1] > 0.02).all() and (right.reached_m[:, 1] < -0.02).all()
     assert np.allclose(left.reached_m * [1, -1, 1], right.reached_m, atol=2e-3)  # a symmetric robot: mirror strokes
+
+
+# -- your own skeletons: missing joints named, the up axis and the unit found ------------------------------------
+
+def _z_up(motion):  # type: ignore[no-untyped-def]
+    """The clip turned so that its figure stands along +z (as a Z-up capture is stored)."""
+    from retarget import BvhMotion
+    from retarget.bvh import euler_to_matrices, matrices_to_euler
+
+    root = motion.joints[0]
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    v = motion.values.copy()
+    pos = [k for k, c in enumerate(root.channels) if c.endswith("position")]
+    rot = [k for k, c in enumerate(root.channels) if c.endswith("rotation")]
+    order = "".join(root.channels[k][0] for k in rot)
+    v[:, pos] = v[:, pos] @ Rx.T
+    v[:, rot] = matrices_to_euler(order, Rx @ euler_to_matrices(order, v[:, rot]))
+    return BvhMotion(motion.joints, motion.frame_time_s, v, motion.source)
+
+
+def test_a_z_up_clip_is_found_z_up_and_retargeted_as_its_y_up_original(humanoid) -> None:  # type: ignore[no-untyped-def]
+    from retarget.human_to_robot import fit_skeleton
+
+    smap = load_skeleton_map(DEFAULT_SKELETON_MAP)
+    motion = read_bvh(MOCAP / "16_12.bvh")
+    motion = type(motion)(motion.joints, motion.frame_time_s, motion.values[:200], motion.source)
+    fit_y, fit_z = fit_skeleton(motion, smap), fit_skeleton(_z_up(motion), smap)
+    assert (fit_y.up_axis, fit_z.up_axis) == ("y", "z") and fit_y.unit == "CMU (inch / 0.45)"
+    q_y, _ = retarget_arms(motion, smap, humanoid)
+    q_z, _ = retarget_arms(_z_up(motion), smap, humanoid)
+    assert np.abs(q_y - q_z).max() < 1e-6  # before, the map's y was trusted: the arm clamped, the hand overhead
+
+
+def test_a_skeleton_the_map_does_not_fit_is_named_part_by_part_with_the_closest_joints(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from blendwalk.cli import main
+
+    clip = tmp_path / "renamed.bvh"
+    text = (ROOT / "configs/actions/point/point_00_straight.bvh").read_text()
+    clip.write_text(text.replace("LeftArm", "L_UpperArm").replace("RightForeArm", "R_Elbow"))
+    assert main(["retarget", str(clip), "--robot", "bw_upper"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert "the left arm's shoulder 'LeftArm' (closest: 'LeftForeArm', 'L_UpperArm'" in err[0]
+    assert "the right arm's elbow 'RightForeArm'" in err[0] and "pass it with --map" in err[0]
+
+
+def test_retarget_out_on_a_legged_robot_keeps_the_arms_and_reports_map_axis_and_unit(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    import json
+
+    from blendwalk.cli import main
+
+    assert main(["retarget", str(MOCAP / "16_12.bvh"), "--out", str(tmp_path), "--json"]) == 0
+    row = json.loads(capsys.readouterr().out)["16_12.bvh"]
+    assert (row["map"], row["up_axis"], round(row["unit_m"], 4)) == ("cmu", "y", 0.0564)
+    saved = np.load(tmp_path / "16_12.npz")
+    names = list(saved["joint_names"])
+    assert saved["q"][:, names.index("r_sho_pitch")].std() > 0.01  # the arms move, as they do in the clip
+    assert saved["q"][:, names.index("r_knee")].std() > 0.01
+    with pytest.raises(SystemExit):
+        main(["database", "--help"])
+    assert "--map" in capsys.readouterr().out
