@@ -11,7 +11,7 @@ import enum
 from dataclasses import dataclass, field
 
 __all__ = ["Item", "Access", "Entry", "ControlTable", "CONTROL_TABLES", "control_table", "model_by_number",
-           "HardwareError"]
+           "HardwareError", "X_SERIES_BAUD"]
 
 
 class Item(enum.Enum):
@@ -117,8 +117,28 @@ class ControlTable:
     def has(self, item: Item) -> bool:
         return item in self.items
 
+    def baud_of(self, value: int) -> int | None:
+        """The bit rate (bps) a BAUD_RATE item value sets, or None for a value the firmware does not define."""
+        if self.protocol == 2.0:
+            return X_SERIES_BAUD.get(int(value))
+        return round(AX_BAUD_DIVIDEND / (int(value) + 1)) if 1 <= int(value) <= 254 else None
+
+    def baud_value(self, bps: int) -> int | None:
+        """The BAUD_RATE item value that sets ``bps``, or None when the firmware cannot run at it."""
+        if self.protocol == 2.0:
+            return next((v for v, b in X_SERIES_BAUD.items() if b == bps), None)
+        v = round(AX_BAUD_DIVIDEND / bps) - 1
+        return v if 1 <= v <= 254 and abs(AX_BAUD_DIVIDEND / (v + 1) - bps) / bps < AX_BAUD_TOLERANCE else None
+
 
 R, RW = Access.R, Access.RW
+
+# BAUD_RATE item (X-series e-manual, item 8): value -> bps
+X_SERIES_BAUD = {0: 9600, 1: 57_600, 2: 115_200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000, 6: 4_000_000,
+                 7: 4_500_000}
+# AX-12A e-manual, item 4: bps = 2,000,000 / (value + 1); the firmware tolerates a few percent of error
+AX_BAUD_DIVIDEND = 2_000_000
+AX_BAUD_TOLERANCE = 0.03
 
 _X_SERIES = {
     Item.MODEL_NUMBER: Entry(0, 2, R), Item.FIRMWARE_VERSION: Entry(6, 1, R, 46), Item.ID: Entry(7, 1, RW, 1),

@@ -79,11 +79,16 @@ class SimBus:
             if table.protocol != protocol:
                 raise ValueError(f"{model} speaks protocol {table.protocol}, the bus is {protocol}")
             self.servos[dxl_id] = SimServo(dxl_id, table, motion)
+            code = table.baud_value(baud_rate)
+            if code is None:
+                raise ValueError(f"a {model} cannot be set to {baud_rate} baud")
+            self.servos[dxl_id].write_item(Item.BAUD_RATE, code)  # the bus's servos are configured at its rate
         self._buffer = bytearray()
         self._last_t = self.t0_s = clock()
         self._wire_busy_until = 0.0  # with wire timing: when the last byte on the wire ends
         self.lock = threading.Lock()
         self.received_packets = 0
+        self._host_baud = baud_rate
         self.goal_log: list[tuple[float, int, int]] = []  # (time, id, goal) of every accepted goal write
         self.fault_log: list[InjectedFault] = []  # every status packet the faults dropped or corrupted
         # a person moving the limbs: time since a servo's torque went off -> {id: position in ticks}, applied to
@@ -156,9 +161,13 @@ class SimBus:
             f.vanished, f.vanish_at_s = True, None
 
     # -- the wire -------------------------------------------------------------------------------
-    def transact(self, data: bytes, now: float | None = None) -> list[tuple[float, bytes]]:
-        """Feed host bytes; returns (ready_time, reply bytes) in wire order."""
+    def transact(self, data: bytes, now: float | None = None, host_baud: int | None = None,
+                 ) -> list[tuple[float, bytes]]:
+        """Feed host bytes sent at ``host_baud`` (None: at the bus's rate); returns (ready_time, reply bytes) in wire
+        order. A servo hears only what is sent at the rate its BAUD_RATE item sets (at another rate the bytes are
+        noise to its UART: it neither acts nor answers)."""
         t = self.clock() if now is None else now
+        self._host_baud = self.baud_rate if host_baud is None else int(host_baud)
         f = self.faults
         if f.silent_at_s or f.overload_at_s or f.vanish_at_s is not None:
             self._strike_scheduled(t)
@@ -202,9 +211,12 @@ class SimBus:
             return bytes(b)
         return reply
 
+    def _hears(self, s: SimServo) -> bool:
+        return s.table.baud_of(s.read_item(Item.BAUD_RATE)) == self._host_baud
+
     def _alive(self, dxl_id: int) -> SimServo | None:
         s = self.servos.get(dxl_id)
-        if s is None or dxl_id in self.faults.silent_ids:
+        if s is None or dxl_id in self.faults.silent_ids or not self._hears(s):
             return None
         return s
 
@@ -250,7 +262,8 @@ class SimBus:
         """Execute one instruction; the replies in the order the servos send them."""
         inst, p = pkt.inst, pkt.params
         broadcast = pkt.id == pr.BROADCAST_ID
-        targets = [s for s in self.servos.values() if s.id not in self.faults.silent_ids] if broadcast \
+        targets = [s for s in self.servos.values() if s.id not in self.faults.silent_ids and self._hears(s)] \
+            if broadcast \
             else [s for s in [self._alive(pkt.id)] if s is not None]
         for s in targets:
             s.heard_from_host()
@@ -301,7 +314,7 @@ class SimBus:
             for s in targets:
                 keep_id = bool(p) and p[0] in (0x01, 0x02)
                 reply(s)
-                s.factory_reset(keep_id=keep_id)
+                s.factory_reset(keep_id=keep_id, keep_baud=bool(p) and p[0] == 0x02)
             return replies
         if inst == pr.INST.REBOOT:
             for s in targets:

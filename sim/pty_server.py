@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import select
+import termios
 import threading
 import tty
 
@@ -12,6 +13,10 @@ from .bus import PortVanished, SimBus
 __all__ = ["PtyServer"]
 
 _POLL_S = 0.0005
+# termios speed constants -> bps, for the rates the host may set on the pty (its master sees the slave's settings)
+_SPEEDS = {getattr(termios, f"B{b}"): b for b in (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000,
+                                                  921600, 1000000, 1152000, 1500000, 2000000, 2500000, 3000000,
+                                                  3500000, 4000000) if hasattr(termios, f"B{b}")}
 
 
 class PtyServer:
@@ -27,6 +32,13 @@ class PtyServer:
         self._thread: threading.Thread | None = None
         self.packets = 0
 
+    def _host_baud(self) -> int | None:
+        """The bit rate the program on the other side set (None when the pty cannot tell: a custom rate)."""
+        try:
+            return _SPEEDS.get(termios.tcgetattr(self.master)[5])
+        except termios.error:
+            return None
+
     def serve_forever(self) -> None:
         pending: list[tuple[float, bytes]] = []
         while not self._stop.is_set():
@@ -38,7 +50,7 @@ class PtyServer:
                     data = b""
                 if data:
                     try:
-                        pending.extend(self.bus.transact(data))
+                        pending.extend(self.bus.transact(data, host_baud=self._host_baud()))
                     except PortVanished:
                         break
             now = self.bus.clock()

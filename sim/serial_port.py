@@ -52,6 +52,7 @@ class SimSerial:
         self._pending: list[tuple[float, bytes]] = []
         self._rx = bytearray()
         self.is_open = True
+        self.baud: int | None = None  # the host's bit rate (None: the bus's own)
 
     def _check(self) -> None:
         if self.bus.faults.vanished:
@@ -62,7 +63,7 @@ class SimSerial:
         self._check()
         raw = bytes(data)
         try:
-            self._pending.extend(self.bus.transact(raw, self.clock()))
+            self._pending.extend(self.bus.transact(raw, self.clock(), self.baud))
         except PortVanished as exc:
             raise serial.SerialException(str(exc)) from None
         return len(raw)
@@ -111,13 +112,15 @@ class UrlSerial(serial.SerialBase):
             raise serial.SerialException("port must be set")
         name = str(self._port).split("://", 1)[-1]
         self._sim = SimSerial(lookup(name))
+        self._sim.baud = self._baudrate
         self.is_open = True
 
     def close(self) -> None:
         self.is_open = False
 
     def _reconfigure_port(self) -> None:
-        pass
+        if getattr(self, "_sim", None) is not None:  # the host changed its bit rate
+            self._sim.baud = self._baudrate
 
     @property
     def in_waiting(self) -> int:

@@ -76,14 +76,18 @@ class SimServo:
         self.pwm_share = 0.0  # the duty the controller applies, in [-1, 1] (with a physics twin)
 
     # -- memory -----------------------------------------------------------------------------
-    def factory_reset(self, keep_id: bool = False) -> None:
-        old_id = self.memory[self.table.entry(Item.ID).address] if keep_id else None
+    def factory_reset(self, keep_id: bool = False, keep_baud: bool = False) -> None:
+        """Every item back to the firmware's default (the baud rate too: X-series 57,600 bps) but the ID and the baud
+        rate when asked (Protocol 2.0 Factory Reset parameter 0x01: all but the ID; 0x02: all but ID and baud)."""
+        kept = {item: self.read_item(item) for item, keep in ((Item.ID, keep_id), (Item.BAUD_RATE, keep_baud))
+                if keep and self.table.has(item)}
         self.memory[:] = bytes(self.table.size)
         for item, entry in self.table.items.items():
             value = self.table.model_number if item is Item.MODEL_NUMBER else entry.default
             self._put(entry.address, entry.size, value)
-        if old_id is not None:
-            self.memory[self.table.entry(Item.ID).address] = old_id
+        for item, value in kept.items():
+            entry = self.table.entry(item)
+            self._put(entry.address, entry.size, value)
 
     def _put(self, address: int, size: int, value: int) -> None:
         self._stale = True

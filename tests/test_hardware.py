@@ -373,3 +373,30 @@ def test_bulk_io_factory_reset_status_level_and_broadcast_through_the_sdk() -> N
     assert bus.hardware_error(2) == HardwareError.OVERHEATING and 2 in bus.alerts
     bus.reboot(2)
     assert bus.hardware_error(2) == HardwareError(0)
+
+
+def test_the_simulator_answers_only_at_the_rate_its_servos_are_set_to() -> None:
+    from dynamixel_sdk import COMM_SUCCESS
+
+    simbus, bus, _ = _bus(ids=(1, 2))  # servos configured at 1 Mbps, the driver at 1 Mbps
+    assert sorted(bus.scan(range(4))) == [1, 2]
+    url = bus.port.getPortName()
+    slow = DynamixelBus(url, 2.0, 57_600, models={1: "XM430-W350", 2: "XM430-W350"}).open()
+    assert slow.scan(range(4)) == {}  # at another rate the bytes are noise to the servos' UARTs
+    # a factory reset (all but the ID) puts the firmware's 57,600 bps back: then only a 57,600 host is heard
+    _, result, _ = bus.packet.ping(bus.port, 2)
+    assert result == COMM_SUCCESS
+    bus.packet.factoryReset(bus.port, 2, 0x01)
+    assert sorted(slow.scan(range(4))) == [2] and sorted(bus.scan(range(4))) == [1]
+    slow.close()
+    bus.close()
+    # behind a pty (sim serve) the rate is the one the program set on its end of it
+    server = sim.PtyServer(sim.SimBus([(3, "XM430-W350")], 2.0, 1_000_000))
+    server.start()
+    try:
+        for baud, found in ((57_600, []), (1_000_000, [3])):
+            pty_bus = DynamixelBus(server.device, 2.0, baud, models={3: "XM430-W350"}).open()
+            assert sorted(pty_bus.scan(range(2, 5))) == found, baud
+            pty_bus.close()
+    finally:
+        server.stop()
