@@ -345,7 +345,7 @@ def cmd_action(args: argparse.Namespace) -> int:
 
 
 def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = False,  # type: ignore[no-untyped-def]
-                joint_fallback: bool = True):
+                joint_fallback: bool = True, time_limit_s: float | None = None, max_expansions: int | None = None):
     import planner
     from planner.whole_body import WholeBodyParams
 
@@ -365,8 +365,29 @@ def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = 
     from .limits import joint_drive
 
     placed = plan_scene_action(scene, cfg.robot, seed=seed, progress=progress,
-                               params=WholeBodyParams(joint_fallback=joint_fallback), drive=joint_drive(cfg))
+                               params=_budgets(WholeBodyParams(joint_fallback=joint_fallback), time_limit_s,
+                                               max_expansions), drive=joint_drive(cfg))
     return scene_path, scene, cfg, placed
+
+
+MAX_TIME_LIMIT_S = 600.0
+MAX_EXPANSIONS = 1_000_000
+
+
+def _budgets(params: Any, time_limit_s: float | None, max_expansions: int | None) -> Any:
+    """The planner's parameters with the budgets asked for on the command line (checked here: a bad one is a
+    user mistake, exit 2)."""
+    from dataclasses import replace
+
+    if time_limit_s is not None:
+        if not (0.1 <= time_limit_s <= MAX_TIME_LIMIT_S):
+            raise UserError(f"--time-limit must be between 0.1 and {MAX_TIME_LIMIT_S:g} s, got {time_limit_s:g}")
+        params = replace(params, time_limit_s=time_limit_s)
+    if max_expansions is not None:
+        if not (1 <= max_expansions <= MAX_EXPANSIONS):
+            raise UserError(f"--max-expansions must be between 1 and {MAX_EXPANSIONS}, got {max_expansions}")
+        params = replace(params, max_expansions=max_expansions)
+    return params
 
 
 def _plan_summary(scene: Any, robot_name: str, placed: Any) -> dict[str, Any]:
@@ -408,7 +429,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from .planfile import plan_file_of, save_plan
 
     scene_path, scene, cfg, placed = _plan_scene(args.scene, args.robot, args.seed, args.quiet or args.json,
-                                                 not args.no_joint_fallback)
+                                                 time_limit_s=args.time_limit, max_expansions=args.max_expansions,
+                                                 joint_fallback=not args.no_joint_fallback)
     plan = placed.plan
     summary = _plan_summary(scene, cfg.robot.name, placed)
     if plan.success:
@@ -799,6 +821,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-joint-fallback", action="store_true",
                    help="only motions from the blending space: fail where it has no path, instead of planning the "
                         "colliding part in joint space (less humanlike; the summary says when that happened)")
+    p.add_argument("--time-limit", type=float, metavar="S",
+                   help="planning time limit in seconds (default 3; a slow or busy machine may need more)")
+    p.add_argument("--max-expansions", type=int, metavar="N", help="walk-search expansions at most (default 20000)")
     p.set_defaults(func=cmd_plan)
 
     p = sub.add_parser("dry-run", help="stream a plan (or a scene, planned first) to the simulated bus, with a log",

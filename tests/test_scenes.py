@@ -143,3 +143,16 @@ def test_a_target_on_the_left_with_no_arm_named_is_pressed_with_the_left_arm(tmp
     scene.write_text(text)
     assert main(["plan", str(scene), "--out", str(tmp_path / "p.npz"), "--quiet"]) == 0
     assert "press with the left arm planned" in capsys.readouterr().out
+
+
+def test_the_planning_budgets_are_settable_from_the_command_line(capsys) -> None:  # type: ignore[no-untyped-def]
+    from blendwalk.cli import main
+
+    for argv, words in ((["--time-limit", "0"], "--time-limit must be between 0.1 and 600 s, got 0"),
+                        (["--max-expansions", "-3"], "--max-expansions must be between 1 and 1000000, got -3")):
+        assert main(["plan", "point_over", *argv]) == 2
+        assert words in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["plan", "--help"])
+    out = capsys.readouterr().out
+    assert "--time-limit S" in out and "--max-expansions N" in out
