@@ -187,12 +187,18 @@ def cmd_retarget(args: argparse.Namespace) -> int:
     return 0
 
 
-def sim_bus_for(servo_map, wire_timing: bool = False, body=None):  # type: ignore[no-untyped-def]
-    """A simulated bus holding the servos of a servo map, at their IDs and models (driving ``body`` if given)."""
+def sim_bus_for(servo_map, wire_timing: bool = False, body=None, baud_rate=None):  # type: ignore[no-untyped-def]
+    """A simulated bus holding the servos of a servo map, at their IDs and models (driving ``body`` if given), set to
+    ``baud_rate`` (default: the servo map's)."""
     import sim
 
+    baud = servo_map.bus.baud_rate if baud_rate is None else int(baud_rate)
+    for spec in servo_map.servos:
+        if baud not in spec.model.baud_rates:
+            raise UserError(f"--baud {baud}: a {spec.model.name} cannot be set to it; choose one of "
+                            + ", ".join(str(b) for b in spec.model.baud_rates))
     return sim.SimBus([(s.id, s.model.name) for s in servo_map.servos], servo_map.bus.protocol,
-                      servo_map.bus.baud_rate, wire_timing=wire_timing, body=body)
+                      baud, wire_timing=wire_timing, body=body)
 
 
 def _backdrive_from(path: Path, cfg: Any) -> Callable[[float], dict[int, float]]:
@@ -230,7 +236,7 @@ def cmd_sim_serve(args: argparse.Namespace) -> int:
         if args.backdrive:
             raise UserError("--backdrive moves released servos by hand: it does not go with --physics")
         twin = _serve_twin(cfg, args.scene)
-    simbus = sim_bus_for(cfg.servo_map, args.wire_timing, body=twin)
+    simbus = sim_bus_for(cfg.servo_map, args.wire_timing, body=twin, baud_rate=args.baud)
     faults = faults_from_args(args, cfg.servo_map)
     if faults is not None:
         simbus.faults = faults
@@ -240,7 +246,7 @@ def cmd_sim_serve(args: argparse.Namespace) -> int:
     ids = ", ".join(str(s.id) for s in cfg.servo_map.servos)
     body = " with its body (physics twin, real time; held until the torque comes on)" if twin is not None else ""
     print(f"simulated {cfg.robot.name} bus ({len(cfg.servo_map.servos)} servos, IDs {ids}, protocol "
-          f"{cfg.servo_map.bus.protocol}, {cfg.servo_map.bus.baud_rate} baud){body} on:", flush=True)
+          f"{cfg.servo_map.bus.protocol}, {simbus.baud_rate} baud){body} on:", flush=True)
     print(server.device, flush=True)
     stop = {"now": False}
 
@@ -965,6 +971,8 @@ def build_parser() -> argparse.ArgumentParser:
     q = sim_sub.add_parser("serve", help="serve the simulated bus on a pty until stopped")
     q.add_argument("--robot", default="bw_humanoid", help="robot TOML or shipped name (default bw_humanoid)")
     q.add_argument("--wire-timing", action="store_true", help="delay replies by their time on the wire")
+    q.add_argument("--baud", type=int, help="the servos' bit rate (default: the servo map's); they answer only a "
+                                            "host at this rate, e.g. 57600 for ROBOTIS's SDK examples")
     q.add_argument("--physics", action="store_true",
                    help="put the robot's body behind the bus (the physics twin, in real time): 'execute' against "
                         "the pty then drives a body that can fall; the body is held until the torque comes on, "

@@ -400,3 +400,10 @@ def test_the_simulator_answers_only_at_the_rate_its_servos_are_set_to() -> None:
             pty_bus.close()
     finally:
         server.stop()
+
+
+def test_sim_serve_refuses_a_rate_its_servos_cannot_be_set_to(capsys) -> None:  # type: ignore[no-untyped-def]
+    from blendwalk.cli import main
+
+    assert main(["sim", "serve", "--baud", "123"]) == 2
+    assert "--baud 123: a XM430-W350 cannot be set to it; choose one of 9600, 57600" in capsys.readouterr().err
