@@ -215,12 +215,12 @@ class DynamixelBus:
                 self._exchange_fault("ping", dxl_id, result, True)
         return False
 
-    def _silent_in(self, ids: Sequence[int], lacking: Sequence[int]) -> int | None:
+    def _silent_in(self, ids: Sequence[int], lacking: Sequence[int | None]) -> int | None:
         """The servo behind a sync read that failed every attempt. A plain sync read reads the replies one by one
         and leaves the first missing one empty: the servos each attempt lacked are the suspects, the most often
         lacking first, confirmed by pings with the bus's retries (on a lossy bus a healthy servo's reply is lost now
         and then, a silent one's always). A fast sync read's replies come as one packet: every servo is pinged."""
-        times_lacking = Counter(i for i in lacking if i >= 0)
+        times_lacking = Counter(i for i in lacking if i is not None)
         suspects = [i for i, _ in times_lacking.most_common()]  # ties in the order first lacking (the read's order)
         for dxl_id in suspects + [i for i in ids if i not in times_lacking]:
             if not self._answers(dxl_id):
@@ -345,19 +345,17 @@ class DynamixelBus:
                 for dxl_id in ids:
                     group.addParam(dxl_id)
             attempt = 0
-            lacking: list[int] = []  # per failed attempt, the servo whose reply it lacked (plain sync read)
+            lacking: list[int | None] = []  # per failed attempt, the servo whose reply it lacked (plain sync read)
             while True:
                 result = self._port_call("sync read", group.fastSyncRead if fast else group.txRxPacket)
                 if result == COMM_SUCCESS:
                     break
-                missing: int | None = None
-                if not fast:
-                    missing = next((i for i in ids if len(group.data_dict.get(i, ())) < length), -1)
-                    lacking.append(missing)
+                # a fast sync read's replies are one packet: whose part was lost is not known
+                missing = None if fast else next((i for i in ids if len(group.data_dict.get(i, ())) < length), None)
+                lacking.append(missing)
                 retry = result in _RETRYABLE and attempt < self.retries
                 if result in _RETRYABLE:
-                    self._exchange_fault("fast sync read" if fast else "sync read",
-                                         missing if missing is not None and missing >= 0 else None, result, retry)
+                    self._exchange_fault("fast sync read" if fast else "sync read", missing, result, retry)
                 if retry:
                     attempt += 1
                     self.retry_count += 1

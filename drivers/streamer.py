@@ -14,9 +14,9 @@ of the velocity limit.
 The safe stop: after a completed motion the torque is held or released per ``on_exit``; on
 Ctrl-C, a bus error, a hardware error or a crash, per ``on_fault`` (hold, by default: a
 standing robot released mid-motion falls). The policy is applied servo by servo, going on
-past a servo that does not answer (tried STOP_ATTEMPTS times); each servo's bus watchdog, armed for the run, is
-disarmed only once its policy is applied, so a servo the stop could not reach is stopped
-by its watchdog. The report names the servos the stop could not reach.
+past a servo that does not answer (tried STOP_ATTEMPTS times); each servo's bus watchdog,
+armed for the run, is disarmed only once its policy is applied, so a servo the stop could
+not reach is stopped by its watchdog. The report names the servos the stop could not reach.
 
 A lossy bus: the bus retries an exchange whose status packet is lost or corrupt; every such
 exchange is reported as an ``exchange_fault`` event (which exchange, whose packet, retried or
@@ -28,7 +28,6 @@ event naming the servo); the motion goes on, and stops only when one servo misse
 from __future__ import annotations
 
 import math
-from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -38,7 +37,7 @@ import numpy as np
 from .bus import DynamixelBus, ExchangeFault
 from .clock import Clock, MonotonicClock
 from .control_table import HardwareError, Item
-from .errors import BusError, CommError, DriverError, HardwareFault, PortError
+from .errors import BusError, CommError, DriverError, HardwareFault
 
 __all__ = ["ServoLimits", "StreamHooks", "StreamReport", "Streamer", "TrajectoryLike", "ON_EXIT", "check_trajectory"]
 
@@ -160,7 +159,7 @@ class Streamer:
         self.max_missed_reads = max_missed_reads
         self._retries_at_start = 0  # the bus's retry count when the current run began
         self._faults_at_start = 0
-        self._miss_streak: Counter[int] = Counter()  # servo ID (-1: not known) -> state reads missed in a row
+        self._missing = (-1, 0)  # the servo (-1: not known) whose state reads failed last, and how many in a row
 
     # -- the invariants -------------------------------------------------------------------------
     def safe_goal(self, dxl_id: int, desired: float, previous: int, speed_share: float = 1.0) -> tuple[int, bool, bool]:
@@ -201,21 +200,16 @@ class Streamer:
         raises :class:`CommError` once one servo has missed ``max_missed_reads`` cycles in a row."""
         try:
             state = self.bus.read_items(ids, items, fast=self.fast_read)
-        except PortError:
-            raise
         except CommError as exc:
             who = exc.servo_id if exc.servo_id is not None else -1
-            for other in list(self._miss_streak):
-                if other != who:
-                    del self._miss_streak[other]
-            self._miss_streak[who] += 1
+            streak = self._missing[1] + 1 if self._missing[0] == who else 1
+            self._missing = (who, streak)
             report.missed_reads[who] = report.missed_reads.get(who, 0) + 1
-            streak = self._miss_streak[who]
             self._event("read_missed", servo=exc.servo_id, in_a_row=streak, sdk=exc.sdk_result)
             if streak >= self.max_missed_reads:
                 raise CommError(f"{streak} state reads in a row failed", exc.servo_id, exc.sdk_result) from None
             return None
-        self._miss_streak.clear()
+        self._missing = (-1, 0)
         return state
 
     def _read_state(self, ids: Sequence[int], report: StreamReport) -> None:
@@ -224,16 +218,14 @@ class Streamer:
             self.hooks.on_state(self.clock.now(), state)
 
     def _insist(self, fn: Callable[..., Any], *args: Any) -> Any:
-        """``fn(*args)``, tried STOP_ATTEMPTS times while the servo does not answer (a port failure: at once)."""
-        for attempt in range(STOP_ATTEMPTS):
+        """``fn(*args)``, tried STOP_ATTEMPTS times while the servo does not answer (a port failure, not a
+        :class:`CommError`, ends it at once)."""
+        for _ in range(STOP_ATTEMPTS - 1):
             try:
                 return fn(*args)
-            except PortError:
-                raise
             except CommError:
-                if attempt == STOP_ATTEMPTS - 1:
-                    raise
-        raise AssertionError("unreachable")
+                continue
+        return fn(*args)
 
     def _held_goals(self, ids: Sequence[int]) -> dict[int, int]:
         """The goals of the servos whose torque is on, where they lie within the limits."""
@@ -265,7 +257,7 @@ class Streamer:
         report = StreamReport()
         self._retries_at_start = self.bus.retry_count
         self._faults_at_start = self.bus.exchange_fault_count
-        self._miss_streak.clear()
+        self._missing = (-1, 0)
         saved_hook, self.bus.on_exchange_fault = self.bus.on_exchange_fault, self._on_exchange_fault
         try:
             return self._play(ids, times, goals_in, report)

@@ -463,8 +463,6 @@ def scene_conflicts(robot: Robot, body_checker: CollisionChecker, target_in_worl
     press or reach target inside a solid obstacle."""
     out = []
     obstacles: Sequence[Obstacle] = body_checker.obstacle_set.obstacles
-    poses = robot.tree.fk(robot.home(), robot.base_pose(*start))
-    points = np.concatenate([poses[:, :3, 3], robot.capsules.world_segments(poses)[0]])
     target = np.asarray(target_in_world_m, dtype=float)
     for o in obstacles:
         if action in SOLID_TARGET_ACTIONS:
@@ -473,7 +471,10 @@ def scene_conflicts(robot: Robot, body_checker: CollisionChecker, target_in_worl
                 out.append(("target.position_m", f"the target {tuple(round(float(v), 3) for v in target)} lies "
                             f"{depth * 1000:.0f} mm inside obstacle {o.name!r}: a {action} target must be on its "
                             "surface or in free space"))
-    if body_checker.at(robot.base_pose(*start)).collides(robot.home()):
+    base = robot.base_pose(*start)
+    if body_checker.at(base).collides(robot.home()):  # name the obstacle nearest the body's joints and capsules
+        poses = robot.tree.fk(robot.home(), base)
+        points = np.concatenate([poses[:, :3, 3], robot.capsules.world_segments(poses)[0]])
         d = [float(o.signed_distance(points).min()) for o in obstacles]
         worst = obstacles[int(np.argmin(d))].name if obstacles else "?"
         out.append(("start.xy_m", f"the robot at its start ({start[0]:.2f}, {start[1]:.2f}) m stands inside "
@@ -488,7 +489,7 @@ def coverage_conflict(robot: Robot, db: ActionDatabase, target_in_world_m: np.nd
                       start: tuple[float, float, float] | None = None) -> str:
     """Why no placement can bring the target within the examples' reach, or "": a press or reach target higher or
     lower than every example's stroke (the robot moves over the floor, not up or down); for a robot that cannot
-    walk (``start`` given), one farther from its shoulder than every stroke."""
+    walk (``start`` given), one farther than COVERAGE_SLACK_M from every stroke."""
     if db.action not in SOLID_TARGET_ACTIONS or len(db.reached_m) == 0:
         return ""
     z = float(target_in_world_m[2]) - base_z_m
@@ -509,18 +510,16 @@ def coverage_conflict(robot: Robot, db: ActionDatabase, target_in_world_m: np.nd
 
 
 class FailureTally:
-    """Why the placements failed, counted by kind (the reason's words before its figures), with the first reason of
-    each kind and, for inverse blending, the smallest residual of that kind."""
+    """Why the placements failed, counted by kind (the reason's words before its figures), with, for inverse
+    blending, the smallest residual of each kind."""
 
     def __init__(self) -> None:
         self.counts: Counter[str] = Counter()
-        self.first: dict[str, str] = {}
         self.best_residual_m: dict[str, float] = {}
 
     def add(self, reason: str, residual_m: float | None = None) -> None:
         kind = re.split(r" \(| at t=|: \d| \d", reason, maxsplit=1)[0].strip().rstrip(":,") or reason
         self.counts[kind] += 1
-        self.first.setdefault(kind, reason)
         if residual_m is not None and kind.startswith("inverse blending") and math.isfinite(residual_m):
             self.best_residual_m[kind] = min(self.best_residual_m.get(kind, math.inf), residual_m)
 
@@ -631,8 +630,10 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
                              int(stats["placements_tried"]))
 
     conflicts = [why for _, why in scene_conflicts(robot, body_checker, target, db.action, start)]
-    conflicts += [c for c in [coverage_conflict(robot, db, target, robot.base_height_m - stance_drop,
-                                                None if robot.legged and robot.steps is not None else start)] if c]
+    out_of_reach = coverage_conflict(robot, db, target, robot.base_height_m - stance_drop,
+                                     None if robot.legged and robot.steps is not None else start)
+    if out_of_reach:
+        conflicts.append(out_of_reach)
     if conflicts:  # nothing to search for
         return failure("; ".join(conflicts))
     tally = FailureTally()

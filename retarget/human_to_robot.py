@@ -119,7 +119,7 @@ def fit_skeleton(motion: BvhMotion, smap: SkeletonMap) -> SkeletonFit:
                             "write a map for this skeleton (see configs/retarget/cmu.toml) and pass it with --map")
     up, unit_m, unit = smap.up_axis, 1.0, "m"
     if smap.legs:
-        P = motion.positions()[0]
+        P = BvhMotion(motion.joints, motion.frame_time_s, motion.values[:1], motion.source).positions()[0]
         hips = 0.5 * (P[motion.joint_index(smap.left_hip)] + P[motion.joint_index(smap.right_hip)])
         ankles = np.mean([P[motion.joint_index(names[2])] for names in smap.legs.values()], axis=0)
         rise = hips - ankles

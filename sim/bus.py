@@ -212,7 +212,7 @@ class SimBus:
         return reply
 
     def _hears(self, s: SimServo) -> bool:
-        return s.table.baud_of(s.read_item(Item.BAUD_RATE)) == self._host_baud
+        return s.table.baud_of(s.raw_item(Item.BAUD_RATE)) == self._host_baud  # EEPROM: no present values needed
 
     def _alive(self, dxl_id: int) -> SimServo | None:
         s = self.servos.get(dxl_id)

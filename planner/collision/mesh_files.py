@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..model.config_fields import existing_file
 
-__all__ = ["read_mesh", "read_point_cloud", "MAX_VERTICES", "MAX_FACES", "MAX_MESH_FILE_BYTES"]
+__all__ = ["read_mesh", "read_point_cloud", "open3d_module", "MAX_VERTICES", "MAX_FACES", "MAX_MESH_FILE_BYTES"]
 
 MAX_VERTICES = 5_000_000  # vertices or points in one file: far above any obstacle a planner needs
 MAX_FACES = 10_000_000
@@ -32,7 +32,8 @@ _PLY_FORMATS = ("ascii", "binary_little_endian", "binary_big_endian")
 _PCD_SIZES = (1, 2, 4, 8)
 
 
-def _open3d() -> Any:
+def open3d_module() -> Any:
+    """open3d, imported on first use (it takes a second) and typed loosely (its stubs are strict)."""
     import open3d
 
     return open3d
@@ -200,7 +201,7 @@ def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     p, size = _bounded(Path(path), "a mesh file")
     if p.suffix.lower() == ".ply":
         return _read_ply(p, size, faces_needed=True)
-    mesh = _open3d().io.read_triangle_mesh(str(p))
+    mesh = open3d_module().io.read_triangle_mesh(str(p))
     return np.asarray(mesh.vertices, dtype=float), np.asarray(mesh.triangles, dtype=np.int64)
 
 
@@ -211,7 +212,7 @@ def read_point_cloud(path: str | Path) -> np.ndarray:
         return _read_ply(p, size, faces_needed=False)[0]
     if p.suffix.lower() == ".pcd":
         _check_pcd_header(p, size)
-    cloud = _open3d().io.read_point_cloud(str(p))
+    cloud = open3d_module().io.read_point_cloud(str(p))
     points = np.asarray(cloud.points, dtype=float)
     if len(points) > MAX_VERTICES:
         raise ConfigError(p, "<points>", f"at most {MAX_VERTICES:,} points", f"{len(points):,}")

@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 
 from ..errors import SceneError
 from ..model.transforms import invert_transform, transform_points
-from .mesh_files import read_mesh, read_point_cloud
+from .mesh_files import open3d_module
 
 __all__ = [
     "OBSTACLE_KINDS",
@@ -29,8 +29,6 @@ __all__ = [
     "PointCloudObstacle",
     "SdfGrid",
     "SphereObstacle",
-    "load_mesh_file",
-    "load_point_cloud_file",
 ]
 
 OBSTACLE_KINDS = ("box", "sphere", "cylinder", "mesh", "pointcloud")
@@ -42,13 +40,6 @@ CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".pts")
 _GRID_MAX_CELLS = 64
 _GRID_MIN_CELL_M = 0.003
 _GRID_BAND_M = 0.06
-
-
-def _open3d() -> Any:
-    """open3d, imported on first use (it takes a second) and typed loosely (its stubs are strict)."""
-    import open3d
-
-    return open3d
 
 
 def _sdf_box(points: np.ndarray, half: np.ndarray) -> np.ndarray:
@@ -247,7 +238,7 @@ class MeshObstacle(Obstacle):
 
     @cached_property
     def _scene(self) -> tuple[Any, bool]:
-        o3d = _open3d()
+        o3d = open3d_module()
         mesh = o3d.t.geometry.TriangleMesh()
         mesh.vertex.positions = o3d.core.Tensor(self.vertices.astype(np.float32))
         mesh.triangle.indices = o3d.core.Tensor(self.triangles.astype(np.int32))
@@ -264,7 +255,7 @@ class MeshObstacle(Obstacle):
         return self._scene[1]
 
     def local_signed_distance(self, points_local: np.ndarray) -> np.ndarray:
-        o3d = _open3d()
+        o3d = open3d_module()
         scene, watertight = self._scene
         q = o3d.core.Tensor(np.ascontiguousarray(points_local, dtype=np.float32))
         if watertight:
@@ -309,15 +300,3 @@ class PointCloudObstacle(Obstacle):
 
     def render_mesh(self) -> tuple[np.ndarray, np.ndarray]:
         return transform_points(self.pose_in_world, self.points), np.zeros((0, 3), dtype=np.int64)
-
-
-def load_mesh_file(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices and triangles of a mesh file (may be empty), checked before it is read
-    (:func:`~planner.collision.mesh_files.read_mesh`); a bad file raises :class:`ConfigError` naming it."""
-    return read_mesh(path)
-
-
-def load_point_cloud_file(path: Path) -> np.ndarray:
-    """Points of a point-cloud file, checked before it is read (:func:`~planner.collision.mesh_files.read_point_cloud`)."""
-    return read_point_cloud(path)
-

@@ -37,6 +37,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..model.config_fields import Fields, load_toml
 from ..model.transforms import make_transform
+from .mesh_files import read_mesh, read_point_cloud
 from .obstacles import (
     CLOUD_SUFFIXES,
     MESH_SUFFIXES,
@@ -47,8 +48,6 @@ from .obstacles import (
     Obstacle,
     PointCloudObstacle,
     SphereObstacle,
-    load_mesh_file,
-    load_point_cloud_file,
 )
 
 __all__ = ["ACTIONS", "Placement", "Scene", "Target", "load_scene"]
@@ -127,7 +126,7 @@ def _obstacle(f: Fields, index: int) -> Obstacle:
             raise f.error("file", "a mesh file (" + ", ".join(MESH_SUFFIXES) + ")", path.name)
         scale = f.number("scale", 1.0, positive=True, maximum=MAX_MESH_SCALE)
         try:
-            vertices, triangles = load_mesh_file(path)
+            vertices, triangles = read_mesh(path)
         except ConfigError as exc:
             raise f.error("file", f"{exc.expected} ({exc.field} of {path.name})", exc.got) from None
         if triangles.shape[0] == 0:
@@ -140,7 +139,7 @@ def _obstacle(f: Fields, index: int) -> Obstacle:
     if path.suffix.lower() not in CLOUD_SUFFIXES:
         raise f.error("file", "a point-cloud file (" + ", ".join(CLOUD_SUFFIXES) + ")", path.name)
     try:
-        points = load_point_cloud_file(path)
+        points = read_point_cloud(path)
     except ConfigError as exc:
         raise f.error("file", f"{exc.expected} ({exc.field} of {path.name})", exc.got) from None
     if points.shape[0] == 0:

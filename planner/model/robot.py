@@ -163,7 +163,7 @@ class Robot:
 
 def _mesh_bounds(model: UrdfModel) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Bounds of every mesh used as a collision shape (files relative to the URDF)."""
-    from ..collision.obstacles import load_mesh_file
+    from ..collision.mesh_files import read_mesh
 
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     base = model.path.parent if model.path is not None else Path.cwd()
@@ -178,7 +178,7 @@ def _mesh_bounds(model: UrdfModel) -> dict[str, tuple[np.ndarray, np.ndarray]]:
                 raise ConfigError(model.path, field, "a mesh file that exists (relative to the URDF)",
                                   f"{rel!r}: no such file")
             try:
-                vertices, triangles = load_mesh_file(p)
+                vertices, triangles = read_mesh(p)
             except ConfigError as exc:
                 raise ConfigError(model.path, field, f"{exc.expected} ({exc.field} of {rel})", exc.got) from None
             if triangles.shape[0] == 0:
