@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
+import math
 import sys
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 from . import __version__
+from .cli_robot import add_robot_commands
 from .errors import USER_ERRORS, UserError
 
 __all__ = ["build_parser", "main"]
@@ -36,6 +39,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
     from .config import load_robot_config, shipped_scene
 
+    failed = False
     for item in args.files:
         path = Path(item)
         kind = args.kind
@@ -53,6 +57,16 @@ def cmd_check(args: argparse.Namespace) -> int:
                   f"{'legged' if r.legged else 'no legs'}, {len(cfg.servo_map.servos)} servos on "
                   f"{cfg.servo_map.bus.port} @ {cfg.servo_map.bus.baud_rate} baud, {r.total_mass_kg:.2f} kg: OK")
             _print_limits(cfg)
+            if args.port:
+                differences = _bus_differences(args.port, cfg.servo_map)
+                for line in differences:
+                    print(f"  bus: {line}")
+                if differences:
+                    print(f"{item}: the servos on {args.port} differ from the servo map in {len(differences)} "
+                          "way(s)")
+                    failed = True
+                else:
+                    print(f"{item}: the {len(cfg.servo_map.servos)} servos on {args.port} match the servo map")
         else:
             s = planner.load_scene(shipped_scene(item))
             if s.robot_path is not None:  # what the planner would find before searching: say it now
@@ -64,7 +78,24 @@ def cmd_check(args: argparse.Namespace) -> int:
                     raise planner.ConfigError(s.source, field, "a scene the robot can act in", why)
             print(f"{item}: scene {s.name!r}, action {s.target.action!r}, {len(s.obstacles)} obstacles "
                   f"({s.triangle_count} triangles): OK")
-    return 0
+    return 1 if failed else 0
+
+
+def _bus_differences(port: str, servo_map: Any) -> list[str]:
+    from drivers import DynamixelBus, latency_warning
+
+    from .bus_check import bus_differences
+
+    warning = latency_warning(port)
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
+
+    def open_at(baud: int) -> DynamixelBus:
+        return DynamixelBus(port, servo_map.bus.protocol, baud).open()
+
+    with DynamixelBus(port, servo_map.bus.protocol, servo_map.bus.baud_rate,
+                      models={s.id: s.model.name for s in servo_map.servos}) as bus:
+        return bus_differences(bus, servo_map, open_at)
 
 
 def _print_limits(cfg: Any) -> None:
@@ -601,6 +632,15 @@ def cmd_execute(args: argparse.Namespace) -> int:
     smap = cfg.servo_map
     port = args.port or smap.bus.port
     motion = _motion_of_plan_file(pf, cfg)
+    if not (0.0 < args.speed_scale <= 1.0 and math.isfinite(args.speed_scale)):
+        raise UserError(f"--speed-scale: expected a share of the plan's speed in (0, 1], got {args.speed_scale}")
+    if args.speed_scale < 1.0:
+        t0_s = float(motion.times_s[0])
+        motion = dataclasses.replace(motion, times_s=t0_s + (motion.times_s - t0_s) / args.speed_scale,
+                                     handover_t_s=t0_s + (motion.handover_t_s - t0_s) / args.speed_scale)
+        if cfg.robot.legged and len(pf.footsteps):
+            print(f"warning: the walk runs at {args.speed_scale:g} of its speed and is not balanced so: hold the "
+                  "robot or put it on a stand", file=sys.stderr)
     source: Any = None
     odometry = None
     if args.placement_from == "given":
@@ -796,6 +836,9 @@ def build_parser() -> argparse.ArgumentParser:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("files", nargs="+", help="robot or scene TOML files (shipped scenes and robots by bare name)")
     p.add_argument("--kind", choices=("auto", "robot", "scene"), default="auto", help="what the files are (default: guess)")
+    p.add_argument("--port", help="also compare each robot's servo map with the servos on this bus (IDs, models, "
+                                  "operating mode, firmware position and velocity limits, baud rate), naming every "
+                                  "difference with its fix")
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("examples", help="regenerate the example clips (BVH) of the embedded default data",
@@ -931,6 +974,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "action runs as planned); the action is re-planned from there")
     p.add_argument("--given-placement", metavar="X,Y,YAW_DEG", help="the robot's placement after the walk, measured "
                                                                      "outside (metres, degrees)")
+    p.add_argument("--speed-scale", type=float, default=1.0, metavar="S",
+                   help="run the plan at this share of its speed, 0 < S <= 1 (default 1), for the first runs of a "
+                        "new robot; a slowed walk is not balanced: hold the robot or put it on a stand")
     p.set_defaults(func=cmd_execute)
 
     p = sub.add_parser("action", help="plan a scene's upper-body action and draw the search (paper Figs. 5, 8)",
@@ -959,6 +1005,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="folder for the PNG plots (default: beside the log)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=cmd_review)
+
+    add_robot_commands(sub)
 
     p = sub.add_parser("sim", help="the simulated Dynamixel bus",
                        description="Serve a simulated bus for a robot's servo map on a pseudo-terminal, so that any "

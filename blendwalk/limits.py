@@ -59,18 +59,37 @@ class DerivedLimit:
     acceleration_at_load_rad_s2: float  # the torque left over over the inertia it drives
 
 
+CROUCH_SHARE = 0.06  # the walking height: the hips this share of the leg's length below straight legs
+
+
+def _crouch(robot: planner.Robot, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The home posture with the hips lowered to the walking height, the soles where they were (leg IK: whatever
+    the signs of the robot's joint axes)."""
+    base = robot.base_pose()
+    poses = robot.tree.fk(q0, base)
+    crouch = q0.copy()
+    geometries = [planner.leg_geometry(robot, name) for name in robot.legs]
+    drop_m = CROUCH_SHARE * max(g.thigh_m + g.shank_m for g in geometries)
+    lowered = base.copy()
+    lowered[2, 3] -= drop_m
+    for g, leg in zip(geometries, robot.legs.values(), strict=True):
+        q_leg, _ = planner.solve_leg(g, lowered, poses[leg.sole_link])
+        crouch[list(g.q_indices)] = np.clip(q_leg, robot.tree.lower[list(g.q_indices)],
+                                            robot.tree.upper[list(g.q_indices)])
+    return crouch, lowered
+
+
 def _reference_postures(robot: planner.Robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Postures a plan holds: the rest, a crouch (walking height) on both feet and on each foot alone, the arms
     raised forward and sideways; with their roots and load shares."""
     q0 = robot.home()
     rows: list[np.ndarray] = [q0]
+    roots: list[np.ndarray] = [robot.base_pose()]
     shares: list[np.ndarray | None] = [None]
     if robot.legged:
-        crouch = q0.copy()
-        for leg in robot.legs.values():
-            for j, angle in zip(leg.q_indices[2:5], (0.35, 0.7, 0.35), strict=True):  # hip pitch, knee, ankle pitch
-                crouch[j] = np.clip(angle, robot.tree.lower[j], robot.tree.upper[j])
+        crouch, lowered = _crouch(robot, q0)
         rows += [crouch, crouch, crouch]
+        roots += [lowered, lowered, lowered]
         shares += [None, np.array([1.0, 0.0]), np.array([0.0, 1.0])]
     for arm in robot.arms.values():
         for k, angle in ((0, 1.57), (1, 1.57)):  # shoulder pitch forward, shoulder roll out
@@ -78,11 +97,12 @@ def _reference_postures(robot: planner.Robot) -> tuple[np.ndarray, np.ndarray, n
             j = arm.q_indices[k]
             q[j] = np.clip(angle, robot.tree.lower[j], robot.tree.upper[j])
             rows.append(q)
+            roots.append(robot.base_pose())
             shares.append(None)
     n_legs = max(len(robot.legs), 1)
     share = np.array([s if s is not None else np.full(n_legs, 1.0 / n_legs) for s in shares])
     q = np.array(rows)
-    return q, np.repeat(robot.base_pose()[None], len(q), axis=0), share
+    return q, np.array(roots), share
 
 
 def derived_limits(cfg: RobotConfig) -> list[DerivedLimit]:

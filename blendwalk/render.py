@@ -15,7 +15,8 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 import planner
 
-__all__ = ["render_scene", "render_database", "render_plan_problem", "render_animation", "render_whole_body"]
+__all__ = ["render_scene", "render_database", "render_plan_problem", "render_animation", "render_whole_body",
+           "render_joint_axis"]
 
 # View name -> (horizontal axis, vertical axis, label) of the world frame.
 _VIEWS = (("front (looking -X)", 1, 2, "y [m]", "z [m]"), ("side (looking +Y)", 0, 2, "x [m]", "z [m]"),
@@ -353,5 +354,42 @@ def render_whole_body(path: Path, robot: planner.Robot, scene: planner.Scene, pl
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def render_joint_axis(path: Path, robot: planner.Robot, q: np.ndarray, joint: str, delta_rad: float) -> Path:
+    """The robot at ``q`` (grey) and with ``joint`` turned ``delta_rad`` the URDF's positive way (blue), the joint's
+    axis drawn as a red arrow: what ``blendwalk calibrate`` asks a person to compare with the real joint."""
+    tree = robot.tree
+    k = tree.joint_index(joint)
+    moved = q.copy()
+    moved[k] = q[k] + delta_rad
+    base = robot.base_pose()
+    poses = tree.fk(q, base)
+    t = tree.tree_joint_names.index(joint)
+    origin = poses[t + 1, :3, 3]
+    axis = poses[t + 1, :3, :3] @ tree.axis[t]
+    a0, b0, r = _robot_segments(robot, q, base)
+    a1, b1, _ = _robot_segments(robot, moved, base)
+    everything = np.concatenate([a0, b0])
+    lo, hi = everything.min(axis=0), everything.max(axis=0)
+    centre, half = 0.5 * (lo + hi), 0.5 * float((hi - lo).max()) + 0.05
+    arrow = np.stack([origin - 0.4 * half * axis, origin + 0.6 * half * axis])
+    fig = plt.figure(figsize=(13, 5))
+    for n, (name, elev, azim) in enumerate((("perspective", 20, -130), ("front", 0, 0), ("side", 0, -90))):
+        ax = fig.add_subplot(1, 3, n + 1, projection="3d")
+        for i in range(a0.shape[0]):
+            ax.plot(*np.stack([a0[i], b0[i]]).T, color="0.7", lw=max(1.0, r[i] * _POINTS_PER_METRE * 0.5))
+            ax.plot(*np.stack([a1[i], b1[i]]).T, color=_ROBOT_COLOR, lw=max(1.0, r[i] * _POINTS_PER_METRE * 0.4))
+        ax.plot(*arrow.T, color=_TARGET_COLOR, lw=3)
+        ax.scatter(*arrow[1], color=_TARGET_COLOR, s=50, marker="^", depthshade=False)
+        _frame_3d(ax, centre, half, elev=elev, azim=azim)
+        ax.set_title(name)
+    fig.suptitle(f"{joint}: grey at the reference posture, blue turned {np.degrees(delta_rad):.0f} deg the positive "
+                 "way (right-handed about the red axis: thumb along the arrow, fingers curl the positive way)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=80)
     plt.close(fig)
     return path

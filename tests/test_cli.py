@@ -12,7 +12,7 @@ import pytest
 from tests.conftest import ROOT
 
 COMMANDS = ["demo", "check", "examples", "retarget", "database", "plan", "dry-run", "execute", "render", "action",
-            "review", "sim", "scan", "bench", "record"]
+            "review", "sim", "scan", "bench", "record", "robot", "calibrate"]
 
 
 def run(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
@@ -28,9 +28,13 @@ def one_clear_line(proc: subprocess.CompletedProcess[str]) -> str:
 
 
 @pytest.mark.parametrize("command", COMMANDS)
-def test_every_command_has_help_with_an_example(command: str) -> None:
-    proc = run(command, "--help", timeout=60)
-    assert proc.returncode == 0 and "example" in proc.stdout.lower(), proc.stdout
+def test_every_command_has_help_with_an_example(command: str, capsys: pytest.CaptureFixture[str]) -> None:
+    from blendwalk.cli import main
+
+    with pytest.raises(SystemExit) as done:  # in-process: the same parser the command line gets
+        main([command, "--help"])
+    out = capsys.readouterr().out
+    assert done.value.code == 0 and "example" in out.lower(), out
 
 
 def test_plan_then_dry_run_then_review(tmp_path: Path) -> None:

@@ -2,6 +2,7 @@
 scene files, the fast capsule checker and its specialisation to the joints that move."""
 
 from .collision import CollisionChecker, ObstacleSet
+from .mesh_files import read_mesh
 from .obstacles import (
     BoxObstacle,
     CylinderObstacle,
@@ -15,4 +16,4 @@ from .scene import ACTIONS, Placement, Scene, Target, load_scene
 
 __all__ = ["ACTIONS", "BoxObstacle", "CollisionChecker", "CylinderObstacle", "MeshObstacle", "Obstacle",
            "ObstacleSet", "Placement", "PointCloudObstacle", "Scene", "SdfGrid", "SphereObstacle", "Target",
-           "load_scene"]
+           "load_scene", "read_mesh"]

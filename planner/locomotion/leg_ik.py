@@ -18,7 +18,9 @@ import numpy as np
 from ..errors import RobotModelError
 from ..model.robot import Robot
 
-__all__ = ["LegGeometry", "leg_geometry", "solve_leg", "solve_leg_batch"]
+AXIS_TOLERANCE_M = 1e-3  # 1 mm: a maker's URDF rounds its offsets to 0.1 mm
+
+__all__ = ["AXIS_TOLERANCE_M", "LegGeometry", "leg_geometry", "solve_leg", "solve_leg_batch"]
 
 
 @dataclass(frozen=True)
@@ -32,28 +34,55 @@ class LegGeometry:
     signs: np.ndarray  # (6,) +1 / -1: the robot's joint axis against the closed form's (z, x, y, y, y, x)
 
 
+def _axes_meet(p_a: np.ndarray, u_a: np.ndarray, p_b: np.ndarray, u_b: np.ndarray) -> tuple[np.ndarray, float]:
+    """Where two joint axes (point, unit direction) meet: the midpoint of their closest points, and the gap."""
+    n = np.cross(u_a, u_b)
+    if np.linalg.norm(n) < 1e-9:  # parallel: no single point
+        return p_a, float("inf")
+    d = p_b - p_a
+    t = float(np.cross(d, u_b) @ n / (n @ n))
+    s = float(np.cross(d, u_a) @ n / (n @ n))
+    a, b = p_a + t * u_a, p_b + s * u_b
+    return 0.5 * (a + b), float(np.linalg.norm(a - b))
+
+
+def _on_axis_nearest(p: np.ndarray, u: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The point of the axis (point ``p``, unit ``u``) nearest ``x``."""
+    return p + float((x - p) @ u) * u
+
+
 def leg_geometry(robot: Robot, leg_name: str) -> LegGeometry:
+    """The leg's closed-form geometry. Axes need only meet as lines, not at the joints' frame origins (a maker's
+    URDF often puts each frame at its servo's horn): the hip centre is where the roll and pitch axes cross, the
+    ankle centre where the ankle's axes cross, the knee the point of its axis in the hip's sagittal plane. Axes
+    that miss each other by up to ``AXIS_TOLERANCE_M`` are taken to meet (the sole is then placed that much off)."""
     if leg_name not in robot.legs:
         raise RobotModelError(f"no leg {leg_name!r}; the robot has: {', '.join(robot.legs) or 'none'}")
     leg = robot.legs[leg_name]
     tree = robot.tree
     poses = tree.fk(np.zeros(tree.n_q))
     joints = [tree.tree_joint_names.index(n) for n in leg.joint_names]
-    centre = [poses[j + 1, :3, 3] for j in joints]  # each joint's child link origin = the joint's position
+    origin = [poses[j + 1, :3, 3] for j in joints]  # each joint's child link origin = a point of the joint's axis
     axes = [poses[j + 1, :3, :3] @ tree.axis[j] for j in joints]
     sole = poses[leg.sole_link, :3, 3]
-    hip, knee, ankle = centre[1], centre[3], centre[4]
     wanted = [np.array([0.0, 0, 1]), np.array([1.0, 0, 0]), np.array([0.0, 1, 0]), np.array([0.0, 1, 0]),
               np.array([0.0, 1, 0]), np.array([1.0, 0, 0])]
     signs = np.array([float(np.sign(a @ w)) for a, w in zip(axes, wanted, strict=True)])
     problems = []
     if np.any([abs(abs(a @ w) - 1.0) > 1e-6 for a, w in zip(axes, wanted, strict=True)]):
         problems.append("joint axes are not yaw (z), roll (x), pitch (y), pitch, pitch, roll (x) at zero")
-    if np.linalg.norm(centre[2] - hip) > 1e-6 or np.linalg.norm(centre[5] - ankle) > 1e-6:
-        problems.append("hip roll/pitch or ankle pitch/roll axes do not meet")
-    if np.linalg.norm(np.cross(centre[0] - hip, [0.0, 0, 1])) > 1e-6:
+        raise RobotModelError(f"leg {leg_name!r} has no closed-form IK: " + "; ".join(problems))
+    hip, gap_hip = _axes_meet(origin[1], axes[1], origin[2], axes[2])
+    ankle, gap_ankle = _axes_meet(origin[4], axes[4], origin[5], axes[5])
+    knee = _on_axis_nearest(origin[3], axes[3], hip)
+    tol = AXIS_TOLERANCE_M
+    if gap_hip > tol or gap_ankle > tol:
+        problems.append(f"hip roll/pitch or ankle pitch/roll axes do not meet (they miss by "
+                        f"{gap_hip * 1e3:.1f} and {gap_ankle * 1e3:.1f} mm)")
+    if np.linalg.norm(np.cross(hip - origin[0], [0.0, 0, 1])) > tol:
         problems.append("the hip yaw axis does not pass through the hip centre")
-    if np.linalg.norm((knee - hip)[:2]) > 1e-6 or np.linalg.norm((ankle - knee)[:2]) > 1e-6:
+    if np.linalg.norm((knee - hip)[:2]) > tol or np.linalg.norm((ankle - knee)[[0]]) > tol \
+            or abs(float((ankle - hip)[1])) > tol:
         problems.append("thigh and shank are not vertical at zero")
     if problems:
         raise RobotModelError(f"leg {leg_name!r} has no closed-form IK: " + "; ".join(problems))

@@ -73,21 +73,32 @@ class WalkingPattern:
 
 def sole_rectangle(robot: Robot, leg_name: str) -> tuple[np.ndarray, np.ndarray]:
     """The foot's support rectangle in the sole frame: centre (2,) and half sizes (2,), from the foot's collision box
-    (the link carrying the sole, or its parent)."""
+    or mesh bounds (the link carrying the sole, or its parent), as seen from above."""
     leg = robot.legs[leg_name]
     tree = robot.tree
     poses = tree.fk(np.zeros(tree.n_q))
     sole_pose = poses[leg.sole_link]
     candidates = [leg.sole_link, tree.parent_of_link(leg.sole_link)]
     links = {link.name: link for link in robot.model.links}
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
     for li in candidates:
         link = links.get(tree.link_names[li])
         for shape in link.collisions if link else ():
             if shape.kind == "box":
-                centre_world = poses[li] @ shape.origin_in_link[:, 3]
-                c = (np.linalg.inv(sole_pose) @ centre_world)[:2]
-                return c, 0.5 * np.array(shape.size_m[:2])
-    raise PlannerError(f"leg {leg_name!r}: no box collision on the sole link or its parent to take the foot's size from")
+                lo, hi = -0.5 * np.array(shape.size_m), 0.5 * np.array(shape.size_m)
+            elif shape.kind == "mesh" and robot.mesh_bounds and shape.mesh_path in robot.mesh_bounds:
+                b = robot.mesh_bounds[shape.mesh_path]
+                lo, hi = b[0] * np.array(shape.size_m), b[1] * np.array(shape.size_m)
+            else:
+                continue
+            corners = 0.5 * (lo + hi) + signs * 0.5 * (hi - lo)
+            in_link = corners @ shape.origin_in_link[:3, :3].T + shape.origin_in_link[:3, 3]
+            world = in_link @ poses[li][:3, :3].T + poses[li][:3, 3]
+            in_sole = (world - sole_pose[:3, 3]) @ sole_pose[:3, :3]
+            a, b2 = in_sole[:, :2].min(axis=0), in_sole[:, :2].max(axis=0)
+            return 0.5 * (a + b2), 0.5 * (b2 - a)
+    raise PlannerError(f"leg {leg_name!r}: no box or mesh collision on the sole link or its parent to take the foot's "
+                       "size from")
 
 
 def zmp_support_margins(zmp_xy: np.ndarray, feet: np.ndarray, support: np.ndarray,

@@ -71,7 +71,8 @@ class Robot:
     def __init__(self, name: str, model: UrdfModel, arms: dict[str, ArmSpec], head: HeadSpec | None,
                  legs: dict[str, LegSpec], base_height_m: float, steps: StepLimits | None,
                  source: Path | None = None,
-                 mesh_bounds: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> None:
+                 mesh_bounds: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+                 home_posture: dict[str, float] | None = None) -> None:
         self.name = name
         self.model = model
         self.tree = KinematicTree(model)
@@ -82,6 +83,7 @@ class Robot:
         self.steps = steps
         self.source = source
         self.mesh_bounds = mesh_bounds
+        self.home_posture = dict(home_posture or {})
         self.capsules: CapsuleSet = build_capsules(self.tree, mesh_bounds)
         self.link_mass_kg = np.array([model.link(n).mass_kg for n in self.tree.link_names])
         self.link_com_in_link_m = np.array([model.link(n).com_in_link_m for n in self.tree.link_names])
@@ -116,15 +118,19 @@ class Robot:
                        for j in self.model.joints)
         model = replace(self.model, joints=joints)
         return Robot(self.name, model, self.arms, self.head, self.legs, self.base_height_m, self.steps, self.source,
-                     self.mesh_bounds)
+                     self.mesh_bounds, self.home_posture)
 
     def shoulder_centre_link(self, arm: str) -> int:
         """The link where the arm's first two (shoulder) axes meet: the origin of a pointing ray."""
         return self.tree.tree_joint_names.index(self.arm(arm).joint_names[1]) + 1
 
     def home(self) -> np.ndarray:
-        """The rest configuration (zero pose clipped into limits)."""
-        return self.tree.zero()
+        """The rest configuration: standing, arms down. The zero pose, with the joints of ``[robot.home_posture]``
+        (a maker's URDF whose zero holds the arms out, for one) set to their angles; clipped into the limits."""
+        q = np.zeros(self.tree.n_q)
+        for name, angle_rad in self.home_posture.items():
+            q[self.tree.joint_index(name)] = angle_rad
+        return np.clip(q, self.tree.lower, self.tree.upper)
 
     def base_pose(self, x_m: float = 0.0, y_m: float = 0.0, yaw_rad: float = 0.0) -> np.ndarray:
         """World pose of the root link for a placement on the floor."""
@@ -231,7 +237,7 @@ def load_robot(path: str | Path) -> Robot:
     data = load_toml(p)
     root = Fields(data, p)
     rf = root.table("robot")
-    rf.reject_unknown(["name", "urdf", "base_height_m", "legged", "arms", "head", "legs", "steps"])
+    rf.reject_unknown(["name", "urdf", "base_height_m", "legged", "arms", "head", "legs", "steps", "home_posture"])
     model = parse_urdf(rf.file("urdf"))
     sliding = [j.name for j in model.joints if j.type == "prismatic"]
     if sliding:  # every movable joint is driven by a servo, and a servo turns
@@ -298,4 +304,10 @@ def load_robot(path: str | Path) -> Robot:
     all_arm_joints = [j for a in arms.values() for j in a.joint_names]
     if len(set(all_arm_joints)) != len(all_arm_joints):
         raise ConfigError(p, "robot.arms", "each joint in at most one arm", "a joint appears twice")
-    return Robot(rf.string("name"), model, arms, head, legs, base_h, steps, p, _mesh_bounds(model))
+    home: dict[str, float] = {}
+    if rf.has("home_posture"):
+        hp = rf.table("home_posture")
+        for joint in hp.keys():
+            _q_indices(tree, [joint], hp, joint)
+            home[joint] = hp.number(joint, minimum=-2 * math.pi, maximum=2 * math.pi)
+    return Robot(rf.string("name"), model, arms, head, legs, base_h, steps, p, _mesh_bounds(model), home)
