@@ -9,6 +9,7 @@ errors, and a port that vanishes.
 
 from __future__ import annotations
 
+import math
 import random
 import threading
 import time
@@ -16,9 +17,10 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import NamedTuple, Protocol
 
-from drivers.control_table import HardwareError, Item, control_table
+from drivers.control_table import CLEAR_MULTI_TURN_PARAMS, HardwareError, Item, control_table
 
 from . import protocol as pr
+from .motors import motor_spec
 from .servo import MotionModel, SimServo
 
 __all__ = ["SimBus", "Faults", "PortVanished", "Body", "InjectedFault"]
@@ -63,6 +65,16 @@ class Body(Protocol):
     def advance(self, servos: Mapping[int, SimServo], n_steps: int, dt_s: float) -> None: ...
 
 
+def unloaded_motion(model: str) -> MotionModel:
+    """The motion model of an unloaded servo of ``model``: with the profile off it accelerates at its stall torque
+    over its output's inertia (sim.motors: the e-manual's stall torque, the armature fitted for MuJoCo Menagerie)."""
+    spec = motor_spec(model)
+    table = control_table(model)
+    ticks_per_rev = table.position_resolution * (360.0 / 300.0 if table.position_resolution == 1024 else 1.0)
+    accel_rad_s2 = spec.stall_torque_nm / spec.armature_kg_m2
+    return MotionModel(max_accel_ticks_s2=accel_rad_s2 * ticks_per_rev / (2.0 * math.pi))
+
+
 class SimBus:
     def __init__(self, servos: Iterable[tuple[int, str]], protocol: float = 2.0, baud_rate: int = 1_000_000,
                  clock: Callable[[], float] = time.monotonic, wire_timing: bool = False, seed: int = 0,
@@ -78,7 +90,7 @@ class SimBus:
             table = control_table(model)
             if table.protocol != protocol:
                 raise ValueError(f"{model} speaks protocol {table.protocol}, the bus is {protocol}")
-            self.servos[dxl_id] = SimServo(dxl_id, table, motion)
+            self.servos[dxl_id] = SimServo(dxl_id, table, motion or unloaded_motion(model))
             code = table.baud_value(baud_rate)
             if code is None:
                 raise ValueError(f"a {model} cannot be set to {baud_rate} baud")
@@ -245,10 +257,10 @@ class SimBus:
         if self.protocol == 2.0:
             return {"": 0, "range": pr.P2_ERR.RANGE, "access": pr.P2_ERR.ACCESS, "limit": pr.P2_ERR.LIMIT,
                     "watchdog": pr.P2_ERR.RESULT, "length": pr.P2_ERR.LENGTH, "crc": pr.P2_ERR.CRC,
-                    "instruction": pr.P2_ERR.INSTRUCTION}[kind]
+                    "instruction": pr.P2_ERR.INSTRUCTION, "data": pr.P2_ERR.RANGE, "result": pr.P2_ERR.RESULT}[kind]
         return {"": 0, "range": pr.P1_ERR.RANGE, "access": pr.P1_ERR.RANGE, "limit": pr.P1_ERR.ANGLE,
                 "watchdog": pr.P1_ERR.RANGE, "length": pr.P1_ERR.RANGE, "crc": pr.P1_ERR.CHECKSUM,
-                "instruction": pr.P1_ERR.INSTRUCTION}[kind]
+                "instruction": pr.P1_ERR.INSTRUCTION, "data": pr.P1_ERR.RANGE, "result": pr.P1_ERR.RANGE}[kind]
 
     def _write(self, s: SimServo, address: int, data: bytes, t: float) -> str:
         why = s.write(address, data)
@@ -320,6 +332,15 @@ class SimBus:
             for s in targets:
                 s.reboot()
                 reply(s)
+            return replies
+        if inst == pr.INST.CLEAR and self.protocol == 2.0:
+            for s in targets:
+                if bytes(p) != CLEAR_MULTI_TURN_PARAMS:  # the only Clear the X series has
+                    reply(s, b"", self._err("data"))
+                elif not s.clear_multi_turn():  # while moving: Result Fail
+                    reply(s, b"", self._err("result"))
+                else:
+                    reply(s)
             return replies
         if inst == pr.INST.SYNC_WRITE:
             if self.protocol == 2.0:

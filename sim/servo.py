@@ -1,6 +1,11 @@
 """A simulated Dynamixel servo: control-table memory with the real addresses, and a motion model.
 
-Position mode only: the goal is tracked with the profile velocity and acceleration
+The memory holds every item of the model's e-manual table at its initial value, with the firmware's rules:
+read-only items, EEPROM writable only as the series allows (X: torque off; AX-12A: unless locked), indirect
+addresses (Indirect Data n reads and writes the byte Indirect Address n names), and goals kept within the position
+limits, or within +-256 turns in Extended Position Control Mode, where the Clear instruction drops the turn count.
+
+Position modes only: the goal is tracked with the profile velocity and acceleration
 (trapezoidal, as the real firmware does), then a first-order lag; present current
 grows with acceleration and a constant load, the temperature with the current squared.
 """
@@ -11,7 +16,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from drivers.control_table import ControlTable, HardwareError, Item
+from drivers.control_table import EXTENDED_POSITION_RANGE, ControlTable, HardwareError, Item, OperatingMode
 
 __all__ = ["SimServo", "MotionModel", "FirmwareState"]
 
@@ -56,7 +61,13 @@ class SimServo:
         for e in table.items.values():
             if e.access.value == "r":
                 self._readonly[e.address:e.address + e.size] = b"\x01" * e.size
-        self.registered: tuple[int, bytes] | None = None
+        self._registered: tuple[int, bytes] | None = None
+        self.locked = False  # AX-12A Lock (47): set once, cleared only by a power cycle (a new SimServo)
+        self.uptime_s = 0.0
+        # Indirect Data address -> the address of its Indirect Address item, and the spans they cover
+        self._indirect = {b.data_start + n: b.address_of(n) for b in table.indirect for n in range(b.count)}
+        self._indirect_spans = tuple((b.data_start, b.data_start + b.count) for b in table.indirect)
+        self._indirect_address_spans = tuple((b.address_start, b.address_start + 2 * b.count) for b in table.indirect)
         self._id_address = table.entry(Item.ID).address
         goal = table.entry(Item.GOAL_POSITION)
         self._goal_span = (goal.address, goal.address + goal.size)
@@ -85,6 +96,9 @@ class SimServo:
         for item, entry in self.table.items.items():
             value = self.table.model_number if item is Item.MODEL_NUMBER else entry.default
             self._put(entry.address, entry.size, value)
+        for b in self.table.indirect:  # Indirect Address n names Indirect Data n at the factory
+            for n in range(b.count):
+                self._put(b.address_of(n), 2, b.data_start + n)
         for item, value in kept.items():
             entry = self.table.entry(item)
             self._put(entry.address, entry.size, value)
@@ -93,6 +107,17 @@ class SimServo:
         self._stale = True
         self.settings_epoch += 1
         self.memory[address:address + size] = int(value & ((1 << (8 * size)) - 1)).to_bytes(size, "little")
+
+    @property
+    def registered(self) -> tuple[int, bytes] | None:
+        """The write a REG_WRITE left for ACTION (the Registered Instruction item says whether there is one)."""
+        return self._registered
+
+    @registered.setter
+    def registered(self, value: tuple[int, bytes] | None) -> None:
+        self._registered = value
+        if self.table.has(Item.REGISTERED_INSTRUCTION):
+            self._set_present(Item.REGISTERED_INSTRUCTION, 0 if value is None else 1)
 
     @property
     def id(self) -> int:
@@ -131,7 +156,15 @@ class SimServo:
             self._publish()
         if address < 0 or address + length > self.table.size:
             return None
-        return bytes(self.memory[address:address + length])
+        data = bytes(self.memory[address:address + length])
+        for lo, hi in self._indirect_spans:
+            if address < hi and lo < address + length:  # Indirect Data: the bytes the indirect addresses name
+                out = bytearray(data)
+                for a in range(max(lo, address), min(hi, address + length)):
+                    target = int.from_bytes(self.memory[self._indirect[a]:self._indirect[a] + 2], "little")
+                    out[a - address] = self.memory[target] if 0 <= target < self.table.size else 0
+                data = bytes(out)
+        return data
 
     def write(self, address: int, data: bytes) -> str:
         """Write from the wire. Returns "" or the reason it was refused ("range", "access", "eeprom", "watchdog")."""
@@ -139,11 +172,20 @@ class SimServo:
             return self._write_goal(data)
         if address < 0 or address + len(data) > self.table.size:
             return "range"
+        if any(address < hi and lo < address + len(data) for lo, hi in self._indirect_spans):
+            return self._write_indirect(address, data)
         torque = self._get(Item.TORQUE_ENABLE)
         if self._readonly.find(1, address, address + len(data)) >= 0:
             return "access"
-        if torque and address < self.table.eeprom_end:
+        t = self.table
+        if address < t.eeprom_end and (torque and t.eeprom_needs_torque_off):
             return "access"
+        if self.locked and t.lock_keeps_writable is not None and not (
+                t.lock_keeps_writable[0] <= address and address + len(data) - 1 <= t.lock_keeps_writable[1]):
+            return "access"
+        for lo, hi in self._indirect_address_spans:  # an indirect address names a byte of the RAM area
+            if address < hi and lo < address + len(data):
+                return self._write_indirect_addresses(address, data, lo, hi)
         if self.table.has(Item.BUS_WATCHDOG) and self._get(Item.BUS_WATCHDOG) == 0xFF:
             goal = self.table.entry(Item.GOAL_POSITION)
             if address <= goal.address < address + len(data):
@@ -153,6 +195,9 @@ class SimServo:
             if address <= te.address < address + len(data) and data[te.address - address] == 1:
                 return "access"  # torque cannot come back while a hardware error stands (reboot clears it)
         self.memory[address:address + len(data)] = data
+        if t.has(Item.LOCK) and address <= t.entry(Item.LOCK).address < address + len(data) and \
+                self._get(Item.LOCK):
+            self.locked = True
         if not (self._goal_span[0] <= address and address + len(data) <= self._goal_span[1]):
             self._stale = True  # anything but a goal write may change step()'s inputs
             self.settings_epoch += 1
@@ -165,6 +210,58 @@ class SimServo:
                     self.write_item(Item.GOAL_POSITION, min(max(g, lo), hi))
                     return "limit"
         return ""
+
+    def _write_indirect(self, address: int, data: bytes) -> str:
+        """A write that covers Indirect Data: each such byte goes where its indirect address points, as runs of
+        consecutive targets (so that a 4-byte goal through four indirect bytes is one write, checked as one)."""
+        runs: list[tuple[int, bytearray]] = []
+        for k, b in enumerate(data):
+            a = address + k
+            if a in self._indirect:
+                target = int.from_bytes(self.memory[self._indirect[a]:self._indirect[a] + 2], "little")
+            else:
+                target = a
+            if runs and runs[-1][0] + len(runs[-1][1]) == target:
+                runs[-1][1].append(b)
+            else:
+                runs.append((target, bytearray([b])))
+        worst = ""
+        for target, chunk in runs:
+            if any(target < hi and lo < target + len(chunk) for lo, hi in self._indirect_spans):
+                why = "access"  # an indirect address pointing at indirect data: the firmware does not chain them
+            else:
+                why = self.write(target, bytes(chunk))
+            worst = worst or why
+        return worst
+
+    def _write_indirect_addresses(self, address: int, data: bytes, lo: int, hi: int) -> str:
+        """Indirect Address items take 64 (the RAM area) .. the table's last address (e-manual: 64 ~ 661)."""
+        merged = bytearray(self.memory[lo:hi])
+        merged[max(address, lo) - lo:min(address + len(data), hi) - lo] = data[max(address, lo) - address:
+                                                                             min(address + len(data), hi) - address]
+        first = max(address, lo) - lo
+        last = min(address + len(data), hi) - lo
+        for n in range(first // 2, (last + 1) // 2):
+            value = int.from_bytes(merged[2 * n:2 * n + 2], "little")
+            if not self.table.eeprom_end <= value < self.table.size:
+                return "range"
+        self.memory[address:address + len(data)] = data
+        return ""
+
+    def clear_multi_turn(self) -> bool:
+        """The Clear instruction: the present position back within one turn (0..4095), the goal with it so that the
+        servo stays where it is. Refused (False) while it moves."""
+        if self._dirty:
+            self._publish()
+        if self._get(Item.MOVING):
+            return False
+        turn = self.table.position_resolution
+        shift = math.floor(self.position / turn) * turn
+        self.position -= shift
+        self.profile_position -= shift
+        self.write_item(Item.GOAL_POSITION, int(round(self._get(Item.GOAL_POSITION) - shift)))
+        self._dirty = True
+        return True
 
     def _write_goal(self, data: bytes) -> str:
         """The every-cycle case of write(): exactly the goal position (RAM, writable, no side effects)."""
@@ -182,6 +279,8 @@ class SimServo:
 
     def _limits(self) -> tuple[int, int]:
         if self.table.has(Item.MIN_POSITION_LIMIT):
+            if self._get(Item.OPERATING_MODE) == OperatingMode.EXTENDED_POSITION:  # the limits do not apply
+                return EXTENDED_POSITION_RANGE
             return self._get(Item.MIN_POSITION_LIMIT), self._get(Item.MAX_POSITION_LIMIT)
         return self._get(Item.CW_ANGLE_LIMIT), self._get(Item.CCW_ANGLE_LIMIT)
 
@@ -200,7 +299,11 @@ class SimServo:
         if self.table.has(Item.BUS_WATCHDOG):
             self.write_item(Item.BUS_WATCHDOG, 0)
         self.velocity = 0.0
+        self.registered = None
+        if self.table.has(Item.OPERATING_MODE) and self._get(Item.OPERATING_MODE) != OperatingMode.EXTENDED_POSITION:
+            self.position %= self.table.position_resolution  # a reboot forgets the turns outside extended mode
         self.profile_position = self.position
+        self._dirty = True
 
     def move_by_hand(self, position_ticks: float) -> None:
         """An outside force puts the output shaft here (a person moving a released limb)."""
@@ -286,6 +389,7 @@ class SimServo:
     def step(self, dt: float) -> None:
         if dt <= 0:
             return
+        self.uptime_s += dt
         m = self.model
         torque, wd, vmax, amax, temperature_limit = self._read_inputs() if self._stale else self._inputs
         if wd:
@@ -346,6 +450,13 @@ class SimServo:
         goal = self._get(Item.GOAL_POSITION)
         moving = abs(self.velocity) > 1.0 or abs(goal - self.position) > 2.0
         self._set_present(Item.MOVING, 1 if (moving and self._get(Item.TORQUE_ENABLE)) else 0)
+        if t.has(Item.REALTIME_TICK):  # a millisecond clock that wraps at 32,767
+            self._set_present(Item.REALTIME_TICK, int(self.uptime_s * 1000.0) % 32768)
+            self._set_present(Item.POSITION_TRAJECTORY, int(round(self.profile_position)))
+            self._set_present(Item.VELOCITY_TRAJECTORY, int(round(self.velocity / (t.velocity_unit_rpm * ticks_per_rev
+                                                                                    / 60.0))))
+            in_position = abs(goal - self.position) <= 2.0
+            self._set_present(Item.MOVING_STATUS, (1 if in_position else 0) | (2 if moving else 0))
         self._set_present(Item.PRESENT_TEMPERATURE, int(round(self.temperature)))
         if t.has(Item.PRESENT_PWM):
             self._set_present(Item.PRESENT_PWM, int(round(self.pwm_share * 885)))
