@@ -42,6 +42,13 @@ def load_robot_config(name_or_path: str | Path) -> RobotConfig:
     the servo map's."""
     path = _resolve("robots", name_or_path, SHIPPED_ROBOTS)
     robot = planner.load_robot(path)
+    for leg in robot.legs:  # what the walking pattern will need, checked where the file can be named
+        try:
+            planner.leg_geometry(robot, leg)
+        except planner.RobotModelError as exc:
+            raise planner.ConfigError(path, f"robot.legs.{leg}.joints", "a leg the walking pattern's closed-form IK "
+                                      "drives (hip yaw, roll, pitch meeting; knee; ankle pitch, roll meeting; thigh "
+                                      "and shank vertical at zero)", str(exc)) from None
     limits = {j.name: (j.lower, j.upper) for j in robot.tree.joints}
     servo_map = retarget.load_servo_map(path, limits)
     # the planner plans within what the servos allow (the servo map's limits lie within the URDF's)

@@ -387,7 +387,7 @@ def render_joint_axis(path: Path, robot: planner.Robot, q: np.ndarray, joint: st
         _frame_3d(ax, centre, half, elev=elev, azim=azim)
         ax.set_title(name)
     fig.suptitle(f"{joint}: grey at the reference posture, blue turned {np.degrees(delta_rad):.0f} deg the positive "
-                 "way (right-handed about the red axis: thumb along the arrow, fingers curl the positive way)")
+                 "way\n(right-handed about the red axis: thumb along the arrow, fingers curl the positive way)")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=80)

@@ -9,9 +9,12 @@ What it does, in order:
    refers to them relative to the output folder. A collision mesh that is missing becomes a box with the link's
    mass and inertia (a uniform solid box has the same principal moments), and says so; a missing visual is left
    out.
-3. **Proposes the robot's parts** from the kinematic tree and the joint names: the torso is the link the limbs
-   branch from; a 6-joint chain that ends below it is a leg, a 2-joint chain above it with yaw and pitch axes the
-   head, the others arms; left and right by name (``l_``, ``left``) or by side. It adds the links the planner
+3. **Proposes the robot's parts** from the kinematic tree and the joint names: a limb is the chain of movable joints
+   from the nearest link where the tree branches out to an end; a limb named like a leg (or ending well below where
+   it branches) is a leg, a 2-joint chain with yaw and pitch axes the head, the others arms; joints between two
+   branch links (a waist, a spine) stay at home. Legs other than two of six joints in the walking pattern's closed
+   form make the robot an upper body on a stand, and say so; left and right by name (``l_``, ``left``) or by side.
+   A frame that is not Z up (a CAD export's) gets a new root turning it upright. It adds the links the planner
    needs where the URDF has none: a hand tip at the far end of each arm's last link, a sole under each foot and a
    camera on the head. What it could not decide is listed with the choices.
 4. **Chooses a home posture** (the calibration's reference posture too): legs straight, arms hanging down. A
@@ -55,6 +58,9 @@ HOME_CLEARANCE_M = 0.01  # an arm at home keeps this far from the body
 HOME_GRID_STEP_RAD = math.radians(5.0)
 HOME_DOWN_TOLERANCE_DEG = 5.0  # this close to straight down is down
 HOME_TURN_COST = 0.1  # degrees of "not straight down" worth a degree less of joint turn (no arm twisted over)
+LEG_DROP_M = 0.1  # a limb ending this far below the link it branches from hangs like a leg
+LEG_JOINTS = 6
+UPRIGHT_TOLERANCE_DEG = 5.0
 PACKAGE_SEARCH_DEPTH = 4  # folders above the URDF searched for its package.xml
 LEG_WORDS = ("hip", "knee", "ank", "leg", "foot", "thigh", "shin", "tibia", "femur", "sole")
 ARM_WORDS = ("sho", "elbow", "_el", "arm", "wrist", "hand", "forearm", "clav")
@@ -151,6 +157,15 @@ def expand_xacro(path: Path, packages: Mapping[str, Path]) -> str:
     return str(urdf)
 
 
+def _case_insensitive(path: Path) -> Path:
+    """``path``, or the one file of its folder whose name differs only in case (a URDF exported on Windows says
+    ``.STL`` for ``.stl``); ``path`` itself when there is none."""
+    if path.exists() or not path.parent.is_dir():
+        return path
+    same = [p for p in path.parent.iterdir() if p.name.lower() == path.name.lower()]
+    return same[0] if len(same) == 1 else path
+
+
 def _resolve_mesh(filename: str, urdf_dir: Path, packages: Mapping[str, Path], where: str) -> Path:
     if filename.startswith(PACKAGE_PREFIX):
         name, _, rest = filename[len(PACKAGE_PREFIX):].partition("/")
@@ -223,6 +238,8 @@ class _Limb:
     joints: tuple[str, ...]
     last_link: str
     end_in_root_m: np.ndarray  # the last link's origin at zero
+    base_link: str  # the link it branches from
+    base_in_root_m: np.ndarray
 
 
 def _side(names: str, y_m: float) -> str:
@@ -238,40 +255,101 @@ def _score(names: str, words: tuple[str, ...]) -> int:
     return sum(low.count(w) for w in words)
 
 
-def _limbs(model: planner.UrdfModel, tree: planner.KinematicTree) -> tuple[str, list[_Limb]]:
-    """The torso (the link the most movable chains branch from) and the chain of each branch."""
+def _limbs(model: planner.UrdfModel, tree: planner.KinematicTree) -> tuple[list[_Limb], list[str]]:
+    """The limbs: for each end of the tree, the movable joints from the nearest link where the tree branches (two
+    or more children with movable joints below) out to that end. The movable joints between two branch links (a
+    spine, a waist) are in no limb; they are returned too."""
     by_parent: dict[str, list[UrdfJoint]] = {}
+    parent_joint: dict[str, UrdfJoint] = {}
     for j in model.joints:
         by_parent.setdefault(j.parent, []).append(j)
+        parent_joint[j.child] = j
+    memo: dict[str, int] = {}
 
     def movable_below(link: str) -> int:
-        return sum((j.type != "fixed") + movable_below(j.child) for j in by_parent.get(link, []))
-
-    def chain(joint: UrdfJoint) -> tuple[list[str], str]:
-        names = [joint.name] if joint.type != "fixed" else []
-        link = joint.child
-        while True:
-            nxt = sorted(by_parent.get(link, []), key=lambda j: -movable_below(j.child) - (j.type != "fixed"))
-            if not nxt or movable_below(link) == 0:
-                return names, link
-            joint = nxt[0]
-            if joint.type != "fixed":
-                names.append(joint.name)
-            link = joint.child
+        if link not in memo:
+            memo[link] = sum((j.type != "fixed") + movable_below(j.child) for j in by_parent.get(link, []))
+        return memo[link]
 
     def branches(link: str) -> int:
-        return sum(1 for j in by_parent.get(link, []) if (j.type != "fixed") or movable_below(j.child))
+        return sum(1 for j in by_parent.get(link, []) if j.type != "fixed" or movable_below(j.child))
 
-    torso = max(tree.link_names, key=lambda n: (branches(n), -tree.link_names.index(n)))
     poses = tree.fk(np.zeros(tree.n_q))
-    limbs = []
-    for j in by_parent.get(torso, []):
-        names, _ = chain(j)
-        if not names:
+    limbs: list[_Limb] = []
+    in_limb: set[str] = set()
+    for link in tree.link_names:
+        if movable_below(link) or link not in parent_joint:  # not an end of the tree's movable part
             continue
-        last = model.joints[[x.name for x in model.joints].index(names[-1])].child
-        limbs.append(_Limb(tuple(names), last, poses[tree.link_index(last), :3, 3].copy()))
-    return torso, limbs
+        names: list[str] = []
+        last = None
+        here = link
+        while here in parent_joint:
+            j = parent_joint[here]
+            if j.type != "fixed":
+                names.append(j.name)
+                last = last or j.child
+            here = j.parent
+            if branches(here) >= 2 or here not in parent_joint:
+                break
+        if not names or last is None or tuple(reversed(names)) in {li.joints for li in limbs}:
+            continue
+        names.reverse()
+        in_limb.update(names)
+        limbs.append(_Limb(tuple(names), last, poses[tree.link_index(last), :3, 3].copy(), here,
+                           poses[tree.link_index(here), :3, 3].copy()))
+    spine = [j.name for j in model.joints if j.type != "fixed" and j.name not in in_limb]
+    return limbs, spine
+
+
+def _rpy_of(R: np.ndarray) -> np.ndarray:
+    """URDF roll, pitch, yaw of a rotation matrix (R = Rz(yaw) Ry(pitch) Rx(roll)); at pitch +-90 deg the roll is 0."""
+    pitch = math.asin(max(-1.0, min(1.0, -float(R[2, 0]))))
+    if abs(math.cos(pitch)) > 1e-9:
+        return np.array([math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])])
+    return np.array([0.0, pitch, math.atan2(-R[0, 1], R[1, 1])])
+
+
+def _upright(tree: planner.KinematicTree, limbs: list[_Limb]) -> tuple[np.ndarray, str] | None:
+    """The roll, pitch, yaw (quarter turns) that turn the URDF's root frame into blendwalk's (Z up, facing +X, left
+    +Y), judged from the limbs' names and ends at zero: up is from the legs' ends to where they branch (else from
+    the root to the head), left from the right limbs' ends to the left ones'. None when the frame is already so or
+    there is nothing to judge by."""
+    def named(words: tuple[str, ...]) -> list[_Limb]:
+        return [li for li in limbs if _score(" ".join(li.joints) + " " + li.last_link, words) > 0]
+
+    legs, heads = named(LEG_WORDS), named(HEAD_WORDS)
+    if legs:
+        up = np.mean([li.base_in_root_m - li.end_in_root_m for li in legs], axis=0)
+        basis = "the legs hang down"
+    elif heads:
+        up = np.mean([li.end_in_root_m for li in heads], axis=0)
+        basis = "the head is up"
+    else:
+        return None
+    left = [li.end_in_root_m for li in limbs if _side(" ".join(li.joints), 0.0) == "left" and
+            LEFT_RE.search(" ".join(li.joints))]
+    right = [li.end_in_root_m for li in limbs if RIGHT_RE.search(" ".join(li.joints)) and
+             not LEFT_RE.search(" ".join(li.joints))]
+    if np.linalg.norm(up) < 1e-6:
+        return None
+    lateral = (np.mean(left, axis=0) - np.mean(right, axis=0)) if left and right else np.array([0.0, 1.0, 0.0])
+    # a CAD export turns the frame by quarter turns: snap up and left to the nearest of the URDF's axes (a leg
+    # whose ankle sits behind its hip, as the OP3's, then reads as the straight leg it is)
+    k = int(np.argmax(np.abs(up)))
+    z = np.zeros(3)
+    z[k] = np.sign(up[k])
+    others = [i for i in range(3) if i != k]
+    m = others[int(np.argmax(np.abs(lateral[others])))]
+    if abs(lateral[m]) < 1e-6:
+        return None
+    y = np.zeros(3)
+    y[m] = np.sign(lateral[m])
+    x = np.cross(y, z)
+    R = np.stack([x, y, z])  # rows: blendwalk's axes in the URDF's frame, so v_blendwalk = R @ v_urdf
+    angle = math.degrees(math.acos(min(1.0, max(-1.0, (np.trace(R) - 1.0) / 2.0))))
+    if angle < UPRIGHT_TOLERANCE_DEG:
+        return None
+    return _rpy_of(R), f"{basis}, left limbs named l_/left: turned {angle:.0f} deg"
 
 
 def _axis_in_root(tree: planner.KinematicTree, joint: str, poses: np.ndarray) -> np.ndarray:
@@ -279,26 +357,27 @@ def _axis_in_root(tree: planner.KinematicTree, joint: str, poses: np.ndarray) ->
     return poses[k + 1, :3, :3] @ tree.axis[k]
 
 
-def _classify(tree: planner.KinematicTree, torso: str, limbs: list[_Limb]) -> tuple[
+def _classify(tree: planner.KinematicTree, limbs: list[_Limb]) -> tuple[
         dict[str, _Limb], dict[str, _Limb], _Limb | None, list[str]]:
     poses = tree.fk(np.zeros(tree.n_q))
-    torso_z = poses[tree.link_index(torso), 2, 3]
     undecided: list[str] = []
     legs, arms, heads = [], [], []
     for limb in limbs:
         names = " ".join(limb.joints) + " " + limb.last_link
-        below = limb.end_in_root_m[2] < torso_z
+        leg_score, arm_score = _score(names, LEG_WORDS), _score(names, ARM_WORDS)
+        below = limb.end_in_root_m[2] < limb.base_in_root_m[2] - LEG_DROP_M
         axes = [_axis_in_root(tree, j, poses) for j in limb.joints]
         yaw_pitch = len(axes) == 2 and abs(axes[0][2]) > 0.9 and abs(axes[1][1]) > 0.9
-        if len(limb.joints) == 6 and (below or _score(names, LEG_WORDS) > _score(names, ARM_WORDS)):
+        if leg_score > arm_score or (leg_score == arm_score and below and len(limb.joints) >= 5):
             legs.append(limb)
-        elif yaw_pitch and (_score(names, HEAD_WORDS) > 0 or abs(limb.end_in_root_m[1]) < 0.01):
+        elif len(limb.joints) in (2, 3) and (_score(names, HEAD_WORDS) > arm_score
+                                             or (yaw_pitch and abs(limb.end_in_root_m[1]) < 0.01)):
             heads.append(limb)
         elif len(limb.joints) >= 2:
             arms.append(limb)
         else:
             undecided.append(f"chain {', '.join(limb.joints)} (ending at {limb.last_link}) is neither an arm, a leg "
-                             "nor the head: left out")
+                             "nor the head: its joints stay at home")
 
     def sided(group: list[_Limb], kind: str) -> dict[str, _Limb]:
         out: dict[str, _Limb] = {}
@@ -313,10 +392,11 @@ def _classify(tree: planner.KinematicTree, torso: str, limbs: list[_Limb]) -> tu
 
     if len(heads) > 1:
         undecided.append("several head chains: " + "; ".join(", ".join(h.joints) for h in heads) + "; the first kept")
-    if legs and len(legs) != 2:
-        undecided.append(f"{len(legs)} leg chains found, a legged robot needs 2: the robot is written as upper-body "
-                         "only")
-        arms += [leg for leg in legs if len(leg.joints) >= 2]
+    walkable = [leg for leg in legs if len(leg.joints) == LEG_JOINTS]
+    if legs and (len(legs) != 2 or len(walkable) != 2):
+        undecided.append(f"legs {'; '.join(', '.join(leg.joints) for leg in legs)}: blendwalk's walking pattern needs "
+                         f"two legs of {LEG_JOINTS} joints (hip yaw, roll, pitch, knee, ankle pitch, roll), so the "
+                         "robot is written as an upper body on a stand; the legs' servos hold them at home")
         legs = []
     return sided(arms, "arm"), sided(legs, "leg"), (heads[0] if heads else None), undecided
 
@@ -328,6 +408,15 @@ def _add_fixed_link(root: ET.Element, parent: str, name: str, xyz: np.ndarray) -
     ET.SubElement(joint, "origin", {"xyz": " ".join(f"{v:.5f}" for v in xyz), "rpy": "0 0 0"})
     ET.SubElement(joint, "parent", {"link": parent})
     ET.SubElement(joint, "child", {"link": name})
+
+
+def _unique_name(root: ET.Element, name: str) -> str:
+    """``name``, or ``name_2``, ``name_3``... if the URDF has a link of that name already."""
+    taken = {link.get("name") for link in root.findall("link")}
+    k, out = 2, name
+    while out in taken:
+        out, k = f"{name}_{k}", k + 1
+    return out
 
 
 def _fixed_child_named(model: planner.UrdfModel, link: str, words: tuple[str, ...]) -> str | None:
@@ -480,6 +569,7 @@ def init_robot(urdf_path: str | Path, out_dir: str | Path, *, packages: Mapping[
     urdf_dir = src.resolve().parent
 
     # meshes: resolve, rewrite relative to the output, box a missing collision mesh
+    case_fixed: list[str] = []
     for link in root.findall("link"):
         lname = link.get("name", "")
         for kind in ("collision", "visual"):
@@ -488,7 +578,10 @@ def init_robot(urdf_path: str | Path, out_dir: str | Path, *, packages: Mapping[
                 if mesh is None:
                     continue
                 fname = mesh.get("filename", "")
-                path = _resolve_mesh(fname, urdf_dir, pkgs, f"{src}: link {lname!r}")
+                named = _resolve_mesh(fname, urdf_dir, pkgs, f"{src}: link {lname!r}")
+                path = _case_insensitive(named)
+                if path != named and kind == "collision":
+                    case_fixed.append(path.name)
                 if path.is_file():
                     mesh.set("filename", os.path.relpath(path.resolve(), out.resolve()))
                     continue
@@ -507,13 +600,29 @@ def init_robot(urdf_path: str | Path, out_dir: str | Path, *, packages: Mapping[
                                f"{' x '.join(f'{v * 100:.1f}' for v in box[1])} cm from the link's mass and inertia "
                                "stands in for it")
 
+    if case_fixed:
+        decided.append(f"{len(case_fixed)} mesh file names differ from the URDF's in case only (e.g. {case_fixed[0]}): "
+                       "those files are used")
     model0 = planner.parse_urdf_string(ET.tostring(root, encoding="unicode"), src)
     tree = planner.KinematicTree(model0)
+    turn = _upright(tree, _limbs(model0, tree)[0])
+    if turn is not None:  # blendwalk's frame is Z up, facing +X, left +Y: a new root turns the maker's into it
+        rpy, why = turn
+        new_root = _unique_name(root, f"{robot_name}_upright")
+        ET.SubElement(root, "link", {"name": new_root})
+        joint = ET.SubElement(root, "joint", {"name": f"{new_root}_fixed", "type": "fixed"})
+        ET.SubElement(joint, "origin", {"xyz": "0 0 0", "rpy": " ".join(f"{v:.6f}" for v in rpy)})
+        ET.SubElement(joint, "parent", {"link": new_root})
+        ET.SubElement(joint, "child", {"link": model0.root})
+        decided.append(f"the URDF's frame is turned upright by a new root link {new_root} ({why})")
+        model0 = planner.parse_urdf_string(ET.tostring(root, encoding="unicode"), src)
+        tree = planner.KinematicTree(model0)
     poses = tree.fk(np.zeros(tree.n_q))
-    torso, limbs = _limbs(model0, tree)
-    arms, legs, head, notes = _classify(tree, torso, limbs)
+    limbs, spine = _limbs(model0, tree)
+    arms, legs, head, notes = _classify(tree, limbs)
     undecided += notes
-    decided.append(f"torso: {torso}")
+    if spine:
+        decided.append(f"joints in no limb (a waist or spine): {', '.join(spine)}; the planner keeps them at home")
     links = {link.get("name", ""): link for link in root.findall("link")}
 
     arm_out: dict[str, tuple[tuple[str, ...], str]] = {}
@@ -525,7 +634,7 @@ def init_robot(urdf_path: str | Path, out_dir: str | Path, *, packages: Mapping[
                 far = pts[int(np.argmax(np.linalg.norm(pts, axis=1)))]
             else:
                 far = np.asarray(model0.link(limb.last_link).com_in_link_m) * 2.0
-            tip = f"{side[0]}_hand_tip"
+            tip = _unique_name(root, f"{side[0]}_hand_tip")
             _add_fixed_link(root, limb.last_link, tip, far)
             decided.append(f"arm {side}: {', '.join(limb.joints)}; hand tip {tip} added at the far end of "
                            f"{limb.last_link} ({np.linalg.norm(far) * 100:.1f} cm from its joint)")
@@ -533,13 +642,19 @@ def init_robot(urdf_path: str | Path, out_dir: str | Path, *, packages: Mapping[
             decided.append(f"arm {side}: {', '.join(limb.joints)}; hand tip {tip}")
         arm_out[side] = (limb.joints, tip)
     if not arm_out:
-        raise UserError(f"{src}: no arm found (chains from {torso}: "
+        raise UserError(f"{src}: no arm found (limbs: "
                         + "; ".join(", ".join(li.joints) for li in limbs) + "); the planner needs at least one arm")
 
     leg_out: dict[str, tuple[tuple[str, ...], str]] = {}
     for side, limb in sorted(legs.items()):
+        existing = _fixed_child_named(model0, limb.last_link, ("sole", "foot"))
+        if existing is not None:
+            leg_out[side] = (limb.joints, existing)
+            decided.append(f"leg {side}: {', '.join(limb.joints)}; sole {existing}")
+            continue
         pts = _shape_points(links[limb.last_link], out, pkgs)
         foot_pose = poses[tree.link_index(limb.last_link)]
+        sole = _unique_name(root, f"{side[0]}_sole")
         if len(pts):
             world = pts @ foot_pose[:3, :3].T + foot_pose[:3, 3]
             lo, hi = world.min(axis=0), world.max(axis=0)
@@ -547,9 +662,8 @@ def init_robot(urdf_path: str | Path, out_dir: str | Path, *, packages: Mapping[
         else:
             sole_w = foot_pose[:3, 3].copy()
             undecided.append(f"leg {side}: {limb.last_link} has no shape; the sole is put at its origin (move "
-                             f"{side[0]}_sole in the URDF to the sole)")
+                             f"{sole} in the URDF to the sole)")
         sole_local = foot_pose[:3, :3].T @ (sole_w - foot_pose[:3, 3])
-        sole = f"{side[0]}_sole"
         _add_fixed_link(root, limb.last_link, sole, sole_local)
         leg_out[side] = (limb.joints, sole)
         decided.append(f"leg {side}: {', '.join(limb.joints)}; sole {sole} added "
@@ -560,7 +674,7 @@ def init_robot(urdf_path: str | Path, out_dir: str | Path, *, packages: Mapping[
         last = head.last_link
         cam = next((j.child for j in model0.joints if j.parent == last and "cam" in j.child.lower()), None)
         if cam is None:
-            cam = "head_camera"
+            cam = _unique_name(root, "head_camera")
             _add_fixed_link(root, last, cam, np.zeros(3))
             decided.append(f"head: pan {head.joints[0]}, tilt {head.joints[1]}; camera {cam} added at {last}")
         else:
@@ -647,15 +761,27 @@ def init_robot(urdf_path: str | Path, out_dir: str | Path, *, packages: Mapping[
     base_h = 0.0
     if leg_out:
         robot = planner.load_robot(write(0.0, home))
-        q = robot.home()
-        p = robot.tree.fk(q)
-        base_h = -min(float(p[robot.legs[s].sole_link, 2, 3]) for s in robot.legs)
         for leg_name in robot.legs:
             try:
                 planner.leg_geometry(robot, leg_name)
             except planner.RobotModelError as exc:
-                undecided.append(f"{exc}: it cannot walk with blendwalk's walking pattern")
+                undecided.append(f"{exc}: blendwalk's walking pattern cannot drive it, so the robot is written as "
+                                 "an upper body on a stand")
+                leg_out.clear()
+                steps = None
+                break
+    if leg_out:
+        p = robot.tree.fk(robot.home())
+        base_h = -min(float(p[robot.legs[s].sole_link, 2, 3]) for s in robot.legs)
         decided.append(f"base height {base_h * 100:.1f} cm (soles on the floor, legs straight)")
+    else:  # on a stand: the lowest point at the floor, so that legs it cannot walk with do not sink into it
+        robot = planner.load_robot(write(0.0, home))
+        a, b = robot.capsules.world_segments(robot.tree.fk(robot.home()))
+        lowest = float(min(np.minimum(a[:, 2], b[:, 2]) - robot.capsules.radius_m)) if len(a) else 0.0
+        if lowest < 0.0:
+            base_h = -lowest
+            decided.append(f"base height {base_h * 100:.1f} cm: the robot's lowest point on the floor (set "
+                           "base_height_m to put it on a stand or a table)")
     toml = write(base_h, home)
     planner.load_robot(toml)  # what was written loads
     return RobotInit(toml, urdf_file, tuple(decided), tuple(undecided))

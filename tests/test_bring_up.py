@@ -270,3 +270,23 @@ def test_robot_init_scans_the_bus_and_takes_other_servo_series(tmp_path: Path,
     assert all(-math.radians(150) <= s.min_position_rad < s.max_position_rad <= math.radians(150)
                for s in ax.servo_map.servos)
     assert set(ax.robot.arms) == {"left", "right"} and not ax.robot.legged
+
+
+def test_robot_init_turns_a_urdf_that_is_not_z_up_upright(tmp_path: Path) -> None:
+    # bw_humanoid's URDF under a root link turned so that its up is the root's -Y and its left the root's +X (as
+    # a SolidWorks export often has it), mesh-less: robot init must turn it back
+    text = (CONFIG_DIR / "robots" / "bw_humanoid.urdf").read_text(encoding="utf-8")
+    original_root = planner.parse_urdf(CONFIG_DIR / "robots" / "bw_humanoid.urdf").root
+    wrapper = ('<link name="cad_root"/><joint name="cad_fixed" type="fixed"><origin xyz="0 0 0" '
+               f'rpy="{-math.pi / 2} 0 {math.pi / 2}"/><parent link="cad_root"/><child link="{original_root}"/></joint>')
+    urdf = tmp_path / "tilted.urdf"
+    urdf.write_text(text.replace("</robot>", wrapper + "</robot>"), encoding="utf-8")
+    result = init_robot(urdf, tmp_path / "out", name="tilted")
+    assert any("turned upright" in line for line in result.decided), result.decided
+    robot = planner.load_robot(result.robot_toml)
+    assert robot.legged and set(robot.arms) == {"left", "right"}
+    poses = robot.tree.fk(robot.home(), robot.base_pose())
+    assert np.allclose(poses[[leg.sole_link for leg in robot.legs.values()], 2, 3], 0.0, atol=1e-4)
+    assert poses[robot.arm("left").end_effector_link, 1, 3] > 0 > poses[robot.arm("right").end_effector_link, 1, 3]
+    for name in robot.legs:
+        planner.leg_geometry(robot, name)  # upright again: the closed form holds

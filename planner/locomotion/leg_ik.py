@@ -84,6 +84,8 @@ def leg_geometry(robot: Robot, leg_name: str) -> LegGeometry:
     if np.linalg.norm((knee - hip)[:2]) > tol or np.linalg.norm((ankle - knee)[[0]]) > tol \
             or abs(float((ankle - hip)[1])) > tol:
         problems.append("thigh and shank are not vertical at zero")
+    if min(float(np.linalg.norm(knee - hip)), float(np.linalg.norm(ankle - knee))) < tol:
+        problems.append("the thigh or the shank has no length")
     if problems:
         raise RobotModelError(f"leg {leg_name!r} has no closed-form IK: " + "; ".join(problems))
     root_inv = np.linalg.inv(poses[0])
