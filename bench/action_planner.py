@@ -42,6 +42,9 @@ from planner.actions.metrics import motion_quality  # noqa: E402
 
 UPPER_BODY = ["r_upper_arm", "r_forearm", "r_hand", "l_upper_arm", "l_forearm", "l_hand", "head"]
 PLACEMENT_ATTEMPTS = 60
+WARM_SEED_OFFSET = 10_000  # warm-up problems come from their own stream, never the timed ones
+WARM_PROBLEMS = 8  # at least this many, and one where the fallback ran
+WARM_PROBLEMS_MAX = 60
 
 
 def meshes() -> list[tuple[np.ndarray, np.ndarray]]:
@@ -238,9 +241,25 @@ def main() -> int:
     warm = planner.SphereObstacle("warm", planner.make_transform(warm_path[db.stroke_frame // 2]), 0.03)
     plan_action(robot, db, planner.CollisionChecker(robot, [warm], links=UPPER_BODY), warm_target, seed=0,
                 params=PlannerParams(n_max=20))
+    fallback_params = replace(params, joint_fallback=True)
+    # and on problems like the trials' (mesh obstacles, search, fallback) from another seed, until every path has
+    # run: numba compiles a kernel per argument type on first use, and a cold cache must not land in the figures
+    t_warm = time.perf_counter()
+    warm_problems = draw_problems(robot, db, shapes, grids, args.seed + WARM_SEED_OFFSET)
+    warmed = fell_back = 0
+    while warmed < WARM_PROBLEMS or not fell_back:
+        problem = next(warm_problems)
+        if problem.checker is None:
+            continue
+        warmed += 1
+        plan = run_ours(robot, db, problem.checker, problem.target, q_a, params, -1, dt)[1]
+        if not plan.success:
+            fell_back += run_ours(robot, db, problem.checker, problem.target, q_a, fallback_params, -1, dt)[1].success
+        if warmed >= WARM_PROBLEMS_MAX:
+            break
+    warm_up_s = time.perf_counter() - t_warm
     bar = progress_bar("trials", args.quiet)
     ours_rows, rrt_rows, fallback_rows = [], [], []
-    fallback_params = replace(params, joint_fallback=True)
     reasons: dict[str, int] = {}
     ib_alone = 0
     placed = 0
@@ -279,6 +298,7 @@ def main() -> int:
             rrt_rows.append(rrow)
         bar(trial + 1, args.trials)
     out = {"trials": placed, "trials_drawn": args.trials, "seed": args.seed, "budget_ms": args.budget_ms,
+           "warm_up_s": warm_up_s, "warm_up_problems": warmed,
            "triangles": triangles, "inverse_blending_alone_rate": ib_alone / max(args.trials, 1),
            "ours": summarise(ours_rows, placed), "ours_failure_reasons": reasons,
            "rrtconnect": summarise(rrt_rows, placed) if rrt_rows else {},
