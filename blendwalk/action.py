@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -17,7 +18,7 @@ from planner.actions.action_planner import ActionPlan, PlanStats
 from planner.model.drive import JointDrive
 from planner.whole_body import WholeBodyParams, WholeBodyPlan, plan_whole_body
 
-from .databases import load_action_database
+from .databases import DEFAULT_SKELETON_MAP, load_action_database
 from .locomotion import gait_for, walking_for
 
 __all__ = ["PlacedPlan", "plan_scene_action", "upper_body_links"]
@@ -64,10 +65,13 @@ def arms_nearest_first(robot: planner.Robot, scene: planner.Scene) -> list[str]:
 
 def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0, params: WholeBodyParams | None = None,
                       progress: Callable[[str], None] | None = None,
-                      drive: JointDrive | None = None) -> PlacedPlan | None:
+                      drive: JointDrive | None = None, clips: Path | None = None,
+                      skeleton_map: Path = DEFAULT_SKELETON_MAP) -> PlacedPlan | None:
     """Plan the scene's action, walking first when the robot has legs (``plan.success`` says whether it worked).
     With ``drive`` (blendwalk.limits.joint_drive) the plan is timed within the servos' limits: the walk with the
-    fastest gait the joints can follow (unless ``params`` names one), the rest re-timed where it must be."""
+    fastest gait the joints can follow (unless ``params`` names one), the rest re-timed where it must be.
+    ``clips`` is a folder of ``<action>/*.bvh`` examples to use instead of the shipped ones (their joints named
+    by ``skeleton_map``)."""
     if drive is not None and robot.legged and (params is None or params.gait is None):
         params = replace(params or WholeBodyParams(), gait=gait_for(robot, drive))
     target = scene.target.position_in_world_m
@@ -75,12 +79,12 @@ def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0,
         placed = None
         for arm in arms_nearest_first(robot, scene):
             placed = plan_scene_action(replace(scene, target=replace(scene.target, arm=arm)), robot, seed, params,
-                                       progress, drive)
+                                       progress, drive, clips, skeleton_map)
             if placed is not None and placed.plan.success:
                 return placed
         return placed
     arm = scene.target.arm or next(iter(robot.arms))
-    db = load_action_database(robot, scene.target.action, arm)
+    db = load_action_database(robot, scene.target.action, arm, clips, skeleton_map=skeleton_map)
     body = planner.CollisionChecker(robot, scene.obstacles, self_collision=False)
     upper = planner.CollisionChecker(robot, body.obstacle_set, links=upper_body_links(robot))
     walking = walking_for(robot)

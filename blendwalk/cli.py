@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from . import __version__
+from .cli_data import add_data_commands
 from .cli_robot import add_robot_commands
 from .errors import USER_ERRORS, UserError
 
@@ -382,7 +383,8 @@ def cmd_action(args: argparse.Namespace) -> int:
 
 
 def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = False,  # type: ignore[no-untyped-def]
-                joint_fallback: bool = True, time_limit_s: float | None = None, max_expansions: int | None = None):
+                joint_fallback: bool = True, time_limit_s: float | None = None, max_expansions: int | None = None,
+                clips: str | None = None, skeleton_map: str | None = None):
     import planner
     from planner.whole_body import WholeBodyParams
 
@@ -399,11 +401,16 @@ def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = 
         from .progress import progress_bar
 
         cached_graph(progress=progress_bar("motion graph", quiet))
+    from .databases import DEFAULT_SKELETON_MAP
     from .limits import joint_drive
 
+    if clips is not None and not Path(clips).is_dir():
+        raise UserError(f"--clips {clips}: no such folder (it holds <action>/*.bvh, e.g. point/point_00.bvh)")
     placed = plan_scene_action(scene, cfg.robot, seed=seed, progress=progress,
                                params=_budgets(WholeBodyParams(joint_fallback=joint_fallback), time_limit_s,
-                                               max_expansions), drive=joint_drive(cfg))
+                                               max_expansions), drive=joint_drive(cfg),
+                               clips=Path(clips) if clips else None,
+                               skeleton_map=Path(skeleton_map) if skeleton_map else DEFAULT_SKELETON_MAP)
     return scene_path, scene, cfg, placed
 
 
@@ -467,7 +474,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     scene_path, scene, cfg, placed = _plan_scene(args.scene, args.robot, args.seed, args.quiet or args.json,
                                                  time_limit_s=args.time_limit, max_expansions=args.max_expansions,
-                                                 joint_fallback=not args.no_joint_fallback)
+                                                 joint_fallback=not args.no_joint_fallback, clips=args.clips,
+                                                 skeleton_map=args.map)
     plan = placed.plan
     summary = _plan_summary(scene, cfg.robot.name, placed)
     if plan.success:
@@ -873,6 +881,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-limit", type=float, metavar="S",
                    help="planning time limit in seconds (default 3; a slow or busy machine may need more)")
     p.add_argument("--max-expansions", type=int, metavar="N", help="walk-search expansions at most (default 20000)")
+    p.add_argument("--clips", metavar="DIR", help="your own example clips: a folder holding <action>/*.bvh (e.g. "
+                                                  "from 'blendwalk segment'; default: configs/actions)")
+    p.add_argument("--map", help="skeleton map TOML naming those clips' joints (default configs/retarget/cmu.toml)")
     p.set_defaults(func=cmd_plan)
 
     p = sub.add_parser("dry-run", help="stream a plan (or a scene, planned first) to the simulated bus, with a log",
@@ -1007,6 +1018,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_review)
 
     add_robot_commands(sub)
+    add_data_commands(sub)
 
     p = sub.add_parser("sim", help="the simulated Dynamixel bus",
                        description="Serve a simulated bus for a robot's servo map on a pseudo-terminal, so that any "

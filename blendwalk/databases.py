@@ -18,6 +18,7 @@ import numpy as np
 
 import planner
 from planner.actions.action_db import DATABASE_SCHEMA, ActionDatabase, ExampleClip, build_action_database
+from planner.model.config_fields import read_utf8
 from retarget import BvhMotion, SkeletonMap, acting_arm, lateral_axis, mirror_motion
 from retarget.bvh import read_bvh
 from retarget.human_to_robot import load_skeleton_map, retarget_arms
@@ -48,6 +49,36 @@ def recorded_paths(action: str, robot: planner.Robot, folder: Path | None = None
 
     root = (folder or ACTIONS_DIR) / action
     return [p for p in sorted(root.glob(f"*{ROBOT_CLIP_SUFFIX}")) if load_recorded_clip(p).robot == robot.name]
+
+
+INDEX_NAME = "index.csv"
+
+
+def read_stroke_index(folder: Path) -> dict[str, int]:
+    """Stroke frames by clip name from the ``stroke_frame`` column of ``folder/index.csv`` (a ``#`` header line names
+    the columns, the first being the clip's name), as ``blendwalk segment`` writes it and a person may correct it;
+    {} without the file or the column (the generated examples' index says when the hand arrives, ``arrival_frame``,
+    and their strokes are found from the hand's path)."""
+    path = folder / INDEX_NAME
+    if not path.is_file():
+        return {}
+    text = read_utf8(path, "an index of example clips")
+    lines = text.splitlines()
+    header = next((ln for ln in lines if ln.lstrip().startswith("#")), "")
+    columns = [c.strip() for c in header.lstrip().lstrip("#").split(",")]
+    if "stroke_frame" not in columns:
+        return {}
+    col = columns.index("stroke_frame")
+    out: dict[str, int] = {}
+    for n, line in enumerate(lines, start=1):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        parts = [p.strip() for p in line.split(",")]
+        if len(parts) <= col or not parts[col].isdigit():
+            raise planner.ConfigError(path, f"line {n}", f"'{', '.join(columns)}' with a whole-number stroke_frame",
+                                      line)
+        out[parts[0]] = int(parts[col])
+    return out
 
 
 def _hash(paths: list[Path], robot: planner.Robot, skeleton_map: Path, arm: str) -> str:
@@ -81,16 +112,21 @@ def load_action_database(robot: planner.Robot, action: str, arm: str = "right", 
         raise UserError(f"robot {robot.name!r} has no arm {arm!r}; it has: {', '.join(robot.arms)}")
     paths = clip_paths(action, folder)
     recorded = recorded_paths(action, robot, folder)
-    key = _hash(paths + recorded, robot, skeleton_map, arm)
+    index = paths[0].parent / INDEX_NAME
+    key = _hash(paths + recorded + ([index] if index.is_file() else []), robot, skeleton_map, arm)
     cached = None if cache_dir is None else cache_dir / f"{robot.name}-{action}-{arm}-{key[:16]}.npz"
     if cached is not None and cached.is_file():
         return ActionDatabase.load(cached)
     smap = load_skeleton_map(skeleton_map)
+    strokes = read_stroke_index(paths[0].parent)
     clips = []
     for i, p in enumerate(paths):
         motion = as_example_for(read_bvh(p), smap, arm)
         q, _ = retarget_arms(motion, smap, robot)
-        clips.append(ExampleClip(p.stem, q, motion.frame_time_s))
+        stroke = strokes.get(p.stem)
+        if stroke is not None and not 0 < stroke < q.shape[0] - 1:
+            raise planner.ConfigError(index, p.stem, f"a stroke frame inside the clip (1..{q.shape[0] - 2})", str(stroke))
+        clips.append(ExampleClip(p.stem, q, motion.frame_time_s, stroke))
         if progress is not None:
             progress(i + 1, len(paths))
     from .record import ROBOT_CLIP_SUFFIX, load_recorded_clip

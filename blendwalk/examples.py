@@ -239,7 +239,7 @@ def write_action_clips(out_dir: Path, action: str, seed: int = 2011,
         old.unlink()
     specs = action_specs(action, seed)
     paths = []
-    index_lines = ["# example, stroke_frame, azimuth_deg, elevation_deg, reach_share, via"]
+    index_lines = ["# example, arrival_frame, azimuth_deg, elevation_deg, reach_share, via"]
     for i, spec in enumerate(specs):
         motion, stroke = generate_clip(spec)
         paths.append(write_bvh(folder / f"{spec.name}.bvh", motion, decimals=4))

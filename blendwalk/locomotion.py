@@ -25,7 +25,7 @@ from planner.locomotion.motion_graph import MotionGraph, WalkClip, build_motion_
 from planner.locomotion.walking_pattern import Gait
 from planner.model.drive import JointDrive
 from retarget.bvh import BvhMotion, read_bvh
-from retarget.human_to_robot import SkeletonMap, _to_z_up, load_skeleton_map
+from retarget.human_to_robot import SkeletonMap, load_skeleton_map, to_z_up
 
 from .databases import ACTIONS_DIR, CACHE_DIR, DEFAULT_SKELETON_MAP
 from .errors import UserError
@@ -47,7 +47,7 @@ def walk_clip(motion: BvhMotion, smap: SkeletonMap, name: str = "") -> WalkClip:
     lh, lk, la = (motion.joint_index(n) for n in smap.legs["left"])
     rh, _, ra = (motion.joint_index(n) for n in smap.legs["right"])
     leg = float(np.linalg.norm(motion.joints[lk].offset) + np.linalg.norm(motion.joints[la].offset))
-    P = _to_z_up(motion.positions(), smap.up_axis) / leg
+    P = to_z_up(motion.positions(), smap.up_axis) / leg
     rk = motion.joint_index(smap.legs["right"][1])
     cloud = (0, lh, lk, la, rh, rk, ra)  # root and legs: what a walk's similarity is about
     return WalkClip(name or (motion.source.stem if motion.source else "clip"), P, lh, rh, la, ra, 0, cloud,

@@ -28,7 +28,7 @@ from .errors import RetargetError
 
 __all__ = ["SkeletonMap", "SkeletonFit", "fit_skeleton", "UNITS_M",
            "load_skeleton_map", "LimbRetarget", "retarget_arms", "body_frames", "retarget_legs",
-           "RootPath", "retarget_root"]
+           "RootPath", "retarget_root", "to_z_up"]
 
 UP_AXES = ("x", "y", "z")
 # IK: iterations per frame, damping, weight of the elbow target against the hand's.
@@ -71,7 +71,7 @@ def load_skeleton_map(path: str | Path) -> SkeletonMap:
                        body.string("right_hip"), arms, legs)
 
 
-def _to_z_up(points: np.ndarray, up_axis: str) -> np.ndarray:
+def to_z_up(points: np.ndarray, up_axis: str) -> np.ndarray:
     """Re-express file coordinates so that z is up (a right-handed cyclic permutation)."""
     if up_axis == "z":
         return points
@@ -136,7 +136,7 @@ def fit_skeleton(motion: BvhMotion, smap: SkeletonMap) -> SkeletonFit:
 
 def body_frames(motion: BvhMotion, smap: SkeletonMap, positions: np.ndarray | None = None) -> np.ndarray:
     """(frames, 3, 3) rotation of the body frame in (z-up) file coordinates, columns x, y, z."""
-    P = _to_z_up(motion.positions() if positions is None else positions, smap.up_axis)
+    P = to_z_up(motion.positions() if positions is None else positions, smap.up_axis)
     left = P[:, motion.joint_index(smap.left_hip)] - P[:, motion.joint_index(smap.right_hip)]
     left[:, 2] = 0.0
     norm = np.linalg.norm(left, axis=1, keepdims=True)
@@ -261,7 +261,7 @@ def _prepare(motion: BvhMotion, smap: SkeletonMap, robot: Robot, q_start: np.nda
     positions = motion.positions()
     R_body = body_frames(motion, smap, positions)
     Q = np.tile(robot.home() if q_start is None else q_start, (motion.n_frames, 1))
-    return _to_z_up(positions, smap.up_axis), R_body, Q
+    return to_z_up(positions, smap.up_axis), R_body, Q
 
 
 def _limb_directions(motion: BvhMotion, P: np.ndarray, R_body: np.ndarray, names: tuple[str, str, str],
@@ -334,7 +334,7 @@ def retarget_root(motion: BvhMotion, smap: SkeletonMap, robot: Robot) -> RootPat
     _, _, _, l1, l2 = _chain_geometry(robot, robot.legs[leg].joint_names, robot.legs[leg].sole_link, leg=True)
     scale = (l1 + l2) / human
     positions = motion.positions()
-    P = _to_z_up(positions, smap.up_axis)
+    P = to_z_up(positions, smap.up_axis)
     R = body_frames(motion, smap, positions)
     hips = 0.5 * (P[:, motion.joint_index(smap.left_hip)] + P[:, motion.joint_index(smap.right_hip)])
     xy = (hips[:, :2] - hips[0, :2]) * scale

@@ -1,0 +1,69 @@
+"""Your own motion data: a long real recording cut into examples (`blendwalk segment`), their stroke frames read
+from the index, a database built from them and a scene planned with it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from blendwalk.cli import main
+from blendwalk.config import CONFIG_DIR, load_robot_config
+from blendwalk.databases import load_action_database, read_stroke_index
+
+MOCAP = Path(__file__).resolve().parents[2] / "shared" / "mocap" / "cmu_amc2bvh"
+
+
+def test_a_long_recording_is_segmented_into_a_database_that_plans(tmp_path: Path,
+                                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    clips = tmp_path / "clips"
+    out = clips / "point"
+    assert main(["segment", str(MOCAP / "14_24.bvh"), "--action", "point", "--arm", "right", "--out", str(out)]) == 0
+    table = capsys.readouterr().out
+    written = sorted(out.glob("*.bvh"))
+    assert len(written) >= 6 and "point gestures of the right arm" in table  # directing traffic, waving, pointing
+    strokes = read_stroke_index(out)
+    assert set(strokes) == {p.stem for p in written}
+    robot = load_robot_config("bw_upper").robot
+    db = load_action_database(robot, "point", "right", folder=clips, cache_dir=None)
+    assert db.n_examples == len(written)
+    # the database takes its strokes from the index: a person moving one there moves what that example reaches
+    index = out / "index.csv"
+    lines = index.read_text(encoding="utf-8").splitlines()
+    name, stroke, *rest = (p.strip() for p in lines[1].split(","))
+    lines[1] = ", ".join([name, str(max(1, int(stroke) // 2)), *rest])
+    index.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    moved = load_action_database(robot, "point", "right", folder=clips, cache_dir=None)
+    assert np.linalg.norm(moved.reached_m[0] - db.reached_m[0]) > 0.01
+    # a scene whose target lies along what two neighbouring gestures point at: planned with these examples
+    eef = robot.arm("right").end_effector_link
+    near = moved.nearest(moved.reached_m[1], 2)
+    w = np.zeros(moved.n_examples)
+    w[near] = 0.5
+    hand = robot.tree.fk(w @ moved.stroke_postures)[eef, :3, 3]
+    shoulder = robot.tree.fk(robot.home())[robot.shoulder_centre_link("right"), :3, 3]
+    target = shoulder + 2.5 * (hand - shoulder)
+    scene = tmp_path / "point_at_it.toml"
+    scene.write_text(f'[scene]\nname = "point_at_it"\ndescription = "where the recorded gestures point"\n'
+                     f'robot = "{CONFIG_DIR / "robots" / "bw_upper.toml"}"\n\n[start]\nxy_m = [0.0, 0.0]\n'
+                     f'yaw_deg = 0.0\n\n[target]\naction = "point"\narm = "right"\n'
+                     f'position_m = [{target[0]:.4f}, {target[1]:.4f}, {target[2]:.4f}]\n', encoding="utf-8")
+    assert main(["plan", str(scene), "--clips", str(clips), "--out", str(tmp_path / "p.npz"), "--quiet"]) == 0
+    assert "point with the right arm planned" in capsys.readouterr().out
+
+
+def test_segment_refusals(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    def refused(*argv: str) -> str:
+        assert main(list(argv)) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1, err
+        return err[0]
+
+    clip = str(MOCAP / "14_24.bvh")
+    assert "unknown action 'wave'" in refused("segment", clip, "--action", "wave", "--out", str(tmp_path))
+    assert "no arm 'middle'" in refused("segment", clip, "--action", "point", "--arm", "middle", "--out",
+                                        str(tmp_path))
+    assert "no gesture" in refused("segment", str(MOCAP / "16_12.bvh"), "--action", "point", "--prominence", "1.9",
+                                   "--out", str(tmp_path))
+    assert "no such file" in refused("segment", str(tmp_path / "x.bvh"), "--action", "point", "--out", str(tmp_path))
