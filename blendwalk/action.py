@@ -19,7 +19,7 @@ from planner.model.drive import JointDrive
 from planner.whole_body import WholeBodyParams, WholeBodyPlan, plan_whole_body
 
 from .databases import DEFAULT_SKELETON_MAP, load_action_database
-from .locomotion import gait_for, walking_for
+from .locomotion import DEFAULT_THRESHOLD, cached_graph, gait_for, walking_for
 
 __all__ = ["PlacedPlan", "plan_scene_action", "upper_body_links"]
 
@@ -66,12 +66,14 @@ def arms_nearest_first(robot: planner.Robot, scene: planner.Scene) -> list[str]:
 def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0, params: WholeBodyParams | None = None,
                       progress: Callable[[str], None] | None = None,
                       drive: JointDrive | None = None, clips: Path | None = None,
-                      skeleton_map: Path = DEFAULT_SKELETON_MAP) -> PlacedPlan | None:
+                      skeleton_map: Path = DEFAULT_SKELETON_MAP, walks: Path | None = None,
+                      walk_threshold: float = DEFAULT_THRESHOLD) -> PlacedPlan | None:
     """Plan the scene's action, walking first when the robot has legs (``plan.success`` says whether it worked).
     With ``drive`` (blendwalk.limits.joint_drive) the plan is timed within the servos' limits: the walk with the
     fastest gait the joints can follow (unless ``params`` names one), the rest re-timed where it must be.
-    ``clips`` is a folder of ``<action>/*.bvh`` examples to use instead of the shipped ones (their joints named
-    by ``skeleton_map``)."""
+    ``clips`` is a folder of ``<action>/*.bvh`` examples to use instead of the shipped ones, ``walks`` a folder of
+    walking clips for the motion graph (both with their joints named by ``skeleton_map``; the graph's transitions
+    within ``walk_threshold``)."""
     if drive is not None and robot.legged and (params is None or params.gait is None):
         params = replace(params or WholeBodyParams(), gait=gait_for(robot, drive))
     target = scene.target.position_in_world_m
@@ -79,7 +81,7 @@ def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0,
         placed = None
         for arm in arms_nearest_first(robot, scene):
             placed = plan_scene_action(replace(scene, target=replace(scene.target, arm=arm)), robot, seed, params,
-                                       progress, drive, clips, skeleton_map)
+                                       progress, drive, clips, skeleton_map, walks, walk_threshold)
             if placed is not None and placed.plan.success:
                 return placed
         return placed
@@ -87,7 +89,8 @@ def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0,
     db = load_action_database(robot, scene.target.action, arm, clips, skeleton_map=skeleton_map)
     body = planner.CollisionChecker(robot, scene.obstacles, self_collision=False)
     upper = planner.CollisionChecker(robot, body.obstacle_set, links=upper_body_links(robot))
-    walking = walking_for(robot)
+    walking = walking_for(robot, cached_graph(walks, skeleton_map, walk_threshold) if walks is not None and
+                          robot.legged else None)
     start = (scene.start.x_m, scene.start.y_m, scene.start.yaw_rad)
     wb = plan_whole_body(robot, db, body, upper, target, start, walking.graph if walking else None,
                          walking.paths if walking else None, walking.transforms if walking else None,

@@ -31,7 +31,11 @@ def _say(quiet: bool) -> Callable[[str], None]:
 def cmd_demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
 
-    done = run_demo(Path(args.out), _say(args.quiet))
+    if args.walks is not None and not Path(args.walks).is_dir():
+        raise UserError(f"--walks {args.walks}: no such folder (it holds walking clips, *.bvh)")
+    if args.walk_threshold is not None and not 0.0 < args.walk_threshold <= MAX_WALK_THRESHOLD:
+        raise UserError(f"--walk-threshold: expected a value in (0, {MAX_WALK_THRESHOLD}], got {args.walk_threshold}")
+    done = run_demo(Path(args.out), _say(args.quiet), Path(args.walks) if args.walks else None, args.walk_threshold)
     return 0 if done["ok"] else 1  # the body fell, touched what it should not, or the run did not complete
 
 
@@ -384,7 +388,8 @@ def cmd_action(args: argparse.Namespace) -> int:
 
 def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = False,  # type: ignore[no-untyped-def]
                 joint_fallback: bool = True, time_limit_s: float | None = None, max_expansions: int | None = None,
-                clips: str | None = None, skeleton_map: str | None = None):
+                clips: str | None = None, skeleton_map: str | None = None, walks: str | None = None,
+                walk_threshold: float | None = None):
     import planner
     from planner.whole_body import WholeBodyParams
 
@@ -396,11 +401,26 @@ def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = 
     robot_path = robot_arg or scene.robot_path or "bw_humanoid"
     cfg = load_robot_config(robot_path)
     progress = (lambda msg: print(f"  {msg}", file=sys.stderr)) if sys.stderr.isatty() and not quiet else None
+    from .databases import DEFAULT_SKELETON_MAP
+    from .locomotion import DEFAULT_THRESHOLD, cached_graph, dropped_clips
+
+    smap_path = Path(skeleton_map) if skeleton_map else DEFAULT_SKELETON_MAP
+    threshold = DEFAULT_THRESHOLD if walk_threshold is None else walk_threshold
+    if not 0.0 < threshold <= MAX_WALK_THRESHOLD:
+        raise UserError(f"--walk-threshold: expected a mean squared distance in (0, {MAX_WALK_THRESHOLD}] leg "
+                        f"lengths², got {threshold}")
+    if walks is not None and not Path(walks).is_dir():
+        raise UserError(f"--walks {walks}: no such folder (it holds walking clips, *.bvh)")
     if cfg.robot.legged:  # builds the motion graph with a progress bar when the cache is cold
-        from .locomotion import cached_graph
         from .progress import progress_bar
 
-        cached_graph(progress=progress_bar("motion graph", quiet))
+        graph = cached_graph(Path(walks) if walks else None, smap_path, threshold,
+                             progress=progress_bar("motion graph", quiet))
+        if walks is not None and not quiet:
+            dropped = dropped_clips(graph)
+            print(f"walking set {walks}: {len(graph.clips) - len(dropped)} of {len(graph.clips)} clips in the motion "
+                  f"graph ({len(graph.kept)} segments)" + ("; dropped " + "; ".join(dropped) if dropped else ""),
+                  file=sys.stderr)
     from .databases import DEFAULT_SKELETON_MAP
     from .limits import joint_drive
 
@@ -409,9 +429,21 @@ def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = 
     placed = plan_scene_action(scene, cfg.robot, seed=seed, progress=progress,
                                params=_budgets(WholeBodyParams(joint_fallback=joint_fallback), time_limit_s,
                                                max_expansions), drive=joint_drive(cfg),
-                               clips=Path(clips) if clips else None,
-                               skeleton_map=Path(skeleton_map) if skeleton_map else DEFAULT_SKELETON_MAP)
+                               clips=Path(clips) if clips else None, skeleton_map=smap_path,
+                               walks=Path(walks) if walks else None, walk_threshold=threshold)
     return scene_path, scene, cfg, placed
+
+
+MAX_WALK_THRESHOLD = 1.0
+
+
+def _walk_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--walks", metavar="DIR", help="your own walking clips (BVH, any frame rate: resampled to 30 Hz; "
+                                                  "joints named by --map) for the motion graph, instead of the "
+                                                  "shipped ones; the clips it could not join are named")
+    p.add_argument("--walk-threshold", type=float, metavar="D",
+                   help="the motion graph's transition threshold, a mean squared distance in leg lengths² (default "
+                        "0.008, for the generated walks; recorded walks vary more: try 0.02-0.03)")
 
 
 MAX_TIME_LIMIT_S = 600.0
@@ -475,7 +507,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     scene_path, scene, cfg, placed = _plan_scene(args.scene, args.robot, args.seed, args.quiet or args.json,
                                                  time_limit_s=args.time_limit, max_expansions=args.max_expansions,
                                                  joint_fallback=not args.no_joint_fallback, clips=args.clips,
-                                                 skeleton_map=args.map)
+                                                 skeleton_map=args.map, walks=args.walks,
+                                                 walk_threshold=args.walk_threshold)
     plan = placed.plan
     summary = _plan_summary(scene, cfg.robot.name, placed)
     if plan.success:
@@ -532,7 +565,8 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
         motion = _motion_of_plan_file(pf, cfg)
         label, steps, summary = pf.summary.get("scene", source.stem), pf.footsteps, dict(pf.summary)
     else:
-        _, scene, cfg, placed = _plan_scene(args.source, args.robot, args.seed)
+        _, scene, cfg, placed = _plan_scene(args.source, args.robot, args.seed, walks=args.walks,
+                                            walk_threshold=args.walk_threshold, skeleton_map=args.map)
         if not placed.plan.success:
             raise UserError(f"planning {scene.name!r} failed: {placed.plan.reason}")
         wb = placed.whole_body
@@ -834,6 +868,7 @@ def build_parser() -> argparse.ArgumentParser:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="out/demo", help="folder for the pictures and logs (default: out/demo)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    _walk_arguments(p)
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("check", help="validate robot and scene files",
@@ -884,6 +919,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--clips", metavar="DIR", help="your own example clips: a folder holding <action>/*.bvh (e.g. "
                                                   "from 'blendwalk segment'; default: configs/actions)")
     p.add_argument("--map", help="skeleton map TOML naming those clips' joints (default configs/retarget/cmu.toml)")
+    _walk_arguments(p)
     p.set_defaults(func=cmd_plan)
 
     p = sub.add_parser("dry-run", help="stream a plan (or a scene, planned first) to the simulated bus, with a log",
@@ -915,6 +951,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="do not re-plan the action after the walk: the plan file as it is")
     p.add_argument("--video", metavar="PATH", help="render the body's run to a video (.mp4 or .gif)")
     add_fault_arguments(p)
+    p.add_argument("--map", help="skeleton map TOML naming the --walks clips' joints (default configs/retarget/cmu.toml)")
+    _walk_arguments(p)
     p.set_defaults(func=cmd_dry_run)
 
     p = sub.add_parser("bench", help="run a benchmark (JSON out, a table printed)",

@@ -32,7 +32,9 @@ def robot_toml_default() -> Path:
     return CONFIG_DIR / "robots" / "bw_humanoid.toml"
 
 
-def run_demo(out_dir: Path, say: Callable[[str], None]) -> dict[str, object]:
+def run_demo(out_dir: Path, say: Callable[[str], None], walks: Path | None = None,
+             walk_threshold: float | None = None) -> dict[str, object]:
+    """The demo; ``walks`` a folder of your own walking clips for the motion graph (see ``plan --walks``)."""
     t0 = time.perf_counter()
     out_dir = out_dir.resolve()
     scene = planner.load_scene(shipped_scene("light_switch"))
@@ -50,7 +52,17 @@ def run_demo(out_dir: Path, say: Callable[[str], None]) -> dict[str, object]:
         warm_up_collision_kernels(robot, planner.CollisionChecker(robot, scene.obstacles, self_collision=False))
         warm_up_action_kernels(robot, load_action_database(robot, scene.target.action, arm), search=False)
         child.wait()
-    placed = plan_scene_action(scene, robot, seed=0, drive=joint_drive(cfg))
+    if walks is not None:
+        from .locomotion import DEFAULT_THRESHOLD, cached_graph, dropped_clips
+
+        graph = cached_graph(walks, threshold=walk_threshold or DEFAULT_THRESHOLD)
+        dropped = dropped_clips(graph)
+        say(f"walking set {walks}: {len(graph.clips) - len(dropped)} of {len(graph.clips)} clips in the motion graph"
+            + ("; dropped " + "; ".join(dropped) if dropped else ""))
+        placed = plan_scene_action(scene, robot, seed=0, drive=joint_drive(cfg), walks=walks,
+                                   walk_threshold=walk_threshold or DEFAULT_THRESHOLD)
+    else:
+        placed = plan_scene_action(scene, robot, seed=0, drive=joint_drive(cfg))
     if placed is None or not placed.plan.success:
         reason = "no free placement" if placed is None else placed.plan.reason
         raise UserError(f"the demo could not plan the press: {reason}")

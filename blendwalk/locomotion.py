@@ -25,33 +25,47 @@ from planner.locomotion.motion_graph import MotionGraph, WalkClip, build_motion_
 from planner.locomotion.walking_pattern import Gait
 from planner.model.drive import JointDrive
 from retarget.bvh import BvhMotion, read_bvh
-from retarget.human_to_robot import SkeletonMap, load_skeleton_map, to_z_up
+from retarget.human_to_robot import SkeletonMap, fit_skeleton, load_skeleton_map, to_z_up
 
 from .databases import ACTIONS_DIR, CACHE_DIR, DEFAULT_SKELETON_MAP
 from .errors import UserError
 
 __all__ = ["gait_for", "walk_clip", "load_walk_clips", "walking_graph", "DEFAULT_THRESHOLD", "Walking", "walking_for",
-           "GRAPH_SCHEMA"]
+           "GRAPH_SCHEMA", "WALK_RATE_HZ", "dropped_clips"]
 
-GRAPH_SCHEMA = 3  # 2: transitions as arrays; 3: the planner grouped in packages (pickled class paths)
+GRAPH_SCHEMA = 4  # 2: transitions as arrays; 3: the planner grouped in packages; 4: clips resampled to one rate
 GAIT_SCHEMA = 1  # the chosen gait's cache file
 
 # Mean squared distance per point, in (leg length)^2, under which a transition is accepted.
 DEFAULT_THRESHOLD = 0.008
 
 
-def walk_clip(motion: BvhMotion, smap: SkeletonMap, name: str = "") -> WalkClip:
-    """Joint positions (z up) divided by the skeleton's leg length, so thresholds are unit-free."""
+WALK_RATE_HZ = 30.0  # every walking clip is resampled to this rate (the shipped clips'): transitions count frames
+
+
+def walk_clip(motion: BvhMotion, smap: SkeletonMap, name: str = "", rate_hz: float = WALK_RATE_HZ) -> WalkClip:
+    """Joint positions (z up, the clip's own up axis found from ankles to hips) divided by the skeleton's leg length,
+    so thresholds are unit-free, resampled to ``rate_hz`` (linearly: they are positions)."""
     if "left" not in smap.legs or "right" not in smap.legs:
         raise UserError("the skeleton map needs [legs.left] and [legs.right] for walking clips")
+    fit = fit_skeleton(motion, smap)
     lh, lk, la = (motion.joint_index(n) for n in smap.legs["left"])
     rh, _, ra = (motion.joint_index(n) for n in smap.legs["right"])
     leg = float(np.linalg.norm(motion.joints[lk].offset) + np.linalg.norm(motion.joints[la].offset))
-    P = to_z_up(motion.positions(), smap.up_axis) / leg
+    P = to_z_up(motion.positions(), fit.up_axis) / leg
+    frame_time = motion.frame_time_s
+    if abs(frame_time * rate_hz - 1.0) > 1e-3 and motion.n_frames > 1:
+        t = np.arange(motion.n_frames) * frame_time
+        t_new = np.arange(0.0, t[-1] + 1e-9, 1.0 / rate_hz)
+        flat = P.reshape(motion.n_frames, -1)
+        P = np.stack([np.interp(t_new, t, flat[:, k]) for k in range(flat.shape[1])], axis=1).reshape(
+            len(t_new), *P.shape[1:])
+        frame_time = 1.0 / rate_hz
     rk = motion.joint_index(smap.legs["right"][1])
-    cloud = (0, lh, lk, la, rh, rk, ra)  # root and legs: what a walk's similarity is about
-    return WalkClip(name or (motion.source.stem if motion.source else "clip"), P, lh, rh, la, ra, 0, cloud,
-                    motion.frame_time_s)
+    root = next(i for i, j in enumerate(motion.joints) if j.parent < 0)
+    cloud = (root, lh, lk, la, rh, rk, ra)  # root and legs (through the map): what a walk's similarity is about
+    return WalkClip(name or (motion.source.stem if motion.source else "clip"), P, lh, rh, la, ra, root, cloud,
+                    frame_time)
 
 
 def load_walk_clips(folder: Path | None = None, skeleton_map: Path = DEFAULT_SKELETON_MAP) -> list[WalkClip]:
@@ -61,6 +75,21 @@ def load_walk_clips(folder: Path | None = None, skeleton_map: Path = DEFAULT_SKE
         raise UserError(f"no walking clips in {root}; run 'blendwalk examples walk'")
     smap = load_skeleton_map(skeleton_map)
     return [walk_clip(read_bvh(p), smap, p.stem) for p in paths]
+
+
+def dropped_clips(graph: MotionGraph) -> list[str]:
+    """The clips none of whose segments the graph kept, each with why: no foot crossing to cut it at, or no
+    transition within the threshold that joins it to the graph's largest strongly connected part."""
+    kept = {int(graph.segments[k].clip) for k in graph.kept}
+    cut = {int(s.clip) for s in graph.segments}
+    out = []
+    for ci, clip in enumerate(graph.clips):
+        if ci in kept:
+            continue
+        why = ("no foot crossing found (is it a walk?)" if ci not in cut else
+               "no transition within the threshold joins it both ways to the other clips")
+        out.append(f"{clip.name}: {why}")
+    return out
 
 
 def walking_graph(clips: list[WalkClip], threshold: float = DEFAULT_THRESHOLD) -> MotionGraph:

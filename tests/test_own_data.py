@@ -67,3 +67,23 @@ def test_segment_refusals(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     assert "no gesture" in refused("segment", str(MOCAP / "16_12.bvh"), "--action", "point", "--prominence", "1.9",
                                    "--out", str(tmp_path))
     assert "no such file" in refused("segment", str(tmp_path / "x.bvh"), "--action", "point", "--out", str(tmp_path))
+
+
+def test_real_walks_as_the_walking_set(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import shutil
+
+    from blendwalk.locomotion import WALK_RATE_HZ, cached_graph, dropped_clips
+
+    walks = tmp_path / "walks"
+    walks.mkdir()
+    for clip in sorted(MOCAP.glob("16_*.bvh")):  # one actor's walks, turns and veers at 120 fps
+        shutil.copy(clip, walks / clip.name)
+    graph = cached_graph(walks, threshold=0.03, cache_dir=None)
+    assert all(abs(c.frame_time_s * WALK_RATE_HZ - 1.0) < 1e-6 for c in graph.clips)  # resampled to one rate
+    assert len(graph.kept) > 20 and len(dropped_clips(graph)) < len(graph.clips) // 2
+    plan = tmp_path / "ls.npz"
+    assert main(["plan", "light_switch", "--walks", str(walks), "--walk-threshold", "0.03", "--out", str(plan),
+                 "--time-limit", "30"]) == 0
+    captured = capsys.readouterr()
+    assert "of 10 clips in the motion graph" in captured.err
+    assert "press with the right arm planned after" in captured.out and plan.is_file()

@@ -23,6 +23,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from ..errors import PlannerError
+
 __all__ = ["WalkClip", "Segment", "Transition", "MotionGraph", "foot_crossing", "segment_clip", "kovar_distance",
            "build_motion_graph", "naive_transition_count"]
 
@@ -197,6 +199,10 @@ def build_motion_graph(clips: Sequence[WalkClip], threshold: float, window: int 
     descriptor space are aligned exactly (vectorised); those under the threshold become transitions.
     The work grows linearly with the number of clips.
     """
+    rates = {round(1.0 / c.frame_time_s, 1) for c in clips}
+    if len(rates) > 1:  # windows and transitions count frames: one rate for all, or a transition means two speeds
+        raise PlannerError("the walking clips have different frame rates (" + ", ".join(
+            f"{c.name} {1.0 / c.frame_time_s:.0f} fps" for c in clips) + "): resample them to one rate first")
     segments: list[Segment] = []
     for ci, clip in enumerate(clips):
         segments += segment_clip(clip, ci)
@@ -260,10 +266,15 @@ def _windows_and_descriptors(clips: Sequence[WalkClip], segments: list[Segment],
                              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The k-frame clouds before every segment end and after every start, and their heading-normalised
     descriptors (vectorised over all segments; clips are concatenated, frames clamped inside their clip)."""
-    joints = list(clips[0].cloud_joints) if clips[0].cloud_joints else list(range(clips[0].positions.shape[1]))
+    # each clip's own cloud joints: clips of different skeletons compare the same body points, each by its index
+    joints = [list(c.cloud_joints) if c.cloud_joints else list(range(c.positions.shape[1])) for c in clips]
+    if len({len(j) for j in joints}) > 1:
+        sizes = ", ".join(f"{c.name} {len(j)}" for c, j in zip(clips, joints, strict=True))
+        raise PlannerError(f"the walking clips' point clouds differ in size ({sizes}): give every clip the same body "
+                           "points (cloud_joints)")
     lengths = np.array([c.positions.shape[0] for c in clips])
     offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-    P = np.concatenate([c.positions[:, joints] for c in clips])  # (all frames, J, 3)
+    P = np.concatenate([c.positions[:, j] for c, j in zip(clips, joints, strict=True)])  # (all frames, J, 3)
     H = np.concatenate([c.positions[:, [c.left_hip, c.right_hip]] for c in clips])  # (all frames, 2, 3)
     clip_of = np.array([s.clip for s in segments])
     off, n_f = offsets[clip_of], lengths[clip_of]
