@@ -27,6 +27,9 @@ from blendwalk.locomotion import DEFAULT_THRESHOLD, walk_clip  # noqa: E402
 from blendwalk.progress import progress_bar  # noqa: E402
 from blendwalk.walking import WalkSpec, generate_walk  # noqa: E402
 from planner.locomotion.motion_graph import build_motion_graph, naive_transition_count  # noqa: E402
+
+# recorded walks, resampled to 30 Hz like the generated ones, vary more: the README's advice for them
+RECORDED_WALK_THRESHOLD = 0.03
 from retarget import load_skeleton_map, read_bvh  # noqa: E402
 
 NAIVE_CLIPS = 4
@@ -74,7 +77,7 @@ def main() -> int:
     if real_paths:
         real_clips = [walk_clip(read_bvh(p), smap, p.stem) for p in real_paths]
         t = time.perf_counter()
-        g = build_motion_graph(real_clips, DEFAULT_THRESHOLD)
+        g = build_motion_graph(real_clips, RECORDED_WALK_THRESHOLD)
         real = {"clips": len(real_clips), "build_s": time.perf_counter() - t, "segments": len(g.segments),
                 "nodes": g.n_nodes, "edges": g.n_edges}
         print(f"real CMU walks: {real}")

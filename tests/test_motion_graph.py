@@ -9,7 +9,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from blendwalk.databases import DEFAULT_SKELETON_MAP
-from blendwalk.locomotion import DEFAULT_THRESHOLD, load_walk_clips, walk_clip, walking_graph
+from blendwalk.locomotion import load_walk_clips, walk_clip, walking_graph
 from blendwalk.walking import generate_walk, walking_specs
 from planner.locomotion.motion_graph import kovar_distance, segment_clip
 from retarget import load_skeleton_map, read_bvh
@@ -53,12 +53,17 @@ def _strongly_connected(graph) -> bool:  # type: ignore[no-untyped-def]
     return n == 1
 
 
+RECORDED_WALK_THRESHOLD = 0.03  # as the README advises for recorded walks
+
+
 def test_graph_of_generated_and_real_walks_is_strongly_connected() -> None:
     generated = walking_graph(load_walk_clips())
     assert generated.n_nodes >= 0.5 * len(generated.segments) and _strongly_connected(generated)
     smap = load_skeleton_map(DEFAULT_SKELETON_MAP)
+    # the 120 fps recordings are resampled to the generated clips' 30 Hz, so the windows span the same time (at
+    # 120 fps they spanned a quarter of it, which passed at the generated set's threshold); recorded walks vary more
     real = walking_graph([walk_clip(read_bvh(p), smap) for p in _shared_clips() if p.name.startswith("16_")],
-                         DEFAULT_THRESHOLD)
+                         RECORDED_WALK_THRESHOLD)
     assert real.n_nodes >= 0.5 * len(real.segments) and _strongly_connected(real)
     # every transition joins an end to a start with the opposite crossing sign
     for t in real.transitions:
