@@ -66,14 +66,14 @@ def arms_nearest_first(robot: planner.Robot, scene: planner.Scene) -> list[str]:
 def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0, params: WholeBodyParams | None = None,
                       progress: Callable[[str], None] | None = None,
                       drive: JointDrive | None = None, clips: Path | None = None,
-                      skeleton_map: Path = DEFAULT_SKELETON_MAP, walks: Path | None = None,
+                      skeleton_map: Path | None = None, walks: Path | None = None,
                       walk_threshold: float = DEFAULT_THRESHOLD) -> PlacedPlan | None:
     """Plan the scene's action, walking first when the robot has legs (``plan.success`` says whether it worked).
     With ``drive`` (blendwalk.limits.joint_drive) the plan is timed within the servos' limits: the walk with the
     fastest gait the joints can follow (unless ``params`` names one), the rest re-timed where it must be.
     ``clips`` is a folder of ``<action>/*.bvh`` examples to use instead of the shipped ones, ``walks`` a folder of
-    walking clips for the motion graph (both with their joints named by ``skeleton_map``; the graph's transitions
-    within ``walk_threshold``)."""
+    walking clips for the motion graph (both with their joints named by ``skeleton_map``, or each clip's convention
+    recognised when it is None; the graph's transitions within ``walk_threshold``)."""
     if drive is not None and robot.legged and (params is None or params.gait is None):
         params = replace(params or WholeBodyParams(), gait=gait_for(robot, drive))
     target = scene.target.position_in_world_m
@@ -86,7 +86,8 @@ def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0,
                 return placed
         return placed
     arm = scene.target.arm or next(iter(robot.arms))
-    db = load_action_database(robot, scene.target.action, arm, clips, skeleton_map=skeleton_map)
+    db = load_action_database(robot, scene.target.action, arm, clips,
+                              skeleton_map=skeleton_map if clips is not None else DEFAULT_SKELETON_MAP)
     body = planner.CollisionChecker(robot, scene.obstacles, self_collision=False)
     upper = planner.CollisionChecker(robot, body.obstacle_set, links=upper_body_links(robot))
     walking = walking_for(robot, cached_graph(walks, skeleton_map, walk_threshold) if walks is not None and

@@ -156,7 +156,8 @@ def cmd_database(args: argparse.Namespace) -> int:
 
     robot = load_robot_config(args.robot).robot
     db = load_action_database(robot, args.action, args.arm, Path(args.clips) if args.clips else None,
-                              skeleton_map=Path(args.map) if args.map else DEFAULT_SKELETON_MAP,
+                              skeleton_map=Path(args.map) if args.map else (None if args.clips else
+                                                                            DEFAULT_SKELETON_MAP),
                               progress=_progress(args.quiet, "retarget"))
     say = _say(args.quiet)
     say(f"{db.action} database for {robot.name} ({db.arm} arm): {db.n_examples} examples, {db.n_frames} frames, "
@@ -181,20 +182,20 @@ def cmd_retarget(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from retarget import load_skeleton_map, read_bvh, retarget_arms
+    from retarget import read_bvh, retarget_arms
     from retarget.human_to_robot import fit_skeleton, retarget_legs
 
     from .config import load_robot_config
-    from .databases import DEFAULT_SKELETON_MAP
+    from .skeletons import skeleton_map_for
 
     robot = load_robot_config(args.robot).robot
-    smap = load_skeleton_map(Path(args.map) if args.map else DEFAULT_SKELETON_MAP)
     report: dict[str, dict[str, Any]] = {}
     for item in args.files:
         path = Path(item)
         if not path.is_file():
             raise UserError(f"{path}: no such BVH file")
         motion = read_bvh(path)
+        smap = skeleton_map_for(motion, Path(args.map) if args.map else None)  # recognised when no --map
         fit = fit_skeleton(motion, smap)
         q, arms = retarget_arms(motion, smap, robot)
         row = {f"{name}_arm_mean_mm": r.mean_deviation_m * 1e3 for name, r in arms.items()}
@@ -404,7 +405,7 @@ def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = 
     from .databases import DEFAULT_SKELETON_MAP
     from .locomotion import DEFAULT_THRESHOLD, cached_graph, dropped_clips
 
-    smap_path = Path(skeleton_map) if skeleton_map else DEFAULT_SKELETON_MAP
+    smap_path = Path(skeleton_map) if skeleton_map else None  # None: each clip's convention recognised
     threshold = DEFAULT_THRESHOLD if walk_threshold is None else walk_threshold
     if not 0.0 < threshold <= MAX_WALK_THRESHOLD:
         raise UserError(f"--walk-threshold: expected a mean squared distance in (0, {MAX_WALK_THRESHOLD}] leg "
@@ -414,7 +415,7 @@ def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = 
     if cfg.robot.legged:  # builds the motion graph with a progress bar when the cache is cold
         from .progress import progress_bar
 
-        graph = cached_graph(Path(walks) if walks else None, smap_path, threshold,
+        graph = cached_graph(Path(walks) if walks else None, smap_path if walks else DEFAULT_SKELETON_MAP, threshold,
                              progress=progress_bar("motion graph", quiet))
         if walks is not None and not quiet:
             dropped = dropped_clips(graph)
@@ -918,7 +919,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-expansions", type=int, metavar="N", help="walk-search expansions at most (default 20000)")
     p.add_argument("--clips", metavar="DIR", help="your own example clips: a folder holding <action>/*.bvh (e.g. "
                                                   "from 'blendwalk segment'; default: configs/actions)")
-    p.add_argument("--map", help="skeleton map TOML naming those clips' joints (default configs/retarget/cmu.toml)")
+    p.add_argument("--map", help="skeleton map TOML naming those clips' joints (default: recognised among "
+                                  "configs/retarget/: cmu, cmu_asf, daz, mixamo)")
     _walk_arguments(p)
     p.set_defaults(func=cmd_plan)
 
@@ -951,7 +953,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="do not re-plan the action after the walk: the plan file as it is")
     p.add_argument("--video", metavar="PATH", help="render the body's run to a video (.mp4 or .gif)")
     add_fault_arguments(p)
-    p.add_argument("--map", help="skeleton map TOML naming the --walks clips' joints (default configs/retarget/cmu.toml)")
+    p.add_argument("--map", help="skeleton map TOML naming the --walks clips' joints (default: recognised among "
+                                  "configs/retarget/: cmu, cmu_asf, daz, mixamo)")
     _walk_arguments(p)
     p.set_defaults(func=cmd_dry_run)
 
@@ -1102,7 +1105,8 @@ def build_parser() -> argparse.ArgumentParser:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("files", nargs="+", help="BVH files")
     p.add_argument("--robot", default="bw_humanoid", help="robot TOML or shipped name (default bw_humanoid)")
-    p.add_argument("--map", help="skeleton map TOML (default configs/retarget/cmu.toml)")
+    p.add_argument("--map", help="skeleton map TOML (default: each clip's convention recognised among "
+                                 "configs/retarget/: cmu, cmu_asf, daz, mixamo)")
     p.add_argument("--out", help="write the joint trajectories (npz) into this folder")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=cmd_retarget)
@@ -1116,8 +1120,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", default="bw_humanoid", help="robot TOML or shipped name (default bw_humanoid)")
     p.add_argument("--arm", default="right", help="the acting arm (default right)")
     p.add_argument("--clips", help="folder holding <action>/*.bvh (default: configs/actions)")
-    p.add_argument("--map", help="skeleton map TOML naming the clips' joints (default configs/retarget/cmu.toml; "
-                                 "the up axis and the unit are found in each clip)")
+    p.add_argument("--map", help="skeleton map TOML naming the clips' joints (default: with --clips each clip's "
+                                 "convention is recognised among configs/retarget/: cmu, cmu_asf, daz, mixamo; the "
+                                 "up axis and the unit are found in each clip)")
     p.add_argument("--png", help="write the hand-path picture here")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=cmd_database)

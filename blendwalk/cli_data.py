@@ -13,10 +13,10 @@ __all__ = ["add_data_commands"]
 
 def cmd_segment(args: argparse.Namespace) -> int:
     import planner
-    from retarget import load_skeleton_map, read_bvh
+    from retarget import read_bvh
 
-    from .databases import DEFAULT_SKELETON_MAP
     from .segment import CLIP_RATE_HZ, find_gestures, frame_step, write_gestures
+    from .skeletons import skeleton_map_for
 
     if args.action not in planner.ACTIONS:
         raise UserError(f"unknown action {args.action!r}; choose one of {', '.join(planner.ACTIONS)}")
@@ -26,7 +26,7 @@ def cmd_segment(args: argparse.Namespace) -> int:
     if not clip.is_file():
         raise UserError(f"{clip}: no such file")
     motion = read_bvh(clip)
-    smap = load_skeleton_map(Path(args.map) if args.map else DEFAULT_SKELETON_MAP)
+    smap = skeleton_map_for(motion, Path(args.map) if args.map else None)
     gestures = find_gestures(motion, smap, args.arm, args.prominence)
     if not gestures:
         raise UserError(f"{clip}: no gesture of the {args.arm} arm found (none rose {args.prominence:g} of the arm's "

@@ -81,9 +81,11 @@ def read_stroke_index(folder: Path) -> dict[str, int]:
     return out
 
 
-def _hash(paths: list[Path], robot: planner.Robot, skeleton_map: Path, arm: str) -> str:
+def _hash(paths: list[Path], robot: planner.Robot, skeleton_map: Path | None, arm: str) -> str:
+    from .skeletons import shipped_map_paths
+
     h = hashlib.sha256(f"schema{DATABASE_SCHEMA}:{arm}:mirrored-when-the-other-arm-acts".encode())
-    for p in [*paths, skeleton_map]:
+    for p in [*paths, *([skeleton_map] if skeleton_map is not None else shipped_map_paths())]:
         h.update(p.name.encode())
         h.update(p.read_bytes())
     if robot.source is not None:
@@ -105,9 +107,10 @@ def as_example_for(motion: BvhMotion, smap: SkeletonMap, arm: str) -> BvhMotion:
 
 
 def load_action_database(robot: planner.Robot, action: str, arm: str = "right", folder: Path | None = None,
-                         skeleton_map: Path = DEFAULT_SKELETON_MAP, cache_dir: Path | None = CACHE_DIR,
+                         skeleton_map: Path | None = DEFAULT_SKELETON_MAP, cache_dir: Path | None = CACHE_DIR,
                          progress: Callable[[int, int], None] | None = None) -> ActionDatabase:
-    """The database of ``action`` for ``robot``, from the cache when its sources are unchanged."""
+    """The database of ``action`` for ``robot``, from the cache when its sources are unchanged; ``skeleton_map``
+    None: each clip's convention is recognised among the shipped maps (blendwalk.skeletons)."""
     if arm not in robot.arms:
         raise UserError(f"robot {robot.name!r} has no arm {arm!r}; it has: {', '.join(robot.arms)}")
     paths = clip_paths(action, folder)
@@ -117,11 +120,15 @@ def load_action_database(robot: planner.Robot, action: str, arm: str = "right", 
     cached = None if cache_dir is None else cache_dir / f"{robot.name}-{action}-{arm}-{key[:16]}.npz"
     if cached is not None and cached.is_file():
         return ActionDatabase.load(cached)
-    smap = load_skeleton_map(skeleton_map)
+    from .skeletons import skeleton_map_for
+
+    given = load_skeleton_map(skeleton_map) if skeleton_map is not None else None
     strokes = read_stroke_index(paths[0].parent)
     clips = []
     for i, p in enumerate(paths):
-        motion = as_example_for(read_bvh(p), smap, arm)
+        raw = read_bvh(p)
+        smap = given or skeleton_map_for(raw)
+        motion = as_example_for(raw, smap, arm)
         q, _ = retarget_arms(motion, smap, robot)
         stroke = strokes.get(p.stem)
         if stroke is not None and not 0 < stroke < q.shape[0] - 1:

@@ -55,7 +55,7 @@ def run_demo(out_dir: Path, say: Callable[[str], None], walks: Path | None = Non
     if walks is not None:
         from .locomotion import DEFAULT_THRESHOLD, cached_graph, dropped_clips
 
-        graph = cached_graph(walks, threshold=walk_threshold or DEFAULT_THRESHOLD)
+        graph = cached_graph(walks, None, threshold=walk_threshold or DEFAULT_THRESHOLD)  # conventions recognised
         dropped = dropped_clips(graph)
         say(f"walking set {walks}: {len(graph.clips) - len(dropped)} of {len(graph.clips)} clips in the motion graph"
             + ("; dropped " + "; ".join(dropped) if dropped else ""))

@@ -68,13 +68,21 @@ def walk_clip(motion: BvhMotion, smap: SkeletonMap, name: str = "", rate_hz: flo
                     frame_time)
 
 
-def load_walk_clips(folder: Path | None = None, skeleton_map: Path = DEFAULT_SKELETON_MAP) -> list[WalkClip]:
+def load_walk_clips(folder: Path | None = None, skeleton_map: Path | None = DEFAULT_SKELETON_MAP) -> list[WalkClip]:
+    """The walking clips of ``folder`` (default: the shipped ones); ``skeleton_map`` None: each clip's convention
+    recognised among the shipped maps."""
+    from .skeletons import skeleton_map_for
+
     root = folder or (ACTIONS_DIR / "walk")
     paths = sorted(root.glob("*.bvh"))
     if not paths:
         raise UserError(f"no walking clips in {root}; run 'blendwalk examples walk'")
-    smap = load_skeleton_map(skeleton_map)
-    return [walk_clip(read_bvh(p), smap, p.stem) for p in paths]
+    given = load_skeleton_map(skeleton_map) if skeleton_map is not None else None
+    out = []
+    for p in paths:
+        motion = read_bvh(p)
+        out.append(walk_clip(motion, given or skeleton_map_for(motion), p.stem))
+    return out
 
 
 def dropped_clips(graph: MotionGraph) -> list[str]:
@@ -109,15 +117,17 @@ class Walking:
     arm_cycle: np.ndarray | None = None  # (P, n_q) the arms over one gait cycle, retargeted from a walking clip
 
 
-def _graph_key(paths: list[Path], skeleton_map: Path, threshold: float) -> str:
+def _graph_key(paths: list[Path], skeleton_map: Path | None, threshold: float) -> str:
+    from .skeletons import shipped_map_paths
+
     h = hashlib.sha256(f"graph{GRAPH_SCHEMA}:{threshold!r}".encode())
-    for p in [*paths, skeleton_map]:
+    for p in [*paths, *([skeleton_map] if skeleton_map is not None else shipped_map_paths())]:
         h.update(p.name.encode())
         h.update(p.read_bytes())
     return h.hexdigest()
 
 
-def cached_graph(folder: Path | None = None, skeleton_map: Path = DEFAULT_SKELETON_MAP,
+def cached_graph(folder: Path | None = None, skeleton_map: Path | None = DEFAULT_SKELETON_MAP,
                  threshold: float = DEFAULT_THRESHOLD, cache_dir: Path | None = CACHE_DIR,
                  progress: Callable[[int, int], None] | None = None) -> MotionGraph:
     """The motion graph of the walking clips in ``folder`` (default: the shipped ones), from the cache when unchanged."""

@@ -13,6 +13,7 @@ robot's hand and its target. Works for any number of arm joints.
 from __future__ import annotations
 
 import difflib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -28,7 +29,7 @@ from .errors import RetargetError
 
 __all__ = ["SkeletonMap", "SkeletonFit", "fit_skeleton", "UNITS_M",
            "load_skeleton_map", "LimbRetarget", "retarget_arms", "body_frames", "retarget_legs",
-           "RootPath", "retarget_root", "to_z_up"]
+           "RootPath", "retarget_root", "to_z_up", "recognise_skeleton"]
 
 UP_AXES = ("x", "y", "z")
 # IK: iterations per frame, damping, weight of the elbow target against the hand's.
@@ -103,6 +104,42 @@ def _named(motion: BvhMotion, smap: SkeletonMap) -> list[tuple[str, str]]:
         for limb, names in limbs.items():
             out += [(f"the {limb} {kind}'s {part}", name) for part, name in zip(parts, names, strict=True)]
     return out
+
+
+def _renamed(smap: SkeletonMap, names: Mapping[str, str]) -> SkeletonMap:
+    """``smap`` with its joint names replaced through ``names`` (lower-case name -> the file's spelling)."""
+    def n(x: str) -> str:
+        return names.get(x.lower(), x)
+
+    return replace(smap, left_hip=n(smap.left_hip), right_hip=n(smap.right_hip),
+                   arms={k: (n(a), n(b), n(c)) for k, (a, b, c) in smap.arms.items()},
+                   legs={k: (n(a), n(b), n(c)) for k, (a, b, c) in smap.legs.items()})
+
+
+def recognise_skeleton(motion: BvhMotion, candidates: Sequence[SkeletonMap]) -> SkeletonMap:
+    """The first of ``candidates`` whose every joint the file has (names compared without regard to case; the map
+    returned spells them as the file does). When none fits, one :class:`RetargetError` naming, for the candidate
+    that comes closest, the body parts it misses and the file's closest joint names."""
+    if not candidates:
+        raise RetargetError("no skeleton maps to recognise the clip with")
+    spelled = {name.lower(): name for name in motion.joint_names}
+    best, best_hits = candidates[0], -1
+    for smap in candidates:
+        named = [name for _, name in _named(motion, smap)]
+        hits = sum(name.lower() in spelled for name in named)
+        if hits == len(named):
+            return _renamed(smap, spelled)
+        if hits > best_hits:
+            best, best_hits = smap, hits
+    try:
+        fit_skeleton(motion, best)
+    except RetargetError as exc:
+        where = str(motion.source or "the file")
+        why = str(exc).removeprefix(f"{where}: ")
+        tried = ", ".join(c.name for c in candidates)
+        raise RetargetError(f"{where}: no shipped skeleton map fits it (tried {tried}); of the closest, {why}") \
+            from None
+    return best  # not reached: best misses a joint
 
 
 def fit_skeleton(motion: BvhMotion, smap: SkeletonMap) -> SkeletonFit:

@@ -87,3 +87,48 @@ def test_real_walks_as_the_walking_set(tmp_path: Path, capsys: pytest.CaptureFix
     captured = capsys.readouterr()
     assert "of 10 clips in the motion graph" in captured.err
     assert "press with the right arm planned after" in captured.out and plan.is_file()
+
+
+CMU_TO = {  # the same skeleton in other conventions' names (the joints the maps name)
+    "daz": {"LeftUpLeg": "lThigh", "LeftLeg": "lShin", "LeftFoot": "lFoot", "RightUpLeg": "rThigh",
+            "RightLeg": "rShin", "RightFoot": "rFoot", "LeftArm": "lShldr", "LeftForeArm": "lForeArm",
+            "LeftHand": "lHand", "RightArm": "rShldr", "RightForeArm": "rForeArm", "RightHand": "rHand",
+            "Hips": "hip"},
+    "mixamo": {},  # every joint gets the prefix
+    "cmu_asf": {"LeftUpLeg": "lfemur", "LeftLeg": "ltibia", "LeftFoot": "lfoot", "RightUpLeg": "rfemur",
+                "RightLeg": "rtibia", "RightFoot": "rfoot", "LeftArm": "lhumerus", "LeftForeArm": "lradius",
+                "LeftHand": "lwrist", "RightArm": "rhumerus", "RightForeArm": "rradius", "RightHand": "rwrist",
+                "Hips": "root"},
+}
+
+
+@pytest.mark.parametrize("convention", sorted(CMU_TO))
+def test_a_clip_s_convention_is_recognised_without_a_map(convention: str, tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+    import re
+
+    text = (MOCAP / "16_12.bvh").read_text(encoding="utf-8")
+    names = CMU_TO[convention]
+
+    def rename(m: re.Match[str]) -> str:
+        name = m.group(2)
+        new = f"mixamorig:{name}" if convention == "mixamo" else names.get(name, name)
+        return f"{m.group(1)} {new}"
+
+    clip = tmp_path / f"walk_{convention}.bvh"
+    clip.write_text(re.sub(r"^(\s*(?:ROOT|JOINT))\s+(\S+)", rename, text, flags=re.MULTILINE), encoding="utf-8")
+    assert main(["retarget", str(clip), "--robot", "bw_upper", "--json"]) == 0
+    row = json.loads(capsys.readouterr().out)[clip.name]
+    assert row["map"] == convention and row["up_axis"] == "y"
+    assert row["right_arm_mean_mm"] < 5.0
+
+
+def test_a_skeleton_no_map_fits_is_refused_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    text = (MOCAP / "16_12.bvh").read_text(encoding="utf-8").replace("LeftForeArm", "LeftForeArm_L")
+    clip = tmp_path / "odd.bvh"
+    clip.write_text(text, encoding="utf-8")
+    assert main(["retarget", str(clip), "--robot", "bw_upper"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no shipped skeleton map fits it" in err[0] and "'cmu'" in err[0], err
+    assert "LeftForeArm_L" in err[0] and str(clip) in err[0]  # the file and its closest joint name
