@@ -22,6 +22,19 @@ def humanoid() -> planner.Robot:
     return planner.load_robot(ROBOTS / "bw_humanoid.toml")
 
 
+@pytest.fixture(scope="session")
+def demo_run(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+    """One run of ``blendwalk demo`` for the tests that look at what it wrote (pictures, plan, log): (folder, the
+    finished process)."""
+    import subprocess
+    import sys
+
+    out = tmp_path_factory.mktemp("demo") / "demo"
+    proc = subprocess.run([sys.executable, "-m", "blendwalk", "demo", "--out", str(out)], capture_output=True,
+                          text=True, cwd=ROOT, timeout=300)
+    return out, proc
+
+
 @pytest.fixture()
 def rng() -> np.random.Generator:
     return np.random.default_rng(20111)

@@ -68,10 +68,8 @@ def test_kill_9_leaves_everything_but_the_last_second(tmp_path: Path) -> None:
     assert [m["t_s"] for m in msgs] == [i * 0.01 for i in range(len(msgs))]
 
 
-def test_review_of_the_demo_log(tmp_path: Path) -> None:
-    out = tmp_path / "demo"
-    proc = subprocess.run([sys.executable, "-m", "blendwalk", "demo", "--out", str(out), "--quiet"], cwd=ROOT,
-                          capture_output=True, text=True, timeout=300)
+def test_review_of_the_demo_log(demo_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    out, proc = demo_run
     assert proc.returncode == 0, proc.stderr
     proc = subprocess.run([sys.executable, "-m", "blendwalk", "review", str(out / "light_switch_dryrun.mcap"),
                            "--json"], cwd=ROOT, capture_output=True, text=True, timeout=300)

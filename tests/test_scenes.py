@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -11,7 +9,7 @@ import numpy as np
 import pytest
 
 import planner
-from tests.conftest import ROOT, SCENES
+from tests.conftest import SCENES
 
 
 @pytest.mark.parametrize(("name", "action", "kinds"), [
@@ -50,10 +48,8 @@ def test_obstacle_poses_apply(tmp_path: Path) -> None:
     assert pts.min(axis=0)[2] > 0.28  # the bowl stands on the table top
 
 
-def test_demo_runs_and_draws(tmp_path: Path) -> None:
-    out = tmp_path / "demo"
-    proc = subprocess.run([sys.executable, "-m", "blendwalk", "demo", "--out", str(out)], capture_output=True,
-                          text=True, cwd=ROOT, timeout=300)
+def test_demo_runs_and_draws(demo_run) -> None:  # type: ignore[no-untyped-def]
+    out, proc = demo_run
     assert proc.returncode == 0, proc.stderr
     for name in ("light_switch_views.png", "light_switch_search.png", "light_switch_walk.png"):
         png = out / name
