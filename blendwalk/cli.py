@@ -397,6 +397,10 @@ def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = 
     from .action import plan_scene_action
     from .config import load_robot_config, shipped_scene
 
+    if clips is not None and Path(clips).is_dir():  # actions defined beside your clips, which the scene may name
+        from .action_files import register_actions_in
+
+        register_actions_in(Path(clips))
     scene_path = shipped_scene(scene_arg)
     scene = planner.load_scene(scene_path)
     robot_path = robot_arg or scene.robot_path or "bw_humanoid"
@@ -739,8 +743,8 @@ def cmd_record(args: argparse.Namespace) -> int:
     from .progress import progress_bar
     from .record import MIN_HAND_TRAVEL_M, ROBOT_CLIP_SUFFIX, hand_travel_m, record_clip, save_recorded_clip
 
-    if args.action not in planner.ACTIONS:
-        raise UserError(f"unknown action {args.action!r}; choose one of {', '.join(planner.ACTIONS)}")
+    if args.action not in planner.action_names():
+        raise UserError(f"unknown action {args.action!r}; choose one of {', '.join(planner.action_names())}")
     cfg = load_robot_config(args.robot)
     robot, smap = cfg.robot, cfg.servo_map
     if args.arm not in robot.arms:

@@ -15,11 +15,15 @@ def cmd_segment(args: argparse.Namespace) -> int:
     import planner
     from retarget import read_bvh
 
+    from .databases import register_actions_in
     from .segment import CLIP_RATE_HZ, find_gestures, frame_step, write_gestures
     from .skeletons import skeleton_map_for
 
-    if args.action not in planner.ACTIONS:
-        raise UserError(f"unknown action {args.action!r}; choose one of {', '.join(planner.ACTIONS)}")
+    if args.action not in planner.action_names() and args.out:
+        register_actions_in(Path(args.out).parent)  # an action defined beside the clips it is cut for
+    if args.action not in planner.action_names():
+        raise UserError(f"unknown action {args.action!r}; choose one of {', '.join(planner.action_names())} (or "
+                        f"define it in {Path(args.out) / 'action.toml'})")
     if not 0.05 <= args.prominence <= 2.0:
         raise UserError(f"--prominence: expected a share of the arm's length in 0.05..2, got {args.prominence}")
     clip = Path(args.clip)

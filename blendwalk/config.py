@@ -8,6 +8,8 @@ from pathlib import Path
 import planner
 import retarget
 
+from .action_files import register_actions_in
+
 __all__ = ["CONFIG_DIR", "RobotConfig", "default_robot_path", "load_robot_config", "shipped_scene"]
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
@@ -54,3 +56,6 @@ def load_robot_config(name_or_path: str | Path) -> RobotConfig:
     # the planner plans within what the servos allow (the servo map's limits lie within the URDF's)
     robot = robot.with_joint_limits({s.joint: (s.min_position_rad, s.max_position_rad) for s in servo_map.servos})
     return RobotConfig(robot, servo_map)
+
+
+register_actions_in(CONFIG_DIR / "actions")  # the shipped actions, defined as data

@@ -23,6 +23,7 @@ from retarget import BvhMotion, SkeletonMap, acting_arm, lateral_axis, mirror_mo
 from retarget.bvh import read_bvh
 from retarget.human_to_robot import load_skeleton_map, retarget_arms
 
+from .action_files import ACTION_FILE, register_actions_in
 from .config import CONFIG_DIR
 from .errors import UserError
 
@@ -34,8 +35,11 @@ DEFAULT_SKELETON_MAP = CONFIG_DIR / "retarget" / "cmu.toml"
 
 
 def clip_paths(action: str, folder: Path | None = None) -> list[Path]:
-    if action not in planner.ACTIONS:
-        raise UserError(f"unknown action {action!r}; choose one of {', '.join(planner.ACTIONS)}")
+    if folder is not None:
+        register_actions_in(folder)
+    if action not in planner.action_names():
+        raise UserError(f"unknown action {action!r}; choose one of {', '.join(planner.action_names())} (or define "
+                        f"it in {(folder or ACTIONS_DIR) / action / ACTION_FILE})")
     root = (folder or ACTIONS_DIR) / action
     paths = sorted(root.glob("*.bvh"))
     if not paths:

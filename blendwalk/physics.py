@@ -20,7 +20,6 @@ import numpy as np
 
 import planner
 import sim
-from planner.actions.action_planner import CONTACT_ACTIONS
 
 from .config import RobotConfig
 
@@ -136,7 +135,7 @@ def _stroke_index(motion: PlannedMotion) -> int | None:
     for k in act:
         poses = robot.tree.fk(motion.q_rad[k], motion.root_in_world[k])
         tip = poses[arm.end_effector_link, :3, 3]
-        if motion.scene.target.action == "point":
+        if planner.action_spec(motion.scene.target.action).points:
             shoulder = poses[robot.shoulder_centre_link(motion.arm), :3, 3]
             score = _angle_deg(tip - shoulder, target - shoulder)
         else:
@@ -225,7 +224,7 @@ def judge(motion: PlannedMotion, twin: sim.PhysicsTwin, trajectory_start_s: floa
         tip_body = twin.body.body_of_link[robot.tree.link_names[arm.end_effector_link]]
         shoulder_body = twin.body.body_of_link[robot.tree.link_names[robot.shoulder_centre_link(motion.arm)]]
         tips = tr["body_pos"][window, tip_body]
-        if motion.scene.target.action == "point":
+        if planner.action_spec(motion.scene.target.action).points:
             shoulders = tr["body_pos"][window, shoulder_body]
             pointing_error = min(_angle_deg(tp - sh, target - sh) for tp, sh in zip(tips, shoulders, strict=True))
         else:
@@ -239,7 +238,7 @@ def judge(motion: PlannedMotion, twin: sim.PhysicsTwin, trajectory_start_s: floa
         row = ev.as_dict()
         row["start_s"] = round(ev.start_s - trajectory_start_s, 4)
         row["end_s"] = round(ev.end_s - trajectory_start_s, 4)
-        intended = (action in CONTACT_ACTIONS and ev.target and ev.link in hand
+        intended = (bool(action) and planner.action_spec(action).contact and ev.target and ev.link in hand
                     and ev.start_s >= executed(motion.handover_t_s) - 1e-9)
         (target_contacts if intended else unplanned).append(row)
 

@@ -12,16 +12,21 @@ to hardware and imports none of the other blendwalk packages.
 from .actions import (
     ActionDatabase,
     ActionPlan,
+    ActionSpec,
     ExampleClip,
     InverseBlendResult,
     PlannerParams,
     PlanStats,
+    action_names,
+    action_spec,
     build_action_database,
     inverse_blend,
+    load_action_spec,
     plan_action,
+    register_action,
+    unregister_action,
 )
 from .collision import (
-    ACTIONS,
     BoxObstacle,
     CollisionChecker,
     CylinderObstacle,
@@ -77,9 +82,10 @@ from .model import (
 from .whole_body import WholeBodyParams, WholeBodyPlan, plan_whole_body, scene_conflicts
 
 __all__ = [
+    "ActionSpec", "action_names", "action_spec", "load_action_spec", "register_action", "unregister_action",
     "ActionPlan", "PlanStats", "PlannerParams", "plan_action",
     "ActionDatabase", "ExampleClip", "InverseBlendResult", "build_action_database", "inverse_blend",
-    "ACTIONS", "ArmSpec", "BoxObstacle", "CapsuleSet", "CollisionChecker", "CollisionError", "ConfigError",
+    "ArmSpec", "BoxObstacle", "CapsuleSet", "CollisionChecker", "CollisionError", "ConfigError",
     "CylinderObstacle", "HeadSpec", "KinematicTree", "LegSpec", "MeshObstacle", "Obstacle", "ObstacleSet",
     "Placement", "PlannerError", "PointCloudObstacle", "Robot", "RobotModelError", "Scene", "SceneError", "SdfGrid",
     "SphereObstacle", "StepLimits", "Target", "UrdfModel", "invert_transform", "load_robot", "load_scene",

@@ -33,6 +33,7 @@ import numpy as np
 
 from .actions.action_db import ActionDatabase
 from .actions.action_planner import ActionPlan, PlannerParams, plan_action
+from .actions.action_spec import action_spec
 from .actions.joint_rrt import joint_path
 from .collision.collision import CollisionChecker
 from .collision.obstacles import Obstacle, SphereObstacle
@@ -50,7 +51,7 @@ from .model.timing import path_bounds, retime
 from .model.transforms import invert_transform, make_transform, planar_poses, transform_points
 
 __all__ = ["WholeBodyParams", "WholeBodyPlan", "plan_whole_body", "scene_conflicts", "FailureTally",
-           "REACH_DISTANCES_M", "OUTPUT_DT_S",
+           "OUTPUT_DT_S",
            "WHOLE_BODY_SCHEMA", "TimedAction", "plan_action_at", "STAND_DROP_M", "CorrectiveWalk", "corrective_walk",
            "walk_leg", "stand_up", "MIN_STAND_KNEE_RAD", "LEG_DRIVE_SHARE", "walk_samples"]
 
@@ -66,7 +67,6 @@ SLOWER_GAITS = 3  # a walk that asks too much of a joint is re-made at up to thi
 LEG_DRIVE_SHARE = 1.3
 STAND_DROP_M = 0.005  # a legged robot acts with its root this far below its straight-legged height
 # root-to-target distance on the floor from which each action is tried (pointing works from further away)
-REACH_DISTANCES_M = {"point": (0.30, 0.90), "reach": (0.08, 0.24), "press": (0.08, 0.24), "pour": (0.08, 0.26)}
 
 
 @dataclass(frozen=True)
@@ -453,7 +453,6 @@ def _stand_up(robot: Robot, soles: np.ndarray, q_last: np.ndarray, root_last: np
 
 
 INSIDE_DEPTH_M = 0.005  # a press or reach target may lie on a surface; this deep inside a solid it cannot be touched
-SOLID_TARGET_ACTIONS = ("press", "reach")  # a pointing or pouring target may lie inside what it names (a cup)
 
 
 def scene_conflicts(robot: Robot, body_checker: CollisionChecker, target_in_world_m: np.ndarray, action: str,
@@ -465,7 +464,7 @@ def scene_conflicts(robot: Robot, body_checker: CollisionChecker, target_in_worl
     obstacles: Sequence[Obstacle] = body_checker.obstacle_set.obstacles
     target = np.asarray(target_in_world_m, dtype=float)
     for o in obstacles:
-        if action in SOLID_TARGET_ACTIONS:
+        if action_spec(action).contact:  # a pointing or pouring target may lie inside what it names (a cup)
             depth = -float(o.signed_distance(target[None])[0])
             if depth > INSIDE_DEPTH_M:
                 out.append(("target.position_m", f"the target {tuple(round(float(v), 3) for v in target)} lies "
@@ -490,7 +489,7 @@ def coverage_conflict(robot: Robot, db: ActionDatabase, target_in_world_m: np.nd
     """Why no placement can bring the target within the examples' reach, or "": a press or reach target higher or
     lower than every example's stroke (the robot moves over the floor, not up or down); for a robot that cannot
     walk (``start`` given), one farther than COVERAGE_SLACK_M from every stroke."""
-    if db.action not in SOLID_TARGET_ACTIONS or len(db.reached_m) == 0:
+    if not action_spec(db.action).contact or len(db.reached_m) == 0:
         return ""
     z = float(target_in_world_m[2]) - base_z_m
     lo, hi = float(db.reached_m[:, 2].min()), float(db.reached_m[:, 2].max())
@@ -647,7 +646,7 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
         return finish(plan, base, [], np.zeros((0, 4)), None, [])
     if graph is None or paths is None or transforms is None:
         return failure("a legged robot needs a motion graph to walk with")
-    lo, hi = REACH_DISTANCES_M.get(db.action, REACH_DISTANCES_M["reach"])
+    lo, hi = action_spec(db.action).stance_m
     region = ReachRegion((float(target[0]), float(target[1])), lo, hi)
     deadline_at = t_begin + p.time_limit_s
 

@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import blendwalk.config  # noqa: F401  (registers the shipped actions, which scenes and databases name)
 import planner
 import sim
 from drivers import DynamixelBus, ManualClock

@@ -9,7 +9,7 @@ import pytest
 
 import planner
 from blendwalk.databases import load_action_database
-from planner.actions.action_planner import ACTION_TOLERANCE_M, PlannerParams, ease, plan_action, pointing_goal
+from planner.actions.action_planner import PlannerParams, ease, plan_action, pointing_goal
 from planner.actions.blend_search import sample_weight_time, seed_rng
 from tests.conftest import ROBOTS, SCENES
 
@@ -55,7 +55,7 @@ def test_blend_that_collides_is_repaired(setup) -> None:  # type: ignore[no-unty
     assert plan.initial_collisions.any()  # inverse blending alone would hit the cabinet
     assert plan.stats.expansions > 0 and len(plan.chain) > 2
     goal = pointing_goal(robot, dbs["point"], target)
-    _assert_valid_plan(robot, plan, checker, q_a, goal, ACTION_TOLERANCE_M["point"])
+    _assert_valid_plan(robot, plan, checker, q_a, goal, planner.action_spec("point").tolerance_m)
     # the fingertip points at the target: the target lies on the shoulder -> fingertip ray
     poses = robot.tree.fk(plan.q[plan.stroke_index])
     tip = poses[robot.arm("right").end_effector_link, :3, 3]
@@ -90,7 +90,7 @@ def test_press_touches_the_switch(setup) -> None:  # type: ignore[no-untyped-def
     robot, dbs = setup
     scene, checker, target = _scene_checker(robot, "light_switch", (1.0, 0.02, -0.05))
     plan = plan_action(robot, dbs["press"], checker, target, q_a=robot.home(), seed=0)
-    _assert_valid_plan(robot, plan, checker, robot.home(), target, ACTION_TOLERANCE_M["press"], contact=True)
+    _assert_valid_plan(robot, plan, checker, robot.home(), target, planner.action_spec("press").tolerance_m, contact=True)
     # only the hand may touch, and only what the switch is on: everything else is clear
     others = planner.CollisionChecker(robot, [scene.obstacle("plant")], checker.base_pose, links=UPPER_BODY)
     assert not others.exact_collides(plan.q).any()
@@ -287,7 +287,8 @@ def test_the_joint_space_fallback_takes_over_where_the_blending_space_is_blocked
     for checker, target in problems:
         plan = plan_action(robot, db, checker, target, q_a=q_a, seed=1, params=PlannerParams(joint_fallback=True))
         assert plan.fallback and "collides on its own" in plan.fallback_reason
-        _assert_valid_plan(robot, plan, checker, q_a, pointing_goal(robot, db, target), ACTION_TOLERANCE_M["point"])
+        _assert_valid_plan(robot, plan, checker, q_a, pointing_goal(robot, db, target),
+                           planner.action_spec("point").tolerance_m)
         assert plan.stats.fallback_iterations > 0 and plan.stats.ms_fallback > 0
         # outside the window (t_delta before the first colliding sample of M(w_g)) the motion is the blend's,
         # up to the output passes (re-timing, smoothing, gaze) that every plan gets

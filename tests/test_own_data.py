@@ -132,3 +132,32 @@ def test_a_skeleton_no_map_fits_is_refused_in_one_line(tmp_path: Path, capsys: p
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no shipped skeleton map fits it" in err[0] and "'cmu'" in err[0], err
     assert "LeftForeArm_L" in err[0] and str(clip) in err[0]  # the file and its closest joint name
+
+
+@pytest.fixture()
+def forget_wave():  # type: ignore[no-untyped-def]
+    """The registry of actions is the process's: leave it as it was for the other tests."""
+    import planner
+
+    yield
+    planner.unregister_action("wave")
+
+
+def test_a_new_action_defined_in_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                        forget_wave) -> None:  # type: ignore[no-untyped-def]
+    clips = tmp_path / "clips"
+    (clips / "wave").mkdir(parents=True)
+    (clips / "wave" / "action.toml").write_text(
+        '[action]\nname = "wave"\ntarget = "position"\ntolerance_m = 0.005\ncontact = false\nstance_m = [0.2, 0.6]\n',
+        encoding="utf-8")
+    assert main(["segment", str(MOCAP / "14_24.bvh"), "--action", "wave", "--out", str(clips / "wave")]) == 0
+    assert main(["database", "wave", "--clips", str(clips), "--robot", "bw_upper"]) == 0
+    assert "wave database for bw_upper (right arm): 11 examples" in capsys.readouterr().out
+    import planner
+
+    assert planner.action_spec("wave").stance_m == (0.2, 0.6)
+    (clips / "wave" / "action.toml").write_text('[action]\nname = "wave"\ntarget = "sideways"\ntolerance_m = 0.005\n'
+                                                'stance_m = [0.2, 0.6]\n', encoding="utf-8")
+    assert main(["database", "wave", "--clips", str(clips), "--robot", "bw_upper"]) == 2
+    err = capsys.readouterr().err
+    assert "action.toml" in err and "action.target" in err and "direction" in err, err

@@ -3,7 +3,16 @@
 
 from .action_db import ActionDatabase, ExampleClip, build_action_database
 from .action_planner import ActionPlan, PlannerParams, PlanStats, plan_action
+from .action_spec import (
+    ActionSpec,
+    action_names,
+    action_spec,
+    load_action_spec,
+    register_action,
+    unregister_action,
+)
 from .inverse_blending import InverseBlendResult, inverse_blend
 
-__all__ = ["ActionDatabase", "ActionPlan", "ExampleClip", "InverseBlendResult", "PlanStats", "PlannerParams",
+__all__ = ["ActionDatabase", "ActionPlan", "ActionSpec", "action_names", "action_spec", "load_action_spec",
+           "register_action", "unregister_action", "ExampleClip", "InverseBlendResult", "PlanStats", "PlannerParams",
            "build_action_database", "inverse_blend", "plan_action"]

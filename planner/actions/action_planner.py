@@ -52,6 +52,7 @@ from ..collision.moving_check import link_positions, moving_joints, moving_kerne
 from ..model.memo import IdentityCache
 from ..model.robot import Robot
 from .action_db import ActionDatabase
+from .action_spec import action_spec
 from .blend_search import (
     STATUS_EXHAUSTED,
     STATUS_FOUND,
@@ -64,13 +65,11 @@ from .blend_search import (
 from .inverse_blending import DEFAULT_K, inverse_blend
 from .joint_rrt import joint_path, resample_by_arc_length
 
-__all__ = ["PlannerParams", "Node", "PlanStats", "ActionPlan", "plan_action", "ease", "ACTION_TOLERANCE_M",
-           "pointing_goal", "contact_checker", "CONTACT_ACTIONS", "POINTING_REACH_SHARES"]
+__all__ = ["PlannerParams", "Node", "PlanStats", "ActionPlan", "plan_action", "ease", "pointing_goal",
+           "contact_checker", "POINTING_REACH_SHARES"]
 
 # Target precision by action (m): a press must land on the button; a point is judged by direction.
-ACTION_TOLERANCE_M = {"point": 0.002, "reach": 0.002, "press": 0.002, "pour": 0.003}
 # Actions whose hand touches what the target sits on, and how near the target an obstacle must be to count.
-CONTACT_ACTIONS = ("press", "reach")
 CONTACT_RADIUS_M = 0.02
 
 
@@ -566,16 +565,17 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     eef = robot.arm(db.arm).end_effector_link
     target = np.asarray(target_in_root_m, dtype=float)
     t0 = time.perf_counter()
-    hand_goal = pointing_goal(robot, db, target) if db.action == "point" else target
-    ib = inverse_blend(db, robot, hand_goal, k=p.k, tolerance_m=ACTION_TOLERANCE_M.get(db.action, 0.002) / 2)
+    spec = action_spec(db.action)
+    hand_goal = pointing_goal(robot, db, target) if spec.points else target
+    ib = inverse_blend(db, robot, hand_goal, k=p.k, tolerance_m=spec.tolerance_m / 2)
     stats.ms_inverse_blending = (time.perf_counter() - t0) * 1e3
-    if db.action == "point" and ib.success:  # a point is judged by its direction: back along the ray when blocked
+    if spec.points and ib.success:  # a point is judged by its direction: back along the ray when blocked
         for share in POINTING_REACH_SHARES[1:]:
             pose = _hand_goal_posture(db, ib.weights)
             if not checker.collides(pose):
                 break
             goal = pointing_goal(robot, db, target, share)
-            nearer = inverse_blend(db, robot, goal, k=p.k, tolerance_m=ACTION_TOLERANCE_M.get(db.action, 0.002) / 2)
+            nearer = inverse_blend(db, robot, goal, k=p.k, tolerance_m=spec.tolerance_m / 2)
             if nearer.success:
                 hand_goal, ib = goal, nearer
         stats.ms_inverse_blending = (time.perf_counter() - t0) * 1e3
@@ -592,7 +592,7 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
         return failure(f"inverse blending: {ib.reason} (residual {ib.residual_m * 1000:.1f} mm)")
     t1 = time.perf_counter()
     t_goal = float(db.stroke_frame)
-    contact = contact_checker(robot, db, checker, target) if db.action in CONTACT_ACTIONS else None
+    contact = contact_checker(robot, db, checker, target) if spec.contact else None
     offset = None if q_a is None else np.asarray(q_a, dtype=float) - ib.weights @ db.motions[:, 0]
     search = _Search(db, checker, p, stats, t_goal, ib.used, ib.weights, contact, seed, offset)
     n_samples = int(round(t_goal * p.samples_per_frame)) + 1

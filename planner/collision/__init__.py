@@ -12,8 +12,8 @@ from .obstacles import (
     SdfGrid,
     SphereObstacle,
 )
-from .scene import ACTIONS, Placement, Scene, Target, load_scene
+from .scene import Placement, Scene, Target, load_scene
 
-__all__ = ["ACTIONS", "BoxObstacle", "CollisionChecker", "CylinderObstacle", "MeshObstacle", "Obstacle",
+__all__ = ["BoxObstacle", "CollisionChecker", "CylinderObstacle", "MeshObstacle", "Obstacle",
            "ObstacleSet", "Placement", "PointCloudObstacle", "Scene", "SdfGrid", "SphereObstacle", "Target",
            "load_scene", "read_mesh"]

@@ -50,9 +50,8 @@ from .obstacles import (
     SphereObstacle,
 )
 
-__all__ = ["ACTIONS", "Placement", "Scene", "Target", "load_scene"]
+__all__ = ["Placement", "Scene", "Target", "load_scene"]
 
-ACTIONS = ("point", "reach", "press", "pour")
 # Bounds that keep a run finite (a 1e308 coordinate would size the floor guide's grid and the walk search): a scene is
 # a room or a floor, not a city.
 MAX_EXTENT_M = 100.0
@@ -177,7 +176,9 @@ def load_scene(path: str | Path) -> Scene:
     orientation = None
     if tf.has("orientation_rpy_deg"):
         orientation = make_transform(None, np.radians(tf.vector("orientation_rpy_deg", 3, limit=MAX_ANGLE_DEG)))[:3, :3]
-    target = Target(tf.string("action", choices=ACTIONS), tf.vector("position_m", 3, limit=MAX_EXTENT_M), orientation,
+    from ..actions.action_spec import action_names  # (here: the actions package imports this one)
+
+    target = Target(tf.string("action", choices=action_names()), tf.vector("position_m", 3, limit=MAX_EXTENT_M), orientation,
                     tf.string("arm") if tf.has("arm") else None)
     obstacles = tuple(_obstacle(f, i) for i, f in enumerate(root.tables("obstacle", [])))
     names = [o.name for o in obstacles]
