@@ -371,7 +371,7 @@ def cmd_action(args: argparse.Namespace) -> int:
                 :, robot.arm(placed.database.arm).end_effector_link, :3, 3]
             views = png.with_name(png.stem + "_views.png")
             render_scene(views, robot, plan.q[plan.stroke_index], placed.base_pose, scene, hand_path=hand,
-                         title=f"{scene.name}: planned {scene.target.action} at the stroke")
+                         title=f"{scene.name}: planned {scene.target.action} at the stroke", arm=placed.database.arm)
             summary["views"] = str(views.resolve())
     if args.json:
         print(json.dumps(summary, indent=2))
@@ -795,14 +795,14 @@ def cmd_render(args: argparse.Namespace) -> int:
     bases = pf.base_poses(robot.base_pose(float(x), float(y), float(yaw)))
     q = pf.q_in_order(robot.joint_names)
     out = Path(args.out) if args.out else Path(args.plan).with_suffix("")
-    arm = scene.target.arm or next(iter(robot.arms))
+    arm = str(pf.summary.get("arm") or scene.target.arm or next(iter(robot.arms)))
     eef = robot.arm(arm).end_effector_link
     act = pf.times_s >= pf.handover_t_s - 1e-9
     hand = np.stack([robot.tree.fk(qk, bk)[eef, :3, 3] for qk, bk in zip(q[act], bases[act], strict=True)])
     stroke_a = int(np.argmin(np.linalg.norm(hand - scene.target.position_in_world_m, axis=1)))
     stroke = int(np.nonzero(act)[0][stroke_a])
     views = render_scene(out.with_name(out.name + "_views.png"), robot, q[stroke], bases[stroke], scene,
-                         hand_path=hand[: stroke_a + 1], title=f"{scene.name}: the plan at its stroke")
+                         hand_path=hand[: stroke_a + 1], title=f"{scene.name}: the plan at its stroke", arm=arm)
     print(f"views: {views.resolve()}")
     if len(pf.footsteps) or robot.legged:
         walk_png = render_whole_body(out.with_name(out.name + "_walk.png"), robot, scene, pf)

@@ -16,7 +16,7 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 import planner
 
 __all__ = ["render_scene", "render_database", "render_plan_problem", "render_animation", "render_whole_body",
-           "render_joint_axis"]
+           "render_joint_axis", "pointing_ray"]
 
 # View name -> (horizontal axis, vertical axis, label) of the world frame.
 _VIEWS = (("front (looking -X)", 1, 2, "y [m]", "z [m]"), ("side (looking +Y)", 0, 2, "x [m]", "z [m]"),
@@ -25,6 +25,7 @@ _ROBOT_COLOR = "#1f5fa8"
 _OBSTACLE_COLOR = "#b0723a"
 _TARGET_COLOR = "#d62728"
 _PATH_COLOR = "#2ca02c"
+_RAY_COLOR = "#9467bd"
 _POINTS_PER_METRE = 260.0  # capsule radius -> matplotlib line width
 
 
@@ -57,11 +58,29 @@ def _robot_segments(robot: planner.Robot, q: np.ndarray, base: np.ndarray) -> tu
     return a, b, robot.capsules.radius_m
 
 
+def pointing_ray(robot: planner.Robot, q: np.ndarray, base: np.ndarray, arm: str, target: np.ndarray) -> np.ndarray:
+    """(2, 3) the pointing ray at ``q``: from the shoulder through the fingertip, as far as the target and a tenth
+    beyond (world frame)."""
+    poses = robot.tree.fk(q, base)
+    shoulder = poses[robot.shoulder_centre_link(arm), :3, 3]
+    tip = poses[robot.arm(arm).end_effector_link, :3, 3]
+    d = tip - shoulder
+    n = float(np.linalg.norm(d))
+    reach = 1.1 * float(np.linalg.norm(target - shoulder))
+    return np.stack([shoulder, shoulder + (d / n if n > 1e-9 else d) * reach])
+
+
 def render_scene(path: Path, robot: planner.Robot, q: np.ndarray, base: np.ndarray, scene: planner.Scene,
-                 hand_path: np.ndarray | None = None, title: str = "", extra_configs: Sequence[np.ndarray] = ()) -> Path:
-    """Draw the robot (capsules), obstacles, target and an optional hand path; save a PNG."""
+                 hand_path: np.ndarray | None = None, title: str = "", extra_configs: Sequence[np.ndarray] = (),
+                 arm: str | None = None) -> Path:
+    """Draw the robot (capsules), obstacles, target and an optional hand path; for an action that points, the
+    pointing ray of ``arm`` (default: the scene's, else the first); save a PNG."""
     fig = plt.figure(figsize=(13, 10))
     a, b, r = _robot_segments(robot, q, base)
+    ray = None
+    if planner.action_spec(scene.target.action).points:
+        ray = pointing_ray(robot, q, base, arm or scene.target.arm or next(iter(robot.arms)),
+                           scene.target.position_in_world_m)
     meshes = [o.render_mesh() for o in scene.obstacles]
     target = scene.target.position_in_world_m
     everything = np.concatenate([a, b, target[None]] + [v for v, _ in meshes])
@@ -80,6 +99,8 @@ def render_scene(path: Path, robot: planner.Robot, q: np.ndarray, base: np.ndarr
     ax3.scatter(*target, color=_TARGET_COLOR, s=60, marker="*", depthshade=False)
     if hand_path is not None:
         ax3.plot(*hand_path.T, color=_PATH_COLOR, lw=2)
+    if ray is not None:
+        ax3.plot(*ray.T, color=_RAY_COLOR, lw=1.5, ls="--")
     _frame_3d(ax3, centre, half, elev=22, azim=-130)
     ax3.set_title("perspective")
 
@@ -98,6 +119,8 @@ def render_scene(path: Path, robot: planner.Robot, q: np.ndarray, base: np.ndarr
         ax.scatter([target[h]], [target[v]], color=_TARGET_COLOR, s=90, marker="*", zorder=5, label="target")
         if hand_path is not None:
             ax.plot(hand_path[:, h], hand_path[:, v], color=_PATH_COLOR, lw=2, label="hand path")
+        if ray is not None:
+            ax.plot(ray[:, h], ray[:, v], color=_RAY_COLOR, lw=1.5, ls="--", label="pointing ray")
         ax.set_xlim(centre[h] - half, centre[h] + half)
         ax.set_ylim(centre[v] - half, centre[v] + half)
         ax.set_aspect("equal")

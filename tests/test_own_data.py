@@ -161,3 +161,22 @@ def test_a_new_action_defined_in_a_file(tmp_path: Path, capsys: pytest.CaptureFi
     assert main(["database", "wave", "--clips", str(clips), "--robot", "bw_upper"]) == 2
     err = capsys.readouterr().err
     assert "action.toml" in err and "action.target" in err and "direction" in err, err
+
+
+def test_the_views_of_a_point_draw_a_ray_through_the_target(tmp_path: Path) -> None:
+    import planner
+    from blendwalk.action import plan_scene_action
+    from blendwalk.config import shipped_scene
+    from blendwalk.render import pointing_ray, render_scene
+
+    scene = planner.load_scene(shipped_scene("point_over"))
+    robot = load_robot_config("bw_humanoid").robot
+    placed = plan_scene_action(scene, robot)
+    assert placed is not None and placed.plan.success, placed.plan.reason if placed else None
+    q = placed.plan.q[placed.plan.stroke_index]
+    ray = pointing_ray(robot, q, placed.base_pose, placed.database.arm, scene.target.position_in_world_m)
+    d = ray[1] - ray[0]
+    miss = np.linalg.norm(np.cross(d, scene.target.position_in_world_m - ray[0])) / np.linalg.norm(d)
+    assert miss < 0.01  # the drawn ray passes the target (the plan points at it)
+    png = render_scene(tmp_path / "v.png", robot, q, placed.base_pose, scene, arm=placed.database.arm)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
