@@ -390,7 +390,7 @@ def cmd_action(args: argparse.Namespace) -> int:
 def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = False,  # type: ignore[no-untyped-def]
                 joint_fallback: bool = True, time_limit_s: float | None = None, max_expansions: int | None = None,
                 clips: str | None = None, skeleton_map: str | None = None, walks: str | None = None,
-                walk_threshold: float | None = None):
+                walk_threshold: float | None = None, max_placements: int | None = None):
     import planner
     from planner.whole_body import WholeBodyParams
 
@@ -433,7 +433,7 @@ def _plan_scene(scene_arg: str, robot_arg: str | None, seed: int, quiet: bool = 
         raise UserError(f"--clips {clips}: no such folder (it holds <action>/*.bvh, e.g. point/point_00.bvh)")
     placed = plan_scene_action(scene, cfg.robot, seed=seed, progress=progress,
                                params=_budgets(WholeBodyParams(joint_fallback=joint_fallback), time_limit_s,
-                                               max_expansions), drive=joint_drive(cfg),
+                                               max_expansions, max_placements), drive=joint_drive(cfg),
                                clips=Path(clips) if clips else None, skeleton_map=smap_path,
                                walks=Path(walks) if walks else None, walk_threshold=threshold)
     return scene_path, scene, cfg, placed
@@ -453,9 +453,11 @@ def _walk_arguments(p: argparse.ArgumentParser) -> None:
 
 MAX_TIME_LIMIT_S = 600.0
 MAX_EXPANSIONS = 1_000_000
+MAX_PLACEMENTS = 100_000
 
 
-def _budgets(params: Any, time_limit_s: float | None, max_expansions: int | None) -> Any:
+def _budgets(params: Any, time_limit_s: float | None, max_expansions: int | None,
+             max_placements: int | None = None) -> Any:
     """The planner's parameters with the budgets asked for on the command line (checked here: a bad one is a
     user mistake, exit 2)."""
     from dataclasses import replace
@@ -468,6 +470,10 @@ def _budgets(params: Any, time_limit_s: float | None, max_expansions: int | None
         if not (1 <= max_expansions <= MAX_EXPANSIONS):
             raise UserError(f"--max-expansions must be between 1 and {MAX_EXPANSIONS}, got {max_expansions}")
         params = replace(params, max_expansions=max_expansions)
+    if max_placements is not None:
+        if not (1 <= max_placements <= MAX_PLACEMENTS):
+            raise UserError(f"--max-placements must be between 1 and {MAX_PLACEMENTS}, got {max_placements}")
+        params = replace(params, max_placements=max_placements)
     return params
 
 
@@ -513,7 +519,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
                                                  time_limit_s=args.time_limit, max_expansions=args.max_expansions,
                                                  joint_fallback=not args.no_joint_fallback, clips=args.clips,
                                                  skeleton_map=args.map, walks=args.walks,
-                                                 walk_threshold=args.walk_threshold)
+                                                 walk_threshold=args.walk_threshold,
+                                                 max_placements=args.max_placements)
     plan = placed.plan
     summary = _plan_summary(scene, cfg.robot.name, placed)
     if plan.success:
@@ -919,8 +926,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="only motions from the blending space: fail where it has no path, instead of planning the "
                         "colliding part in joint space (less humanlike; the summary says when that happened)")
     p.add_argument("--time-limit", type=float, metavar="S",
-                   help="planning time limit in seconds (default 3; a slow or busy machine may need more)")
+                   help="a wall-clock guard in seconds (default 30): the search ends on its work budgets, "
+                        "--max-placements and --max-expansions, so that a plan does not depend on the machine's load")
     p.add_argument("--max-expansions", type=int, metavar="N", help="walk-search expansions at most (default 20000)")
+    p.add_argument("--max-placements", type=int, metavar="N",
+                   help="placements handed to the action planner at most (default 200)")
     p.add_argument("--clips", metavar="DIR", help="your own example clips: a folder holding <action>/*.bvh (e.g. "
                                                   "from 'blendwalk segment'; default: configs/actions)")
     p.add_argument("--map", help="skeleton map TOML naming those clips' joints (default: recognised among "

@@ -71,7 +71,10 @@ STAND_DROP_M = 0.005  # a legged robot acts with its root this far below its str
 
 @dataclass(frozen=True)
 class WholeBodyParams:
-    time_limit_s: float = 3.0
+    # the search ends on its work budgets (walk expansions, placements tried), so that its outcome does not depend
+    # on the machine's load; the wall clock is a guard against a search that runs away
+    time_limit_s: float = 30.0
+    max_placements: int = 200  # placements handed to the action planner at most
     action_n_max: int = 300  # the action planner's budget per placement
     sweep_margin_m: float = 0.05  # the route's clearance: room for the pelvis sway and the feet beside the route
     approach_margin_m: float = 0.01  # the same within APPROACH_M of the reach region
@@ -200,7 +203,7 @@ MIN_STAND_KNEE_RAD = 0.15  # a standing knee's least bend (at STAND_DROP_M, bw_h
 STAND_LOWER_STEP_M = 0.005  # the stand-up's root lowered by this much while a knee would straighten
 STAND_LOWER_MAX_M = 0.06
 FALLBACK_PLACEMENTS = 3  # placements re-planned with the joint-space fallback, when the blending space failed at all
-FALLBACK_AFTER_SHARE = 0.5  # ... or once this share of the time limit is spent
+FALLBACK_AFTER_SHARE = 0.5  # ... or once this share of the placement budget (or of the time guard) is spent
 WALK_CHECK_STRIDE = 3  # walking samples checked (every third at 100 Hz)
 
 
@@ -717,6 +720,8 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
         stats["walks_rejected"] = stats.get("walks_rejected", 0) + 1
         return None, replace(plan, success=False, reason=why)
     fallback_at = t_begin + FALLBACK_AFTER_SHARE * p.time_limit_s
+    fallback_after = max(1, int(FALLBACK_AFTER_SHARE * p.max_placements))
+    budget_spent = False
 
     def try_fallbacks(last: ActionPlan | None) -> tuple[WholeBodyPlan | None, ActionPlan | None]:
         """The action with the joint-space fallback at the placements where the blending search failed (each once,
@@ -768,10 +773,14 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
             fallback_places.append((place, steps, root_path, segments))
         tally.add(plan.reason, plan.residual_m)
         last = plan
+        if stats["placements_tried"] >= p.max_placements:
+            budget_spent = True
+            break
         if time.perf_counter() > deadline_at:
             break
-        if time.perf_counter() > fallback_at:  # half the time is gone: the placements found so far, in joint space
-            fallback_at = math.inf
+        if stats["placements_tried"] >= fallback_after or time.perf_counter() > fallback_at:
+            # half the budget is spent: the placements found so far, in joint space
+            fallback_at, fallback_after = math.inf, p.max_placements + 1
             done, last = try_fallbacks(last)
             if done is not None:
                 return done
@@ -781,6 +790,9 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
     if done is not None:
         return done
     why = f" ({tally.describe()})" if tally.counts else ""
+    if budget_spent:
+        return failure(f"the placement budget ({p.max_placements}) was spent after {ustats.expansions} walk "
+                       f"expansions{why}", last)
     if time.perf_counter() > deadline_at:
         return failure(f"time limit of {p.time_limit_s:.1f} s reached after {ustats.expansions} walk expansions and "
                        f"{int(stats['placements_tried'])} placements tried{why}", last)
