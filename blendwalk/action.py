@@ -79,7 +79,8 @@ def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0,
     target = scene.target.position_in_world_m
     if scene.target.arm is None and len(robot.arms) > 1:  # the arm nearer the target first, then the other
         placed = None
-        for arm in arms_nearest_first(robot, scene):
+        allowed = planner.action_spec(scene.target.action).arms  # an action defined for some arms only
+        for arm in [a for a in arms_nearest_first(robot, scene) if not allowed or a in allowed]:
             placed = plan_scene_action(replace(scene, target=replace(scene.target, arm=arm)), robot, seed, params,
                                        progress, drive, clips, skeleton_map, walks, walk_threshold)
             if placed is not None and placed.plan.success:

@@ -118,6 +118,10 @@ def load_action_database(robot: planner.Robot, action: str, arm: str = "right", 
     if arm not in robot.arms:
         raise UserError(f"robot {robot.name!r} has no arm {arm!r}; it has: {', '.join(robot.arms)}")
     paths = clip_paths(action, folder)
+    allowed = planner.action_spec(action).arms
+    if allowed and arm not in allowed:
+        raise UserError(f"action {action!r} is defined for the {', '.join(allowed)} arm"
+                        f"{'s' if len(allowed) > 1 else ''} only (its action.toml), not {arm!r}")
     recorded = recorded_paths(action, robot, folder)
     index = paths[0].parent / INDEX_NAME
     key = _hash(paths + recorded + ([index] if index.is_file() else []), robot, skeleton_map, arm)

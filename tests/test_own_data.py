@@ -156,6 +156,11 @@ def test_a_new_action_defined_in_a_file(tmp_path: Path, capsys: pytest.CaptureFi
     import planner
 
     assert planner.action_spec("wave").stance_m == (0.2, 0.6)
+    (clips / "wave" / "action.toml").write_text(
+        '[action]\nname = "wave"\ntarget = "position"\ntolerance_m = 0.005\nstance_m = [0.2, 0.6]\narms = ["left"]\n',
+        encoding="utf-8")
+    assert main(["database", "wave", "--clips", str(clips), "--robot", "bw_upper"]) == 2  # the right arm: not its
+    assert "defined for the left arm only" in capsys.readouterr().err
     (clips / "wave" / "action.toml").write_text('[action]\nname = "wave"\ntarget = "sideways"\ntolerance_m = 0.005\n'
                                                 'stance_m = [0.2, 0.6]\n', encoding="utf-8")
     assert main(["database", "wave", "--clips", str(clips), "--robot", "bw_upper"]) == 2
