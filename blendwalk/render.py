@@ -201,7 +201,8 @@ def render_plan_problem(path: Path, robot: planner.Robot, base: np.ndarray, scen
                     solid_capstyle="round", alpha=alpha)
 
     target = scene.target.position_in_world_m
-    hand_goal = base[:3, :3] @ plan.hand_goal_m + base[:3, 3]
+    searched = len(plan.initial_motion) > 0  # a failure before the action planner has no blend and no hand goal
+    hand_goal = base[:3, :3] @ plan.hand_goal_m + base[:3, 3] if searched else None
     ax1 = fig.add_subplot(1, 2, 1, projection="3d")
     _draw_obstacles_3d(ax1, meshes, 1200, 0.3)
     if initial_hand is not None:
@@ -210,9 +211,12 @@ def render_plan_problem(path: Path, robot: planner.Robot, base: np.ndarray, scen
         ax1.scatter(*initial_hand[bad].T, color=_TARGET_COLOR, s=14, label="colliding frames")
         first_bad = int(np.argmax(bad)) if bad.any() else len(bad) - 1
         robot_at(ax1, plan.initial_motion[first_bad], _TARGET_COLOR, 0.8)
+    else:
+        robot_at(ax1, robot.home(), _ROBOT_COLOR)  # where it stands, at rest
     ax1.scatter(*target, color="k", marker="*", s=120, label="target")
-    ax1.set_title(f"inverse blending: M(w_g) (residual {plan.residual_m * 1e3:.2f} mm), "
-                  f"{int(plan.initial_collisions.sum())} colliding samples")
+    ax1.set_title(f"inverse blending: M(w_g) (residual {plan.residual_m * 1e3:.2f} mm),\n"
+                  f"{int(plan.initial_collisions.sum())} colliding samples" if searched
+                  else "the robot at rest where it stands, and the target", fontsize=10)
     ax1.legend(loc="upper left", fontsize=8)
     ax2 = fig.add_subplot(1, 2, 2, projection="3d")
     _draw_obstacles_3d(ax2, meshes, 1200, 0.3)
@@ -237,18 +241,30 @@ def render_plan_problem(path: Path, robot: planner.Robot, base: np.ndarray, scen
         hand = robot.tree.fk_batch(reach, base)[:, eef, :3, 3]
         ax2.plot(*hand.T, color=_PATH_COLOR, lw=2.5, label="solution (hand)")
         robot_at(ax2, reach[-1], _ROBOT_COLOR)
-    ax2.scatter(*hand_goal, color="k", marker="*", s=120, label="hand goal")
+    else:
+        robot_at(ax2, robot.home(), _ROBOT_COLOR, 0.5)
+    if hand_goal is not None:
+        ax2.scatter(*hand_goal, color="k", marker="*", s=120, label="hand goal")
+    else:
+        ax2.scatter(*target, color="k", marker="*", s=120, label="target")
     head = ("solution (blending search failed; joint-space fallback): " if plan.fallback
-            else "solution: " if plan.success else f"failed ({plan.reason}): ")
-    ax2.set_title(head + f"{plan.stats.expansions} expansions, T1 blue, T2 orange (wrists; seeds thick)")
+            else "solution: " if plan.success else "no solution: ")
+    ax2.set_title(head + f"{plan.stats.expansions} expansions,\nT1 blue, T2 orange (wrists; seeds thick)",
+                  fontsize=10)
     ax2.legend(loc="upper left", fontsize=8)
-    pts = [target[None], hand_goal[None]] + ([initial_hand] if initial_hand is not None else [])
+    if not plan.success:  # the reason, whole, above both panels
+        import textwrap
+
+        fig.suptitle("failed: " + "\n".join(textwrap.wrap(plan.reason, 150)[:4]), fontsize=10, color=_TARGET_COLOR)
+    a, b, _ = _robot_segments(robot, robot.home(), base)
+    pts = [target[None], a, b] + ([hand_goal[None]] if hand_goal is not None else []) + (
+        [initial_hand] if initial_hand is not None else [])
     allp = np.concatenate(pts)
     c, h = allp.mean(axis=0), max(0.25, float(np.ptp(allp, axis=0).max()))
     for ax in (ax1, ax2):
         _frame_3d(ax, c, h, elev=20, azim=-120)
     fig.tight_layout()
-    fig.subplots_adjust(top=0.9)
+    fig.subplots_adjust(top=0.9 if plan.success else 0.8)  # room for the reason above the panels' titles
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)
     plt.close(fig)

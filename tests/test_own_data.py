@@ -185,3 +185,17 @@ def test_the_views_of_a_point_draw_a_ray_through_the_target(tmp_path: Path) -> N
     assert miss < 0.01  # the drawn ray passes the target (the plan points at it)
     png = render_scene(tmp_path / "v.png", robot, q, placed.base_pose, scene, arm=placed.database.arm)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_action_picture_of_a_failure_draws_the_robot_the_target_and_the_reason(tmp_path: Path,
+                                                                              capsys: pytest.CaptureFixture[str]
+                                                                              ) -> None:
+    scene = tmp_path / "too_high.toml"
+    scene.write_text(f'[scene]\nname = "too_high"\ndescription = "a switch at 0.85 m"\n'
+                     f'robot = "{CONFIG_DIR / "robots" / "bw_humanoid.toml"}"\n[start]\nxy_m = [0.0, 0.0]\n'
+                     'yaw_deg = 0.0\n[target]\naction = "press"\nposition_m = [1.2, 0.0, 0.85]\narm = "right"\n',
+                     encoding="utf-8")
+    png = tmp_path / "fail.png"
+    assert main(["action", str(scene), "--png", str(png)]) == 1
+    assert "examples reach from" in capsys.readouterr().out  # the reason, as the picture's title shows it
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
