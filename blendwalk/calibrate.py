@@ -33,6 +33,7 @@ import numpy as np
 
 import planner
 from drivers import Clock, DynamixelBus, Item
+from planner.model.geometry import segment_segment_distance
 
 from .config import RobotConfig
 from .errors import UserError
@@ -117,12 +118,8 @@ def self_collision(robot: planner.Robot, q: np.ndarray) -> tuple[str, str] | Non
     """The first pair of links whose capsules overlap at ``q`` (pairs that overlap at home do not count)."""
     caps = robot.capsules
     a, b = caps.world_segments(robot.tree.fk(q))
-    t = np.linspace(0.0, 1.0, 9)[:, None]
     for i, j in robot.self_collision_pairs:
-        pa = a[i] + t * (b[i] - a[i])
-        pb = a[j] + t * (b[j] - a[j])
-        d = float(np.min(np.linalg.norm(pa[:, None] - pb[None], axis=2)))
-        if d < caps.radius_m[i] + caps.radius_m[j]:
+        if segment_segment_distance(a[i], b[i], a[j], b[j]) < caps.radius_m[i] + caps.radius_m[j]:
             names = robot.tree.link_names
             return names[int(caps.link[i])], names[int(caps.link[j])]
     return None

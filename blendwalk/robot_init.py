@@ -43,6 +43,8 @@ import numpy as np
 import planner
 from planner.collision import read_mesh
 from planner.model.config_fields import read_utf8
+from planner.model.geometry import segment_segment_distance
+from planner.model.transforms import matrix_to_rpy
 from planner.model.urdf import UrdfJoint
 
 from .errors import UserError
@@ -224,14 +226,6 @@ def _shape_points(link: ET.Element, urdf_dir: Path, packages: Mapping[str, Path]
     return np.concatenate(pts) if pts else np.zeros((0, 3))
 
 
-def _segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray, samples: int = 9) -> float:
-    """Distance between two segments, sampled (good to a few millimetres for capsule clearances)."""
-    t = np.linspace(0.0, 1.0, samples)[:, None]
-    a = p0 + t * (p1 - p0)
-    b = q0 + t * (q1 - q0)
-    return float(np.min(np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)))
-
-
 # -- the parts --------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class _Limb:
@@ -301,14 +295,6 @@ def _limbs(model: planner.UrdfModel, tree: planner.KinematicTree) -> tuple[list[
     return limbs, spine
 
 
-def _rpy_of(R: np.ndarray) -> np.ndarray:
-    """URDF roll, pitch, yaw of a rotation matrix (R = Rz(yaw) Ry(pitch) Rx(roll)); at pitch +-90 deg the roll is 0."""
-    pitch = math.asin(max(-1.0, min(1.0, -float(R[2, 0]))))
-    if abs(math.cos(pitch)) > 1e-9:
-        return np.array([math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])])
-    return np.array([0.0, pitch, math.atan2(-R[0, 1], R[1, 1])])
-
-
 def _upright(tree: planner.KinematicTree, limbs: list[_Limb]) -> tuple[np.ndarray, str] | None:
     """The roll, pitch, yaw (quarter turns) that turn the URDF's root frame into blendwalk's (Z up, facing +X, left
     +Y), judged from the limbs' names and ends at zero: up is from the legs' ends to where they branch (else from
@@ -349,7 +335,7 @@ def _upright(tree: planner.KinematicTree, limbs: list[_Limb]) -> tuple[np.ndarra
     angle = math.degrees(math.acos(min(1.0, max(-1.0, (np.trace(R) - 1.0) / 2.0))))
     if angle < UPRIGHT_TOLERANCE_DEG:
         return None
-    return _rpy_of(R), f"{basis}, left limbs named l_/left: turned {angle:.0f} deg"
+    return matrix_to_rpy(R), f"{basis}, left limbs named l_/left: turned {angle:.0f} deg"
 
 
 def _axis_in_root(tree: planner.KinematicTree, joint: str, poses: np.ndarray) -> np.ndarray:
@@ -429,15 +415,7 @@ def _fixed_child_named(model: planner.UrdfModel, link: str, words: tuple[str, ..
 # -- home posture -----------------------------------------------------------------------------------------------
 def _arm_links(tree: planner.KinematicTree, first_joint: str) -> set[int]:
     start = tree.tree_joint_names.index(first_joint) + 1
-    return {k for k in range(len(tree.link_names)) if _is_below(tree, k, start)}
-
-
-def _is_below(tree: planner.KinematicTree, link: int, ancestor: int) -> bool:
-    while link >= 0:
-        if link == ancestor:
-            return True
-        link = tree.parent_of_link(link) if link > 0 else -1
-    return False
+    return {k for k in range(len(tree.link_names)) if tree.is_below(k, start)}
 
 
 def _grid(lower: float, upper: float) -> np.ndarray:
@@ -474,7 +452,7 @@ def _home_posture(robot: planner.Robot) -> tuple[dict[str, float], list[str]]:
         chosen = None
         for n in np.argsort(cost)[:400]:
             a, b = caps.world_segments(poses[n])
-            clear = min((_segment_distance(a[i], b[i], a[j], b[j]) - caps.radius_m[i] - caps.radius_m[j]
+            clear = min((segment_segment_distance(a[i], b[i], a[j], b[j]) - caps.radius_m[i] - caps.radius_m[j]
                          for i in mine for j in others), default=math.inf)
             if clear >= HOME_CLEARANCE_M:
                 chosen = n

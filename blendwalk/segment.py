@@ -58,8 +58,9 @@ def _excursion(motion: BvhMotion, smap: SkeletonMap, arm: str) -> np.ndarray:
         raise UserError(f"the skeleton map {smap.name!r} has no arm {arm!r}; it maps: {', '.join(smap.arms)}")
     fit = fit_skeleton(motion, smap)
     s = fit.smap
-    P = to_z_up(motion.positions(), s.up_axis)
-    R = body_frames(motion, s)
+    raw = motion.positions()
+    P = to_z_up(raw, s.up_axis)
+    R = body_frames(motion, s, raw)
     shoulder, elbow, wrist = (motion.joint_index(n) for n in s.arms[arm])
     hand = np.einsum("fji,fj->fi", R, P[:, wrist] - P[:, shoulder])
     arm_len = float(np.median(np.linalg.norm(P[:, elbow] - P[:, shoulder], axis=1)

@@ -8,6 +8,7 @@ and the unit are then found in the clip itself (``retarget.fit_skeleton``).
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 from retarget import BvhMotion, SkeletonMap, load_skeleton_map
@@ -25,8 +26,10 @@ def shipped_map_paths() -> list[Path]:
     return [MAPS_DIR / f"{name}.toml" for name in SHIPPED_MAP_ORDER]
 
 
-def shipped_skeleton_maps() -> list[SkeletonMap]:
-    return [load_skeleton_map(p) for p in shipped_map_paths()]
+@functools.cache
+def shipped_skeleton_maps() -> tuple[SkeletonMap, ...]:
+    """The shipped maps, read once per process (every clip of a folder is recognised against them)."""
+    return tuple(load_skeleton_map(p) for p in shipped_map_paths())
 
 
 def skeleton_map_for(motion: BvhMotion, explicit: Path | None = None) -> SkeletonMap:

@@ -68,10 +68,10 @@ def leg_geometry(robot: Robot, leg_name: str) -> LegGeometry:
     wanted = [np.array([0.0, 0, 1]), np.array([1.0, 0, 0]), np.array([0.0, 1, 0]), np.array([0.0, 1, 0]),
               np.array([0.0, 1, 0]), np.array([1.0, 0, 0])]
     signs = np.array([float(np.sign(a @ w)) for a, w in zip(axes, wanted, strict=True)])
-    problems = []
     if np.any([abs(abs(a @ w) - 1.0) > 1e-6 for a, w in zip(axes, wanted, strict=True)]):
-        problems.append("joint axes are not yaw (z), roll (x), pitch (y), pitch, pitch, roll (x) at zero")
-        raise RobotModelError(f"leg {leg_name!r} has no closed-form IK: " + "; ".join(problems))
+        raise RobotModelError(f"leg {leg_name!r} has no closed-form IK: joint axes are not yaw (z), roll (x), "
+                              "pitch (y), pitch, pitch, roll (x) at zero")
+    problems = []
     hip, gap_hip = _axes_meet(origin[1], axes[1], origin[2], axes[2])
     ankle, gap_ankle = _axes_meet(origin[4], axes[4], origin[5], axes[5])
     knee = _on_axis_nearest(origin[3], axes[3], hip)

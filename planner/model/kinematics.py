@@ -193,6 +193,14 @@ class KinematicTree:
         """Index of the parent link, -1 for the root."""
         return -1 if link == 0 else int(self.parent_link[link - 1])
 
+    def is_below(self, link: int, ancestor: int) -> bool:
+        """``link`` is ``ancestor`` or lies below it in the tree."""
+        while link >= 0:
+            if link == ancestor:
+                return True
+            link = self.parent_of_link(link)
+        return False
+
     def chain_q_indices(self, link: int) -> list[int]:
         """Indices into ``q`` of the movable joints between the root and ``link`` (root first)."""
         out: list[int] = []

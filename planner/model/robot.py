@@ -202,24 +202,15 @@ def _q_indices(tree: KinematicTree, joints: list[str], f: Fields, key: str) -> t
     return tuple(out)
 
 
-def _below(tree: KinematicTree, link: int, ancestor: int) -> bool:
-    """``link`` is ``ancestor`` or lies below it in the tree."""
-    while link >= 0:
-        if link == ancestor:
-            return True
-        link = tree.parent_of_link(link) if link > 0 else -1
-    return False
-
-
 def _check_chain(tree: KinematicTree, f: Fields, key: str, joints: list[str], tip_key: str, tip: int) -> None:
     """The joints of ``key`` form one chain from the body outward (each below the one before), and the link
     ``tip_key`` lies below the last one."""
     order = [tree.tree_joint_names.index(j) for j in joints]
     for (a, ja), (b, jb) in zip(zip(joints, order, strict=True), zip(joints[1:], order[1:], strict=True), strict=False):
-        if not _below(tree, int(tree.parent_link[jb]), ja + 1):
+        if not tree.is_below(int(tree.parent_link[jb]), ja + 1):
             raise f.error(key, "joints in order along one chain, from the body outward",
                           f"{b!r} does not come after {a!r}")
-    if not _below(tree, tip, order[-1] + 1):
+    if not tree.is_below(tip, order[-1] + 1):
         raise f.error(tip_key, f"a link at the end of the chain, below joint {joints[-1]!r}",
                       repr(tree.link_names[tip]))
 

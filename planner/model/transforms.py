@@ -31,8 +31,11 @@ def rpy_to_matrix(rpy_rad: np.ndarray) -> np.ndarray:
 
 
 def matrix_to_rpy(rotation: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`rpy_to_matrix` (pitch in [-pi/2, pi/2])."""
+    """Inverse of :func:`rpy_to_matrix` (pitch in [-pi/2, pi/2]; at pitch +-pi/2, where roll and yaw turn about the
+    same axis, the roll is 0 and the yaw carries the turn)."""
     pitch = -np.arcsin(np.clip(rotation[2, 0], -1.0, 1.0))
+    if abs(np.cos(pitch)) < 1e-9:
+        return np.array([0.0, pitch, np.arctan2(-rotation[0, 1], rotation[1, 1])])
     roll = np.arctan2(rotation[2, 1], rotation[2, 2])
     yaw = np.arctan2(rotation[1, 0], rotation[0, 0])
     return np.array([roll, pitch, yaw])
