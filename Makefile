@@ -39,9 +39,10 @@ $(TSTAMP): $(STAMP)
 demo: system-deps $(STAMP)
 	$(BIN)/blendwalk demo
 
-# pytest exits 5 when it collects nothing: that is a failure, not a pass.
+# pytest exits 5 when it collects nothing: that is a failure, not a pass. Two worker processes (pytest-xdist):
+# one per core of the 2-core development machine.
 test: system-deps $(TSTAMP)
-	@$(BIN)/python -m pytest -q; rc=$$?; \
+	@$(BIN)/python -m pytest -q -n 2; rc=$$?; \
 	  if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing" >&2; exit 1; fi; exit $$rc
 
 lint: $(TSTAMP)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import os
 import pickle
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -148,7 +149,7 @@ def cached_graph(folder: Path | None = None, skeleton_map: Path | None = DEFAULT
     graph = build_motion_graph(load_walk_clips(root, skeleton_map), threshold, progress=progress)
     if cached is not None:
         cached.parent.mkdir(parents=True, exist_ok=True)
-        tmp = cached.with_suffix(".tmp")
+        tmp = cached.with_suffix(f".{os.getpid()}.tmp")  # one per process: parallel writers never share it
         with tmp.open("wb") as f:
             pickle.dump(graph, f)
         tmp.replace(cached)
@@ -210,7 +211,9 @@ def gait_for(robot: planner.Robot, drive: JointDrive, cache_dir: Path | None = C
     gait = choose_gait(robot, drive, arm_cycle=walking.arm_cycle if walking else None)
     if cached is not None:
         cached.parent.mkdir(parents=True, exist_ok=True)
-        cached.write_text(json.dumps(dataclasses.asdict(gait)))
+        tmp = cached.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(dataclasses.asdict(gait)))
+        tmp.replace(cached)
     _GAITS[key] = gait
     return gait
 

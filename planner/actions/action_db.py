@@ -11,6 +11,7 @@ robot's root frame) indexes the example for inverse blending. Blending
 from __future__ import annotations
 
 import hashlib
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -100,7 +101,7 @@ class ActionDatabase:
     def save(self, path: str | Path) -> Path:
         p = Path(path)
         p.parent.mkdir(parents=True, exist_ok=True)
-        tmp = p.with_suffix(".tmp.npz")
+        tmp = p.with_suffix(f".{os.getpid()}.tmp.npz")  # one per process: parallel writers never share it
         np.savez(tmp, schema=DATABASE_SCHEMA, action=self.action, arm=self.arm, robot_name=self.robot_name,
                  joint_names=np.array(self.joint_names), example_names=np.array(self.example_names),
                  motions=self.motions, stroke_frame=self.stroke_frame, reached_m=self.reached_m,
