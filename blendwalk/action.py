@@ -98,7 +98,8 @@ def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0,
                          walking.paths if walking else None, walking.transforms if walking else None,
                          params=params, seed=seed, progress=progress,
                          successors=walking.successors if walking else None,
-                         arm_cycle=walking.arm_cycle if walking else None, drive=drive)
+                         arm_cycle=walking.arm_cycle if walking else None, drive=drive,
+                         approach_in_world=scene.target.approach_in_world)
     if wb.action is None:  # nothing got as far as the action planner
         return PlacedPlan(planner.Placement(*start), robot.base_pose(*start), np.zeros(3),
                           _failed_action(wb.reason, robot), upper, wb.placements_tried, db, wb)

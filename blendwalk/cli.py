@@ -494,6 +494,7 @@ def _plan_summary(scene: Any, robot_name: str, placed: Any) -> dict[str, Any]:
                      "zmp_margin_min_mm": _zmp_margin_mm(placed), "upper_body_only": wb.upper_body_only,
                      "speed_m_s": walk_speed_m_s(wb), "cruise_speed_m_s": cruise_speed_m_s(wb)},
             "gait": gait_summary(wb), "retiming": dict(wb.retiming),
+            "approach_error_deg": wb.approach_error_deg,
             "whole_body_ms": wb.stats.get("ms_total", 0.0)}
 
 
@@ -539,8 +540,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
         print(f"{scene.name}: {scene.target.action} with the {summary['arm']} arm planned {how}; "
               f"{summary['duration_s']:.2f} s in all, residual "
               f"{summary['residual_mm']:.2f} mm, {plan.stats.expansions} action expansions, "
-              f"{summary['placements_tried']} placements tried, {summary['whole_body_ms']:.0f} ms; "
-              f"plan: {summary['plan_file']}")
+              f"{summary['placements_tried']} placements tried, {summary['whole_body_ms']:.0f} ms"
+              + (f", the hand's approach {summary['approach_error_deg']:.1f} deg off the target's direction"
+                 if summary["approach_error_deg"] is not None else "")
+              + f"; plan: {summary['plan_file']}")
         if plan.fallback:
             print(f"note: no motion in the blending space ({plan.fallback_reason}); the colliding part was planned in "
                   f"joint space instead, so it looks less like the examples")

@@ -33,6 +33,10 @@ SHOULDER_UP_M, SHOULDER_IN_M, SHOULDER_OUT_M = 0.18, 0.03, 0.15
 # Body frame (x forward, y left, z up) -> BVH frame (X left, Y up, Z forward).
 BODY_TO_BVH = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
 MAX_REACH_SHARE = 0.985  # the elbow never locks completely
+# a press ends with a push: the last PRESS_PUSH_M in PRESS_PUSH_S, straight ahead of the body and level, as a hand
+# presses a switch or a button on a wall it faces (the surface's normal is where the body faces)
+PRESS_PUSH_M, PRESS_PUSH_S = 0.06, 0.3
+PRESS_PUSH_DIRECTION = np.array([1.0, 0.0, 0.0])
 VIA_OFFSETS_M = {"straight": np.zeros(3), "over": np.array([0.0, 0.0, 0.16]), "around": np.array([0.0, -0.16, 0.0]),
                  "below": np.array([0.05, 0.0, -0.14])}
 
@@ -170,6 +174,9 @@ def generate_clip(spec: ExampleSpec) -> tuple[BvhMotion, int]:
     go = _min_jerk((t - t1) / spec.move_s)
     ret = _min_jerk((t - t3) / back_s)
     progress = go * (1 - ret)  # 0 at rest, 1 at the stroke
+    # a press reaches the start of its push first, then pushes: the curve's own time law ends before the push
+    push_s = PRESS_PUSH_S if spec.action == "press" else 0.0
+    go_curve = _min_jerk((t - t1) / (spec.move_s - push_s))
     stroke_frame = int(round(t2 * FPS))
 
     spine_pivot = np.array([0.0, 0.0, HIP_HEIGHT_M + SPINE_BASE_M])
@@ -187,16 +194,18 @@ def generate_clip(spec: ExampleSpec) -> tuple[BvhMotion, int]:
     # right hand: rest -> (via) -> target along a quadratic Bezier, min-jerk in time; then straight back
     hang = np.array([0.06, 0.0, -MAX_REACH_SHARE * ARM_REACH_M])
     rest_wrist = shoulder_rest[-1.0] + hang
-    via = 0.5 * (rest_wrist + target) + VIA_OFFSETS_M[spec.via] * (1.0 if spec.action != "press" else 0.6)
-    control = 2 * via - 0.5 * (rest_wrist + target)
+    # a press's curve ends where its push starts: PRESS_PUSH_M short of the target, straight behind it
+    end = target - PRESS_PUSH_M * PRESS_PUSH_DIRECTION if spec.action == "press" else target
+    via = 0.5 * (rest_wrist + end) + VIA_OFFSETS_M[spec.via] * (1.0 if spec.action != "press" else 0.6)
+    control = 2 * via - 0.5 * (rest_wrist + end)
     # arc-length parametrisation, so that the hand's speed follows the bell of the time law
     fine = np.linspace(0.0, 1.0, 400)[:, None]
-    curve = (1 - fine) ** 2 * rest_wrist + 2 * fine * (1 - fine) * control + fine**2 * target
+    curve = (1 - fine) ** 2 * rest_wrist + 2 * fine * (1 - fine) * control + fine**2 * end
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
-    s_go = np.interp(go * arc[-1], arc, fine[:, 0])[:, None]
-    bez = (1 - s_go) ** 2 * rest_wrist + 2 * s_go * (1 - s_go) * control + s_go**2 * target
-    if spec.action == "press":  # the last 3 cm along the pointing direction: approach then push
-        bez = bez - 0.03 * direction * (1 - _min_jerk((t[:, None] - (t2 - 0.25)) / 0.25))
+    s_go = np.interp(go_curve * arc[-1], arc, fine[:, 0])[:, None]
+    bez = (1 - s_go) ** 2 * rest_wrist + 2 * s_go * (1 - s_go) * control + s_go**2 * end
+    if spec.action == "press":  # then the push: straight ahead and level, into a surface the body faces
+        bez = bez + PRESS_PUSH_M * PRESS_PUSH_DIRECTION * _min_jerk((t[:, None] - (t2 - push_s)) / push_s)
     wrist_r = np.where((t < t3)[:, None], bez, target + (rest_wrist - target) * ret[:, None])
     # the left arm swings back, in step with the stroke
     beta = np.radians(spec.counter_deg) * progress

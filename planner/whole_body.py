@@ -35,6 +35,7 @@ from .actions.action_db import ActionDatabase
 from .actions.action_planner import ActionPlan, PlannerParams, plan_action
 from .actions.action_spec import action_spec
 from .actions.joint_rrt import joint_path
+from .actions.metrics import approach_error_deg
 from .collision.collision import CollisionChecker
 from .collision.obstacles import Obstacle, SphereObstacle
 from .errors import PlannerError
@@ -51,9 +52,10 @@ from .model.timing import path_bounds, retime
 from .model.transforms import invert_transform, make_transform, planar_poses, transform_points
 
 __all__ = ["WholeBodyParams", "WholeBodyPlan", "plan_whole_body", "scene_conflicts", "FailureTally",
+           "enclosing_obstacles", "arm_length_m",
            "OUTPUT_DT_S",
            "WHOLE_BODY_SCHEMA", "TimedAction", "plan_action_at", "STAND_DROP_M", "CorrectiveWalk", "corrective_walk",
-           "walk_leg", "stand_up", "MIN_STAND_KNEE_RAD", "LEG_DRIVE_SHARE", "walk_samples"]
+           "walk_leg", "stand_up", "MIN_STAND_KNEE_RAD", "LEG_DRIVE_SHARE", "walk_samples", "hand_approach_error_deg"]
 
 WHOLE_BODY_SCHEMA = 1
 OUTPUT_DT_S = 0.01
@@ -109,6 +111,7 @@ class WholeBodyPlan:
     segments: list[int] = field(default_factory=list)
     action_base: np.ndarray | None = None  # (4, 4) the root's pose during the action
     retiming: dict[str, float] = field(default_factory=dict)  # phase -> re-timed duration over planned
+    approach_error_deg: float | None = None  # the hand's approach off the direction the target asks for (when it asks)
 
 
 def _resample(t_src: np.ndarray, values: np.ndarray, t_out: np.ndarray) -> np.ndarray:
@@ -456,13 +459,20 @@ def _stand_up(robot: Robot, soles: np.ndarray, q_last: np.ndarray, root_last: np
 
 
 INSIDE_DEPTH_M = 0.005  # a press or reach target may lie on a surface; this deep inside a solid it cannot be touched
+# an enclosed target: every straight line out of it, from ENCLOSURE_START_M to the arm's length, passes within
+# ENCLOSURE_CLEARANCE_M of an obstacle (ENCLOSURE_RAYS directions, ENCLOSURE_SAMPLES points each): no hand gets in
+ENCLOSURE_RAYS = 400
+ENCLOSURE_SAMPLES = 24
+ENCLOSURE_START_M = 0.03
+ENCLOSURE_CLEARANCE_M = 0.01
 
 
 def scene_conflicts(robot: Robot, body_checker: CollisionChecker, target_in_world_m: np.ndarray, action: str,
                     start: tuple[float, float, float]) -> list[tuple[str, str]]:
     """What makes a scene impossible before any search, as (the scene's field, words naming the obstacle): the
     robot standing at its start inside an obstacle (at rest; ``body_checker``: the whole robot against the scene), a
-    press or reach target inside a solid obstacle."""
+    press or reach target inside a solid obstacle, a target for the hand that is enclosed (no straight way out of it
+    as long as the arm, :func:`enclosing_obstacles`)."""
     out = []
     obstacles: Sequence[Obstacle] = body_checker.obstacle_set.obstacles
     target = np.asarray(target_in_world_m, dtype=float)
@@ -473,6 +483,12 @@ def scene_conflicts(robot: Robot, body_checker: CollisionChecker, target_in_worl
                 out.append(("target.position_m", f"the target {tuple(round(float(v), 3) for v in target)} lies "
                             f"{depth * 1000:.0f} mm inside obstacle {o.name!r}: a {action} target must be on its "
                             "surface or in free space"))
+    if not action_spec(action).points and not out:  # (a target inside a solid is also closed in: said above)
+        walls = enclosing_obstacles(obstacles, target, arm_length_m(robot))
+        if walls:
+            out.append(("target.position_m", f"the target {tuple(round(float(v), 3) for v in target)} is enclosed: "
+                        f"every straight way out of it within {arm_length_m(robot):.2f} m (the arm's length) meets "
+                        f"{', '.join(repr(w) for w in walls)}, so no hand gets in: open a side or move the target"))
     base = robot.base_pose(*start)
     if body_checker.at(base).collides(robot.home()):  # name the obstacle nearest the body's joints and capsules
         poses = robot.tree.fk(robot.home(), base)
@@ -482,6 +498,42 @@ def scene_conflicts(robot: Robot, body_checker: CollisionChecker, target_in_worl
         out.append(("start.xy_m", f"the robot at its start ({start[0]:.2f}, {start[1]:.2f}) m stands inside "
                     f"obstacle {worst!r}: move the start"))
     return out
+
+
+def arm_length_m(robot: Robot) -> float:
+    """The longest arm's length: shoulder centre to end effector with the arm as it hangs at home."""
+    poses = robot.tree.fk(robot.home())
+    return max(float(np.linalg.norm(poses[a.end_effector_link, :3, 3] - poses[robot.shoulder_centre_link(name), :3, 3]))
+               for name, a in robot.arms.items()) if robot.arms else 0.0
+
+
+def _sphere_directions(n: int) -> np.ndarray:
+    """(n, 3) unit vectors spread evenly over the sphere (a Fibonacci lattice)."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * k / n
+    phi = math.pi * (1.0 + math.sqrt(5.0)) * k
+    r = np.sqrt(1.0 - z * z)
+    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+
+
+def enclosing_obstacles(obstacles: Sequence[Obstacle], target: np.ndarray, length_m: float) -> list[str]:
+    """The names of the obstacles that close every straight way out of ``target`` within ``length_m`` (see
+    ENCLOSURE_*), nearest first; [] when some way is open (or nothing is near)."""
+    if not obstacles or length_m <= ENCLOSURE_START_M:
+        return []
+    dirs = _sphere_directions(ENCLOSURE_RAYS)
+    steps = np.linspace(ENCLOSURE_START_M, length_m, ENCLOSURE_SAMPLES)
+    points = (np.asarray(target, dtype=float)[None, None] + dirs[:, None] * steps[None, :, None]).reshape(-1, 3)
+    d = np.stack([o.signed_distance(points) for o in obstacles])  # (n_obstacles, rays x samples)
+    blocked = (d < ENCLOSURE_CLEARANCE_M).reshape(len(obstacles), ENCLOSURE_RAYS, ENCLOSURE_SAMPLES)
+    if not blocked.any(axis=(0, 2)).all():
+        return []
+    # each ray's first blocking obstacle names a wall
+    first = blocked.any(axis=0).argmax(axis=1)
+    hit = blocked[:, np.arange(ENCLOSURE_RAYS), first]
+    counts = hit.sum(axis=1)
+    order = np.argsort(-counts)
+    return [obstacles[i].name for i in order if counts[i] > 0]
 
 
 COVERAGE_SLACK_M = 0.05  # how far beyond its examples' strokes a blend may still reach (blends are not hulls)
@@ -513,24 +565,57 @@ def coverage_conflict(robot: Robot, db: ActionDatabase, target_in_world_m: np.nd
 
 class FailureTally:
     """Why the placements failed, counted by kind (the reason's words before its figures), with, for inverse
-    blending, the smallest residual of each kind."""
+    blending, the smallest residual of each kind, and for an approach off the target's direction, the smallest
+    angle."""
 
     def __init__(self) -> None:
         self.counts: Counter[str] = Counter()
         self.best_residual_m: dict[str, float] = {}
+        self.best_approach_deg: dict[str, float] = {}
 
     def add(self, reason: str, residual_m: float | None = None) -> None:
         kind = re.split(r" \(| at t=|: \d| \d", reason, maxsplit=1)[0].strip().rstrip(":,") or reason
         self.counts[kind] += 1
         if residual_m is not None and kind.startswith("inverse blending") and math.isfinite(residual_m):
             self.best_residual_m[kind] = min(self.best_residual_m.get(kind, math.inf), residual_m)
+        angle = re.search(r"\((\d+) deg; at most", reason)
+        if angle:
+            self.best_approach_deg[kind] = min(self.best_approach_deg.get(kind, math.inf), float(angle.group(1)))
 
     def describe(self) -> str:
         parts = []
         for kind, n in self.counts.most_common():
             best = self.best_residual_m.get(kind)
-            parts.append(f"{n}: {kind}" + (f", best {best * 1000:.0f} mm short" if best is not None else ""))
+            angle = self.best_approach_deg.get(kind)
+            parts.append(f"{n}: {kind}" + (f", best {best * 1000:.0f} mm short" if best is not None else "")
+                         + (f", best {angle:.0f} deg off" if angle is not None else ""))
         return "; ".join(parts)
+
+
+APPROACH_HORIZONTAL_SHARE = 0.5  # an approach more vertical than this (a button pressed from above) sets no placement
+
+
+def _approach(db: ActionDatabase, approach_in_world: np.ndarray | None) -> np.ndarray | None:
+    """The unit approach direction, checked against the action (PlannerError when the action takes none)."""
+    if approach_in_world is None:
+        return None
+    spec = action_spec(db.action)
+    if not spec.takes_orientation:
+        raise PlannerError(f"a {db.action!r} target takes no orientation (it sets the direction the hand moves into "
+                           "the target, for actions with an approach_tolerance_deg)")
+    a = np.asarray(approach_in_world, dtype=float)
+    n = float(np.linalg.norm(a))
+    if a.shape != (3,) or not math.isfinite(n) or n < 1e-9:
+        raise PlannerError(f"the approach direction must be a non-zero 3-vector, got {a.tolist()}")
+    return a / n
+
+
+def hand_approach_error_deg(robot: Robot, arm: str, plan: ActionPlan, base: np.ndarray, approach: np.ndarray) -> float:
+    """Degrees between ``approach`` (world) and the hand's travel over its last APPROACH_PATH_M before the stroke of
+    ``plan`` done with the root at ``base``."""
+    poses = robot.tree.fk_batch(plan.q[: plan.stroke_index + 1])
+    hand = poses[:, robot.arm(arm).end_effector_link, :3, 3]
+    return approach_error_deg(hand, base[:3, :3].T @ np.asarray(approach, dtype=float))
 
 
 def _standing_placement(steps: list[Footstep]) -> tuple[float, float, float]:
@@ -545,12 +630,15 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
                     params: WholeBodyParams | None = None, seed: int = 0,
                     progress: Callable[[str], None] | None = None,
                     successors: dict[int, list[int]] | None = None,
-                    arm_cycle: np.ndarray | None = None, drive: JointDrive | None = None) -> WholeBodyPlan:
+                    arm_cycle: np.ndarray | None = None, drive: JointDrive | None = None,
+                    approach_in_world: np.ndarray | None = None) -> WholeBodyPlan:
     """Plan walking and acting. ``body_checker``: the whole robot (for the walk's swept volume and the standing
     placement); ``upper_checker``: the links that move in the action (with contact exemptions made inside);
     ``arm_cycle``: the arms' swing over one gait cycle, from a walking clip (see :func:`generate_walk`);
     ``drive``: the joints' actuators, for executable timing (see the module's docstring; without it the motion is
-    timed as planned)."""
+    timed as planned); ``approach_in_world``: the direction the hand moves in at the stroke (a press into its
+    surface, the target's orientation), for actions that take one: placements are chosen behind the target along
+    it and a motion whose last APPROACH_PATH_M runs further off it than the action's tolerance is refused."""
     p = params or WholeBodyParams()
     warm_up_kernels(robot, db, body_checker)  # compiling the kernels is not planning: the time limit starts after
     t_begin = time.perf_counter()
@@ -559,6 +647,7 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
                                "ms_pattern": 0.0}
     action_params = replace(p.action, n_max=p.action_n_max)
     q_stand = robot.home()
+    approach = _approach(db, approach_in_world)
     gait = p.gait if p.gait is not None or not robot.legged or robot.steps is None else Gait.of(robot)
     upper_checker = upper_checker.with_clearance(p.clearance_m)
     # the walk keeps room for the drift a closed-loop execution takes back over its legs; its last steps (within
@@ -582,6 +671,13 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
                            params=replace(action_params, joint_fallback=True) if fallback else action_params, seed=seed)
         stats["ms_actions"] += (time.perf_counter() - t0) * 1e3
         stats["placements_tried"] += 1
+        if approach is not None and plan.success:
+            err = hand_approach_error_deg(robot, db.arm, plan, base, approach)
+            tolerance = action_spec(db.action).approach_tolerance_deg
+            assert tolerance is not None  # _approach checked it
+            if not err <= tolerance:
+                plan = replace(plan, success=False, reason=f"the hand approaches the target too far off the direction "
+                               f"it asks for ({err:.0f} deg; at most {tolerance:g})")
         return plan, base
 
     retimed: dict[str, float] = {}
@@ -623,7 +719,8 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
         xyyaw = (float(base[0, 3]), float(base[1, 3]), float(math.atan2(base[1, 0], base[0, 0])))
         return WholeBodyPlan(True, "", robot.name, walk is None and not robot.legged, t, q, roots, handover, steps,
                              root_path, xyyaw, plan, walk, stats, int(stats["placements_tried"]), segments,
-                             base.copy(), dict(retimed))
+                             base.copy(), dict(retimed),
+                             None if approach is None else hand_approach_error_deg(robot, db.arm, plan, base, approach))
 
     def failure(reason: str, last: ActionPlan | None = None) -> WholeBodyPlan:
         stats["ms_total"] = (time.perf_counter() - t_begin) * 1e3
@@ -651,6 +748,13 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
         return failure("a legged robot needs a motion graph to walk with")
     lo, hi = action_spec(db.action).stance_m
     region = ReachRegion((float(target[0]), float(target[1])), lo, hi)
+    if approach is not None and math.hypot(approach[0], approach[1]) > APPROACH_HORIZONTAL_SHARE:
+        # the body faces along the approach: the examples push straight ahead of it
+        tolerance = action_spec(db.action).approach_tolerance_deg
+        assert tolerance is not None
+        h = math.hypot(approach[0], approach[1])
+        region = replace(region, approach_xy=(float(approach[0]) / h, float(approach[1]) / h),
+                         max_approach_error_rad=math.radians(tolerance))
     deadline_at = t_begin + p.time_limit_s
 
     # the route keeps the walk's own room (its clearance and drift allowance) beyond the sway and the feet

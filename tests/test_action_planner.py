@@ -88,7 +88,7 @@ def test_collision_free_blend_is_the_answer(setup) -> None:  # type: ignore[no-u
 
 def test_press_touches_the_switch(setup) -> None:  # type: ignore[no-untyped-def]
     robot, dbs = setup
-    scene, checker, target = _scene_checker(robot, "light_switch", (1.0, 0.02, -0.05))
+    scene, checker, target = _scene_checker(robot, "light_switch", (1.0, 0.02, 0.0))
     plan = plan_action(robot, dbs["press"], checker, target, q_a=robot.home(), seed=0)
     _assert_valid_plan(robot, plan, checker, robot.home(), target, planner.action_spec("press").tolerance_m, contact=True)
     # only the hand may touch, and only what the switch is on: everything else is clear

@@ -152,3 +152,102 @@ def test_the_planning_budgets_are_settable_from_the_command_line(capsys) -> None
         main(["plan", "--help"])
     out = capsys.readouterr().out
     assert "--time-limit S" in out and "--max-expansions N" in out
+
+
+DATA_SCENES = Path(__file__).parent / "data" / "scenes"
+
+
+def test_a_press_orientation_sets_the_direction_the_hand_moves_into_the_switch() -> None:
+    from blendwalk.action import plan_scene_action
+    from blendwalk.config import load_robot_config
+    from planner.whole_body import hand_approach_error_deg
+
+    robot = load_robot_config("bw_humanoid").robot
+    scene = planner.load_scene(DATA_SCENES / "lwall_switch.toml")
+    np.testing.assert_allclose(scene.target.approach_in_world, [0.0, 1.0, 0.0], atol=1e-12)  # rpy (0, 0, 90): +y
+    placed = plan_scene_action(scene, robot, seed=0)
+    assert placed is not None and placed.plan.success, placed.plan.reason if placed else "no placement"
+    wb = placed.whole_body
+    assert wb.approach_error_deg is not None and wb.approach_error_deg <= 15.0
+    # measured again from the motion itself: the hand's last 2 cm before the stroke run into the side wall's face
+    assert hand_approach_error_deg(robot, "right", placed.plan, placed.base_pose, np.array([0.0, 1.0, 0.0])) <= 15.0
+    assert abs(wb.placement[2] - np.pi / 2) <= np.radians(15.0)  # the body faces the side wall
+    # without the orientation nothing is asked of the approach, and none is reported
+    free = replace(scene, target=replace(scene.target, orientation_in_world=None))
+    other = plan_scene_action(free, robot, seed=0)
+    assert other is not None and other.plan.success and other.whole_body.approach_error_deg is None
+
+
+def test_an_orientation_for_an_action_without_an_approach_is_refused_naming_the_field(tmp_path: Path) -> None:
+    text = (SCENES / "point_over.toml").read_text().replace('action = "point"',
+                                                             'action = "point"\norientation_rpy_deg = [0, 0, 90]')
+    (tmp_path / "s.toml").write_text(text.replace('"assets/', f'"{SCENES}/assets/').replace(
+        'robot = "../robots/', f'robot = "{SCENES.parent}/robots/'))
+    with pytest.raises(planner.ConfigError) as err:
+        planner.load_scene(tmp_path / "s.toml")
+    assert "target.orientation_rpy_deg" in str(err.value) and "press" in str(err.value)
+
+
+def test_the_approach_is_the_hands_travel_over_its_last_two_centimetres() -> None:
+    from planner.actions.metrics import approach_error_deg
+
+    path = np.array([[0.0, 0.0, -0.1], [0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.03, 0.0, 0.0]])
+    assert approach_error_deg(path, np.array([1.0, 0.0, 0.0])) == pytest.approx(0.0, abs=1e-9)
+    assert approach_error_deg(path, np.array([0.0, 1.0, 0.0])) == pytest.approx(90.0)
+    assert np.isnan(approach_error_deg(path[2:], np.array([1.0, 0.0, 0.0])))  # 2 cm of path were never travelled
+    # a hook just before the stroke counts: the last 2 cm come up from below
+    hook = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.05, 0.0, 0.02]])
+    assert approach_error_deg(hook, np.array([1.0, 0.0, 0.0])) == pytest.approx(90.0)
+
+
+def test_a_reach_region_with_an_approach_takes_only_placements_facing_along_it() -> None:
+    from planner.locomotion.astar import ReachRegion
+
+    region = ReachRegion((1.0, 0.0), 0.08, 0.24, approach_xy=(1.0, 0.0))
+    assert region.contains(0.85, 0.0, 0.0) and region.contains(0.85, 0.0, np.radians(14.0))
+    assert not region.contains(0.85, 0.0, np.radians(20.0))
+    assert ReachRegion((1.0, 0.0), 0.08, 0.24).contains(0.85, 0.0, np.radians(20.0))
+    # the floor guide's goal: positions from which the target can be faced with such a heading
+    ok = region.approachable(np.array([[0.85, 0.0], [1.0, 0.15], [1.15, 0.0]]))
+    assert ok.tolist() == [True, False, False]
+
+
+def _cubby(closed: bool) -> list[planner.Obstacle]:
+    """A shelf cubby (12 cm inside) around (1.0, 0.0, 0.4), open toward the robot unless ``closed``."""
+    centre = np.array([1.0, 0.0, 0.4])
+    walls = []
+    for axis in range(3):
+        for sign in (-1, 1):
+            if axis == 0 and sign == -1 and not closed:
+                continue
+            size = np.full(3, 0.14)
+            size[axis] = 0.01
+            c = centre.copy()
+            c[axis] += sign * 0.065
+            walls.append(planner.BoxObstacle(f"cubby_{'xyz'[axis]}{'+' if sign > 0 else '-'}",
+                                             planner.make_transform(c), size))
+    return walls
+
+
+def test_an_enclosed_target_fails_at_once_naming_what_closes_it() -> None:
+    from blendwalk.action import plan_scene_action
+    from blendwalk.config import load_robot_config
+    from planner.whole_body import enclosing_obstacles
+
+    robot = load_robot_config("bw_humanoid").robot
+    light = planner.load_scene(SCENES / "light_switch.toml")
+    target = np.array([1.0, 0.0, 0.4])
+    assert enclosing_obstacles(_cubby(closed=False), target, 0.22) == []  # the open side is a way in
+    walls = enclosing_obstacles(_cubby(closed=True), target, 0.22)
+    assert sorted(walls) == sorted(o.name for o in _cubby(closed=True))
+    for action in ("press", "pour"):
+        scene = replace(light, obstacles=tuple(_cubby(closed=True)),
+                        target=replace(light.target, action=action, position_in_world_m=target))
+        placed = plan_scene_action(scene, robot, seed=0)
+        assert placed is not None and not placed.plan.success
+        assert "is enclosed: every straight way out of it within 0.22 m (the arm's length) meets" in placed.plan.reason
+        assert placed.whole_body.placements_tried == 0  # nothing was searched
+    # an open cubby is searched as any scene (whatever comes of it, it is not called enclosed)
+    scene = replace(light, obstacles=tuple(_cubby(closed=False)), target=replace(light.target, position_in_world_m=target))
+    placed = plan_scene_action(scene, robot, seed=0)
+    assert placed is not None and "enclosed" not in placed.plan.reason

@@ -9,6 +9,8 @@ An action is defined by a TOML file (``configs/actions/<name>/action.toml`` besi
     contact = true             # the hand may touch the obstacle the target sits on (a switch on a wall)
     stance_m = [0.08, 0.24]    # distances from the target to the body's placements tried
     arms = ["left", "right"]   # the arms its examples may act with (leave out for any)
+    approach_tolerance_deg = 15  # a target's orientation is honoured: the hand's last 2 cm run within this of its
+                                 # x axis (the direction into the surface); leave out for actions that take none
 
 Definitions are registered by name (:func:`register_action`, as ``blendwalk`` does for the shipped four and for
 those beside your clips) and looked up by the planner through the database's action name (:func:`action_spec`).
@@ -29,6 +31,7 @@ __all__ = ["ACTION_TARGETS", "ActionSpec", "action_names", "action_spec", "load_
 ACTION_TARGETS = ("position", "direction")
 MAX_TOLERANCE_M = 0.1
 MAX_STANCE_M = 5.0
+MAX_APPROACH_TOLERANCE_DEG = 90.0
 NAME_RE = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
 
 
@@ -40,6 +43,12 @@ class ActionSpec:
     contact: bool
     stance_m: tuple[float, float]
     arms: tuple[str, ...] = ()  # empty: any arm
+    approach_tolerance_deg: float | None = None  # None: a target orientation means nothing to this action
+
+    @property
+    def takes_orientation(self) -> bool:
+        """A target's orientation sets the direction the hand moves in at the stroke."""
+        return self.approach_tolerance_deg is not None
 
     @property
     def points(self) -> bool:
@@ -54,7 +63,7 @@ def load_action_spec(path: str | Path) -> ActionSpec:
     """An action definition from its TOML (see the module's text); ConfigError naming the field on bad input."""
     p = Path(path)
     f = Fields(load_toml(p), p).table("action")
-    f.reject_unknown(["name", "target", "tolerance_m", "contact", "stance_m", "arms"])
+    f.reject_unknown(["name", "target", "tolerance_m", "contact", "stance_m", "arms", "approach_tolerance_deg"])
     name = f.string("name")
     if not NAME_RE.match(name):
         raise f.error("name", "a lower-case name of letters, digits and _ (up to 32), e.g. 'wave'", repr(name))
@@ -62,9 +71,15 @@ def load_action_spec(path: str | Path) -> ActionSpec:
     if not 0.0 <= stance[0] < stance[1]:
         raise f.error("stance_m", "[nearest, farthest] distances with 0 <= nearest < farthest", list(stance))
     arms = tuple(f.strings("arms")) if f.has("arms") else ()
-    return ActionSpec(name, f.string("target", choices=ACTION_TARGETS),
-                      f.number("tolerance_m", positive=True, maximum=MAX_TOLERANCE_M), f.boolean("contact", False),
-                      (float(stance[0]), float(stance[1])), arms)
+    target = f.string("target", choices=ACTION_TARGETS)
+    approach = None
+    if f.has("approach_tolerance_deg"):
+        if target != "position":
+            raise f.error("approach_tolerance_deg", "nothing for a 'direction' target (a pointing ray has no approach)",
+                          f.data["approach_tolerance_deg"])
+        approach = f.number("approach_tolerance_deg", positive=True, maximum=MAX_APPROACH_TOLERANCE_DEG)
+    return ActionSpec(name, target, f.number("tolerance_m", positive=True, maximum=MAX_TOLERANCE_M),
+                      f.boolean("contact", False), (float(stance[0]), float(stance[1])), arms, approach)
 
 
 def register_action(spec: ActionSpec) -> None:

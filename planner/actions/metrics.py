@@ -5,7 +5,10 @@
   example frame at a similar normalised time; mean and max;
 * smoothness: log dimensionless jerk (LDLJ) of the end-effector path, and SPARC of its speed;
 * velocity profile: correlation of the end-effector speed profile with that of the
-  example most similar in duration, after time normalisation.
+  example most similar in duration, after time normalisation;
+* approach: the angle between the hand's direction of travel over its last
+  :data:`APPROACH_PATH_M` before the stroke and the direction the target asks for (a press
+  into its surface).
 """
 
 from __future__ import annotations
@@ -17,7 +20,10 @@ import numpy as np
 from ..model.robot import Robot
 from .action_db import ActionDatabase
 
-__all__ = ["MotionQuality", "motion_quality", "ldlj", "sparc", "example_distance"]
+__all__ = ["APPROACH_PATH_M", "MotionQuality", "approach_error_deg", "motion_quality", "ldlj", "sparc",
+           "example_distance"]
+
+APPROACH_PATH_M = 0.02  # the stretch of the hand's path before the stroke whose direction is its approach
 
 _TIME_WINDOW = 0.05  # "similar normalised time": within 5 % of the motion
 _PROFILE_SAMPLES = 50
@@ -45,6 +51,20 @@ def ldlj(path_m: np.ndarray, dt_s: float) -> float:
         return float("nan")
     dj = duration**3 / peak**2 * float(np.sum(np.sum(jerk**2, axis=1)) * dt_s)
     return float(-np.log(max(dj, 1e-300)))
+
+
+def approach_error_deg(hand_path_m: np.ndarray, direction: np.ndarray, path_m: float = APPROACH_PATH_M) -> float:
+    """Degrees between ``direction`` and the hand's travel over the last ``path_m`` of ``hand_path_m`` (N, 3), the
+    path up to the stroke (its last row); nan when the hand moves less than that."""
+    p = np.asarray(hand_path_m, dtype=float)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    if len(p) < 2 or s[-1] < path_m:
+        return float("nan")
+    k = int(np.searchsorted(s, s[-1] - path_m, side="right")) - 1
+    travel = p[-1] - p[max(k, 0)]
+    d = np.asarray(direction, dtype=float)
+    c = float(travel @ d / (np.linalg.norm(travel) * np.linalg.norm(d)))
+    return float(np.degrees(np.arccos(min(max(c, -1.0), 1.0))))
 
 
 def sparc(speed: np.ndarray, dt_s: float, cutoff_hz: float = 10.0, pad_to: int = 4096) -> float:

@@ -13,7 +13,8 @@ Format (all lengths in metres, angles in degrees where the key says ``_deg``)::
     [target]
     action = "press"                           # point | reach | press | pour
     position_m = [0.6, 0.0, 0.42]
-    orientation_rpy_deg = [0, 0, 0]            # optional
+    orientation_rpy_deg = [0, 0, 0]            # optional: the target frame's x axis is the direction the hand
+                                               # moves into it (a press into a wall facing the robot: [0, 0, 0])
     arm = "right"                              # optional
 
     [[obstacle]]
@@ -65,6 +66,11 @@ class Target:
     position_in_world_m: np.ndarray
     orientation_in_world: np.ndarray | None = None  # 3x3 rotation, when given
     arm: str | None = None
+
+    @property
+    def approach_in_world(self) -> np.ndarray | None:
+        """The unit direction the hand moves in at the stroke (the orientation's x axis), when one is given."""
+        return None if self.orientation_in_world is None else np.asarray(self.orientation_in_world)[:, 0].copy()
 
 
 @dataclass(frozen=True)
@@ -176,9 +182,15 @@ def load_scene(path: str | Path) -> Scene:
     orientation = None
     if tf.has("orientation_rpy_deg"):
         orientation = make_transform(None, np.radians(tf.vector("orientation_rpy_deg", 3, limit=MAX_ANGLE_DEG)))[:3, :3]
-    from ..actions.action_spec import action_names  # (here: the actions package imports this one)
+    from ..actions.action_spec import action_names, action_spec  # (here: the actions package imports this one)
 
-    target = Target(tf.string("action", choices=action_names()), tf.vector("position_m", 3, limit=MAX_EXTENT_M), orientation,
+    action = tf.string("action", choices=action_names())
+    if orientation is not None and not action_spec(action).takes_orientation:
+        takes = [a for a in action_names() if action_spec(a).takes_orientation]
+        raise tf.error("orientation_rpy_deg", f"no orientation for a {action!r} target (it is the direction the hand "
+                       f"moves into the target, for {', '.join(takes) or 'no action'}): leave it out",
+                       tf.data["orientation_rpy_deg"])
+    target = Target(action, tf.vector("position_m", 3, limit=MAX_EXTENT_M), orientation,
                     tf.string("arm") if tf.has("arm") else None)
     obstacles = tuple(_obstacle(f, i) for i, f in enumerate(root.tables("obstacle", [])))
     names = [o.name for o in obstacles]

@@ -109,12 +109,23 @@ class ReachRegion:
     min_distance_m: float
     max_distance_m: float
     max_heading_error_rad: float = math.radians(35.0)
+    # a target to be approached along a direction (a press into a wall): the body faces along ``approach_xy`` (a
+    # unit vector on the floor), within ``max_approach_error_rad``, as the examples push straight ahead of the body
+    approach_xy: tuple[float, float] | None = None
+    max_approach_error_rad: float = math.radians(15.0)
 
     def contains(self, x: float, y: float, yaw: float) -> bool:
         dx, dy = self.target_xy_m[0] - x, self.target_xy_m[1] - y
         d = math.hypot(dx, dy)
         err = abs((math.atan2(dy, dx) - yaw + math.pi) % (2 * math.pi) - math.pi)
-        return self.min_distance_m <= d <= self.max_distance_m and err <= self.max_heading_error_rad
+        return (self.min_distance_m <= d <= self.max_distance_m and err <= self.max_heading_error_rad
+                and self.approach_error_rad(yaw) <= self.max_approach_error_rad)
+
+    def approach_error_rad(self, yaw: float) -> float:
+        """The angle between the body's heading and the approach direction on the floor (0 without one)."""
+        if self.approach_xy is None:
+            return 0.0
+        return abs((yaw - math.atan2(self.approach_xy[1], self.approach_xy[0]) + math.pi) % (2 * math.pi) - math.pi)
 
     def distance_to(self, x: float, y: float) -> float:
         """How far (on the floor) a root at (x, y) is from the region's ring; 0 inside."""
@@ -125,6 +136,15 @@ class ReachRegion:
         """:meth:`distance_to` for (N, 2) positions."""
         d = np.hypot(xy[:, 0] - self.target_xy_m[0], xy[:, 1] - self.target_xy_m[1])
         return np.maximum(0.0, np.maximum(d - self.max_distance_m, self.min_distance_m - d))
+
+    def approachable(self, xy: np.ndarray) -> np.ndarray:
+        """(N,) bool: roots at ``xy`` (N, 2) that can face the target and the approach direction at once (the target
+        within the facing tolerance of a heading within the approach's); all True without one."""
+        if self.approach_xy is None:
+            return np.ones(len(xy), dtype=bool)
+        bearing = np.arctan2(self.target_xy_m[1] - xy[:, 1], self.target_xy_m[0] - xy[:, 0])
+        err = np.abs((bearing - math.atan2(self.approach_xy[1], self.approach_xy[0]) + math.pi) % (2 * math.pi) - math.pi)
+        return err <= self.max_approach_error_rad + self.max_heading_error_rad
 
 
 @dataclass(frozen=True)

@@ -83,7 +83,8 @@ def build_floor_guide(body_checker: CollisionChecker, q_stand: np.ndarray, base_
         weights.append(np.full(int(ok.sum()), cell_m * math.hypot(di, dj)))
     graph = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))),
                        shape=(nx * ny, nx * ny)).tocsr()
-    goal = free & (region.distances_to(np.column_stack([X.ravel(), Y.ravel()])).reshape(nx, ny) == 0.0)
+    cells = np.column_stack([X.ravel(), Y.ravel()])
+    goal = free & ((region.distances_to(cells) == 0.0) & region.approachable(cells)).reshape(nx, ny)
     distance = np.full((nx, ny), np.inf)
     if goal.any():
         dist = dijkstra(graph, directed=False, indices=idx[goal], min_only=True)
