@@ -1,0 +1,70 @@
+"""The scene suite: scenes of the kinds a user writes (tests/data/scenes), each with what must come of it on each
+legged robot: solved (and then the hand within the action's tolerance, the approach within its tolerance where the
+target asks for one, the arm that must act), or a failure whose reason names its cause (never a time limit)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import planner
+from blendwalk.action import plan_scene_action
+from blendwalk.config import load_robot_config
+
+SUITE = Path(__file__).parent / "data" / "scenes"
+ROBOTS = ("bw_humanoid", "op3")
+
+# scene -> robot -> expected: "solved", "solved:left" (with that arm), or "fails:<words of the reason>"
+EXPECTED: dict[str, dict[str, str]] = {
+    "closed_box": dict.fromkeys(ROBOTS, "fails:is enclosed: every straight way out of it"),
+    "corridor": dict.fromkeys(ROBOTS, "solved"),
+    "doorway_point": dict.fromkeys(ROBOTS, "solved"),
+    "elevator_button": dict.fromkeys(ROBOTS, "solved"),
+    "facing_away": dict.fromkeys(ROBOTS, "solved"),
+    "left_switch": dict.fromkeys(ROBOTS, "solved:left"),
+    "lwall_switch": dict.fromkeys(ROBOTS, "solved:right"),
+    "pour_vase": {"bw_humanoid": "solved", "op3": "fails:inverse blending: out of reach, best"},
+    "shelf_cubby": dict.fromkeys(ROBOTS, "solved"),
+    "start_in_wall": dict.fromkeys(ROBOTS, "fails:stands inside obstacle 'wall': move the start"),
+    "table_button_pillar": dict.fromkeys(ROBOTS, "solved"),
+    "too_high": dict.fromkeys(ROBOTS, "fails:the target is 0.90 m above the floor; the right arm's press examples "
+                                      "reach from"),
+}
+
+
+def test_the_suite_covers_every_scene_file() -> None:
+    assert sorted(p.stem for p in SUITE.glob("*.toml")) == sorted(EXPECTED)
+    kinds = {o.kind for p in SUITE.glob("*.toml") for o in planner.load_scene(p).obstacles}
+    assert kinds >= {"box", "cylinder", "mesh", "pointcloud"}
+    actions = {planner.load_scene(p).target.action for p in SUITE.glob("*.toml")}
+    assert actions == {"press", "reach", "point", "pour"}
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+@pytest.mark.parametrize("scene_name", sorted(EXPECTED))
+def test_scene(scene_name: str, robot_name: str) -> None:
+    scene = planner.load_scene(SUITE / f"{scene_name}.toml")
+    robot = load_robot_config(robot_name).robot
+    expected = EXPECTED[scene_name][robot_name]
+    placed = plan_scene_action(scene, robot, seed=0)
+    assert placed is not None
+    plan, wb = placed.plan, placed.whole_body
+    if expected.startswith("fails:"):
+        assert not plan.success, f"{scene_name} on {robot_name} was expected to fail"
+        assert expected.removeprefix("fails:") in plan.reason, plan.reason
+        assert "time limit" not in plan.reason
+        return
+    assert plan.success, plan.reason
+    spec = planner.action_spec(scene.target.action)
+    if not spec.points:
+        assert plan.residual_m <= spec.tolerance_m
+    if ":" in expected:
+        assert placed.database.arm == expected.split(":")[1]
+    if scene.target.approach_in_world is not None:
+        assert spec.approach_tolerance_deg is not None
+        assert wb.approach_error_deg is not None and wb.approach_error_deg <= spec.approach_tolerance_deg
+    else:
+        assert wb.approach_error_deg is None
+    if robot.legged:
+        assert len(wb.footsteps) > 2  # every suite scene starts away from its target
