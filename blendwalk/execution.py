@@ -41,7 +41,7 @@ from .log import TrajectoryLog
 from .physics import PlannedMotion
 from .placement import PlacementSource, planar_of
 
-__all__ = ["Phase", "ExecutedRun", "ActionContext", "action_context", "run_phases"]
+__all__ = ["Phase", "ExecutedRun", "ActionContext", "action_context", "run_phases", "root_over_soles"]
 
 
 @dataclass(frozen=True)
@@ -290,10 +290,13 @@ def _closed_loop(bus: DynamixelBus, cfg: RobotConfig, planned: Phase, source: Pl
     for attempt in range(MAX_CORRECTIONS + 1):
         measured = source.measure()
         first = first or measured
-        base = robot.base_pose(measured.x_m, measured.y_m, measured.yaw_rad)
-        # the height the robot stood up to (lower than planned where its soles stand wide)
-        base[2, 3] = run.stand_root_z_m if run.stand_root_z_m is not None else planned.root_in_world[0][2, 3]
         q_now = _present_posture(bus, cfg)
+        # where the root is over the soles as the legs stand now (their sag leans the body): the action is re-planned
+        # from that pose; the height the robot stood up to without legs (lower than planned where the soles stand wide)
+        base = root_over_soles(robot, q_now, measured) if robot.legged else None
+        if base is None:
+            base = robot.base_pose(measured.x_m, measured.y_m, measured.yaw_rad)
+            base[2, 3] = run.stand_root_z_m if run.stand_root_z_m is not None else planned.root_in_world[0][2, 3]
         # the full clearance first; then half of it: the action as planned, the fallback, would pass closer still
         for share in (1.0, REPLAN_CLEARANCE_FALLBACK_SHARE):
             params = replace(context.params, clearance_m=share * context.params.clearance_m)
@@ -342,6 +345,30 @@ def _closed_loop(bus: DynamixelBus, cfg: RobotConfig, planned: Phase, source: Pl
     legs = sorted(j for leg in robot.legs.values() for j in leg.q_indices)
     q[:, legs] = _present_posture(bus, cfg)[legs]  # the planned stance's legs would shift the body where it stands
     return Phase(planned.name, planned.t_s, q, planned.root_in_world)
+
+
+def root_over_soles(robot: planner.Robot, q: np.ndarray, placement: planner.Placement) -> np.ndarray | None:
+    """The root's pose in the world with both soles flat on the floor in posture ``q`` (the servos' present angles)
+    and its floor placement ``placement``: its height and tilt are the legs' (what their joints give under the load
+    leans the body), its position and heading on the floor the placement's. None without two legs."""
+    if len(robot.legs) != 2:
+        return None
+    poses = robot.tree.fk(q)  # root frame
+    tilts, heights = [], []
+    for leg in robot.legs.values():
+        R_sole, p_sole = poses[leg.sole_link][:3, :3], poses[leg.sole_link][:3, 3]
+        R_root = R_sole.T  # the root's orientation in the sole's (floor-aligned) frame
+        tilts.append(R_root)
+        heights.append(-(R_root @ p_sole)[2])
+    R = tilts[0] + tilts[1]
+    u, _, vt = np.linalg.svd(R)  # the mean of the two rotations
+    R = u @ vt
+    yaw_now = math.atan2(R[1, 0], R[0, 0])
+    c, s = math.cos(placement.yaw_rad - yaw_now), math.sin(placement.yaw_rad - yaw_now)
+    T = np.eye(4)
+    T[:3, :3] = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R
+    T[:3, 3] = (placement.x_m, placement.y_m, float(np.mean(heights)))
+    return T
 
 
 def _log_placement(log: TrajectoryLog | None, source: str, planned: planner.Placement, measured: planner.Placement,

@@ -198,3 +198,25 @@ def test_a_walk_leg_keeps_its_gait_and_is_refused_when_far_beyond_its_drives(cfg
     far = replace(drive, no_load_speed_rad_s=drive.no_load_speed_rad_s * 0.5)
     with pytest.raises(planner.PlannerError, match="ask too much of a joint"):
         walk_leg(robot, feet, ahead, robot.home(), gait, drive=far)
+
+
+def test_the_action_is_replanned_from_the_root_as_the_legs_hold_it(cfg) -> None:  # type: ignore[no-untyped-def]
+    # the legs' sag leans the body: the root's pose over the two flat soles comes from the servos' present angles
+    from blendwalk.execution import root_over_soles
+
+    robot = cfg.robot
+    place = planner.Placement(0.4, -0.2, 0.3)
+    q = _crouch(robot, 0.4)
+    upright = root_over_soles(robot, q, place)
+    assert upright is not None
+    np.testing.assert_allclose(upright[:3, :3], planner.make_transform(None, (0.0, 0.0, 0.3))[:3, :3], atol=1e-9)
+    sole = robot.tree.fk(q)[robot.legs["left"].sole_link][:3, 3]
+    assert upright[2, 3] == pytest.approx(-sole[2], abs=1e-9) and tuple(upright[:2, 3]) == (0.4, -0.2)
+    leaning = q.copy()  # both ankles give 0.03 rad under the load: the body above them pitches by as much
+    for side in ("l", "r"):
+        leaning[robot.joint_names.index(f"{side}_ank_pitch")] += 0.03
+    T = root_over_soles(robot, leaning, place)
+    assert T is not None
+    pitch = math.atan2(-T[2, 0], math.hypot(T[0, 0], T[1, 0]))
+    assert abs(abs(pitch) - 0.03) < 1e-6  # (its sign is the ankle axis's)
+    assert math.atan2(T[1, 0], T[0, 0]) == pytest.approx(0.3, abs=1e-9)  # the heading stays the placement's
