@@ -19,7 +19,13 @@ from pathlib import Path
 import numpy as np
 
 import planner
-from planner.locomotion.astar import SegmentPath, distinct_successors, segment_paths, transition_transforms
+from planner.locomotion.astar import (
+    SegmentPath,
+    distinct_successors,
+    on_the_spot_segments,
+    segment_paths,
+    transition_transforms,
+)
 from planner.locomotion.gait import GAIT_SHAPES, PERIODS_S, choose_gait
 from planner.locomotion.leg_ik import leg_geometry
 from planner.locomotion.motion_graph import MotionGraph, WalkClip, build_motion_graph
@@ -174,7 +180,9 @@ def walking_for(robot: planner.Robot, graph: MotionGraph | None = None) -> Walki
     frame_time = g.clips[0].frame_time_s if g.clips else 1.0 / 30.0
     paths = segment_paths(g, scale, frame_time)
     transforms = transition_transforms(g, scale)
-    walking = Walking(g, paths, transforms, scale, distinct_successors(g, paths, transforms), arm_swing_cycle(robot))
+    walking = Walking(g, paths, transforms, scale,
+                      distinct_successors(g, paths, transforms, on_the_spot_segments(paths, scale)),
+                      arm_swing_cycle(robot))
     if key is not None:
         _WALKING[key] = walking
     return walking

@@ -32,6 +32,7 @@ BOB_M, SWAY_M = 0.012, 0.02
 ARM_SWING_RAD = 0.25
 WALK_HIP_HEIGHT_M = 0.915  # slightly crouched so the knee never locks
 STANCE_STAGGER_M = 0.04  # standing feet are not exactly side by side (keeps the crossing test unambiguous)
+PIVOT_RADIUS_M, PIVOT_SPEED_M_S, PIVOT_STEP_LENGTH_M = 0.2, 0.25, 0.28  # a turn on the spot: 0.7 rad per stride
 
 
 @dataclass(frozen=True)
@@ -45,7 +46,8 @@ class WalkSpec:
 
 
 def walking_specs(seed: int = 2011) -> list[WalkSpec]:
-    """Straight walks at three speeds, left and right turns of three radii, starts and stops."""
+    """Straight walks at three speeds, left and right turns of three radii, starts and stops, and turns on the
+    spot either way."""
     rng = np.random.default_rng([seed, 99])
     out = []
     for v in (0.8, 1.1, 1.4):
@@ -56,6 +58,11 @@ def walking_specs(seed: int = 2011) -> list[WalkSpec]:
             out.append(WalkSpec(f"walk_turn_{side}_r{r:.0f}", v, sgn * r, 3.0, "steady", 0.45 * v + 0.2))
     out.append(WalkSpec("walk_start", 1.0, 0.0, 3.0, "start", 0.65))
     out.append(WalkSpec("walk_stop", 1.0, 0.0, 3.0, "stop", 0.65))
+    # turning on the spot: short steps around a tight circle (the feet still pass each other, so the foot-crossing
+    # segmentation cuts them into steps like any walk), about 40 degrees a step
+    for side, sgn in (("left", 1.0), ("right", -1.0)):
+        out.append(WalkSpec(f"walk_pivot_{side}", PIVOT_SPEED_M_S, sgn * PIVOT_RADIUS_M, 3.0, "steady",
+                            PIVOT_STEP_LENGTH_M))
     return out
 
 

@@ -39,7 +39,15 @@ from .actions.metrics import approach_error_deg
 from .collision.collision import CollisionChecker
 from .collision.obstacles import Obstacle, SphereObstacle
 from .errors import PlannerError
-from .locomotion.astar import ReachRegion, SegmentPath, UnrollStats, WalkNode, unroll, walk_root_path
+from .locomotion.astar import (
+    ReachRegion,
+    SegmentPath,
+    UnrollStats,
+    WalkNode,
+    on_the_spot_segments,
+    unroll,
+    walk_root_path,
+)
 from .locomotion.floor_plan import build_floor_guide
 from .locomotion.footsteps import Footstep, footsteps_along, step_limit_violations, within_step_limits
 from .locomotion.gait import PERIODS_S, WalkCheck, check_walk, retime_steps
@@ -618,6 +626,22 @@ def hand_approach_error_deg(robot: Robot, arm: str, plan: ActionPlan, base: np.n
     return approach_error_deg(hand, base[:3, :3].T @ np.asarray(approach, dtype=float))
 
 
+TURN_ON_THE_SPOT_RAD = math.radians(90.0)  # a walk may start by turning on the spot when its target is further round
+
+
+def _start_segments(robot: Robot, graph: MotionGraph, paths: list[SegmentPath], start: tuple[float, float, float],
+                    target: np.ndarray) -> list[int] | None:
+    """The segments a walk may start with: any (None) when the target lies more than TURN_ON_THE_SPOT_RAD off the
+    start's heading; otherwise all but the turns on the spot (a walk sets off toward a target it already faces)."""
+    off = abs((math.atan2(float(target[1]) - start[1], float(target[0]) - start[0]) - start[2] + math.pi)
+              % (2 * math.pi) - math.pi)
+    if off > TURN_ON_THE_SPOT_RAD or "left" not in robot.legs:
+        return None
+    legs = leg_geometry(robot, "left")
+    spots = on_the_spot_segments(paths, legs.thigh_m + legs.shank_m)
+    return [i for i in graph.kept.tolist() if i not in spots]
+
+
 def _standing_placement(steps: list[Footstep]) -> tuple[float, float, float]:
     a, b = steps[-1], steps[-2]
     yaw = math.atan2(math.sin(a.yaw_rad) + math.sin(b.yaw_rad), math.cos(a.yaw_rad) + math.cos(b.yaw_rad))
@@ -853,7 +877,7 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
     node: WalkNode
     for node in unroll(graph, paths, transforms, start, region, sweep_collides, max_expansions=p.max_expansions,
                        stats=ustats, deadline=lambda: time.perf_counter() > deadline_at, guide=guide,
-                       successors=successors):
+                       successors=successors, start_segments=_start_segments(robot, graph, paths, start, target)):
         stats["ms_walk_search"] += (time.perf_counter() - t_search) * 1e3
         root_path = walk_root_path(node, paths)
         steps = footsteps_along(root_path, robot.steps)

@@ -68,3 +68,29 @@ def test_scene(scene_name: str, robot_name: str) -> None:
         assert wb.approach_error_deg is None
     if robot.legged:
         assert len(wb.footsteps) > 2  # every suite scene starts away from its target
+
+
+def test_a_start_facing_away_turns_on_the_spot_first() -> None:
+    import numpy as np
+
+    scene = planner.load_scene(SUITE / "facing_away.toml")
+    placed = plan_scene_action(scene, load_robot_config("bw_humanoid").robot, seed=0)
+    assert placed is not None and placed.plan.success, placed.plan.reason if placed else ""
+    steps = placed.whole_body.footsteps
+    start = np.array([scene.start.x_m, scene.start.y_m])
+    # within its first ten steps the robot turns at least 100 degrees, its feet within 12 cm of where it stood
+    turned = abs(float(np.unwrap([s.yaw_rad for s in steps[:12]])[-1]) - scene.start.yaw_rad)
+    assert turned >= np.radians(100.0), np.degrees(turned)
+    assert max(float(np.hypot(s.x_m - start[0], s.y_m - start[1])) for s in steps[:12]) <= 0.12
+    # the turn-on-the-spot clips are in the motion graph, with transitions in and out of them
+    from blendwalk.locomotion import cached_graph
+
+    graph = cached_graph()
+    names = [c.name for c in graph.clips]
+    for side in ("left", "right"):
+        pivot = names.index(f"walk_pivot_{side}")
+        kept = [i for i in graph.kept.tolist() if graph.segments[i].clip == pivot]
+        assert kept
+        ins = [t for t in graph.kept_transitions() if t.target in kept and graph.segments[t.source].clip != pivot]
+        outs = [t for t in graph.kept_transitions() if t.source in kept and graph.segments[t.target].clip != pivot]
+        assert ins and outs

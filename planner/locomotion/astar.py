@@ -24,13 +24,16 @@ import numpy as np
 from .motion_graph import MotionGraph, WalkClip, _heading
 
 __all__ = ["SegmentPath", "WalkNode", "ReachRegion", "segment_paths", "transition_transforms", "unroll",
-           "distinct_successors",
+           "distinct_successors", "on_the_spot_segments", "ON_THE_SPOT_RADIUS_LEGS",
            "walk_root_path", "se2", "se2_xyyaw"]
 
 SWEEP_STRIDE = 2  # root poses checked along a segment: every SWEEP_STRIDE-th frame and the last
 _CELL_M = 0.03  # closed-set resolution of the search (position)
 _CELL_RAD = math.pi / 12  # (heading)
 DEFAULT_GREED = 2.0
+
+
+ON_THE_SPOT_RADIUS_LEGS = 0.5  # a segment turning around a circle smaller than this (in leg lengths) turns on the spot
 
 
 def se2(x: float, y: float, yaw: float) -> np.ndarray:
@@ -172,13 +175,29 @@ class UnrollStats:
     candidates: int = 0
 
 
+def on_the_spot_segments(paths: list[SegmentPath], leg_m: float) -> set[int]:
+    """The segments that turn on the spot: around a circle of radius (path length over turn) under
+    ON_THE_SPOT_RADIUS_LEGS leg lengths ``leg_m``."""
+    out = set()
+    for p in paths:
+        turn = abs(float(p.yaw_rad[-1] - p.yaw_rad[0]))
+        length = float(np.linalg.norm(np.diff(p.root_xy_m, axis=0), axis=1).sum())
+        if turn > 1e-6 and length < ON_THE_SPOT_RADIUS_LEGS * leg_m * turn:
+            out.add(p.segment)
+    return out
+
+
 def distinct_successors(graph: MotionGraph, paths: list[SegmentPath], transforms: dict[tuple[int, int], np.ndarray],
-                        ) -> dict[int, list[int]]:
+                        start_only: set[int] | frozenset[int] = frozenset()) -> dict[int, list[int]]:
     """For each segment, its successors with one per distinct outcome: successors whose segment ends in the same
     floor cell and heading cell on the same crossing phase (in the source's frame) would be merged by the search
-    anyway, so only the shortest of them is kept (the swept-volume checks of the others are saved)."""
+    anyway, so only the shortest of them is kept (the swept-volume checks of the others are saved). Segments in
+    ``start_only`` (turns on the spot) follow only each other: a walk turns on the spot before it sets off, never
+    on its way (there every heading variant of every place would be one more placement to try)."""
     best: dict[tuple[int, int, int, int, int], tuple[float, int]] = {}
     for (s, t), M in transforms.items():
+        if t in start_only and s not in start_only:
+            continue
         x, y, yaw = se2_xyyaw(M @ paths[t].end)
         key = (s, graph.segments[t].phase, round(x / _CELL_M), round(y / _CELL_M), round(yaw / _CELL_RAD))
         if key not in best or paths[t].duration_s < best[key][0]:
