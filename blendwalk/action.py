@@ -21,7 +21,7 @@ from planner.whole_body import WholeBodyParams, WholeBodyPlan, plan_whole_body
 from .databases import DEFAULT_SKELETON_MAP, load_action_database
 from .locomotion import DEFAULT_THRESHOLD, cached_graph, gait_for, walking_for
 
-__all__ = ["PlacedPlan", "plan_scene_action", "upper_body_links"]
+__all__ = ["PlacedPlan", "acted_with", "plan_scene_action", "upper_body_links"]
 
 
 def upper_body_links(robot: planner.Robot) -> list[str]:
@@ -108,6 +108,12 @@ def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0,
     plan = wb.action if wb.success else replace(wb.action, success=False, reason=wb.reason)
     return PlacedPlan(planner.Placement(*wb.placement), base, target_in_root, plan, upper.at(base),
                       wb.placements_tried, db, wb)
+
+
+def acted_with(scene: planner.Scene, arm: str) -> planner.Scene:
+    """``scene`` with its target's arm set to ``arm``, the one the plan acts with (a scene may name none: the
+    planner then chose). The dry run, its judge and the closed loop's re-plan use the scene's arm."""
+    return scene if scene.target.arm == arm else replace(scene, target=replace(scene.target, arm=arm))
 
 
 def _failed_action(reason: str, robot: planner.Robot) -> ActionPlan:

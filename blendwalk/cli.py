@@ -555,10 +555,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
 def _motion_of_plan_file(pf: Any, cfg: Any) -> Any:
     import planner
 
+    from .action import acted_with
     from .physics import PlannedMotion
 
     robot = cfg.robot
     scene = planner.load_scene(pf.scene) if pf.scene and Path(pf.scene).is_file() else None
+    if scene is not None and scene.target.arm is None and pf.summary.get("arm") in robot.arms:
+        scene = acted_with(scene, str(pf.summary["arm"]))  # the arm the planner chose (the scene named none)
     x, y, yaw = pf.summary.get("placement", [scene.start.x_m, scene.start.y_m, scene.start.yaw_rad] if scene
                                else [0.0, 0.0, 0.0])
     return PlannedMotion(robot, scene, pf.times_s, pf.q_in_order(robot.joint_names),
@@ -566,6 +569,7 @@ def _motion_of_plan_file(pf: Any, cfg: Any) -> Any:
 
 
 def cmd_dry_run(args: argparse.Namespace) -> int:
+    from .action import acted_with
     from .config import load_robot_config
     from .dryrun import dry_run_plan
     from .fault_flags import faults_from_args
@@ -585,7 +589,8 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
         if not placed.plan.success:
             raise UserError(f"planning {scene.name!r} failed: {placed.plan.reason}")
         wb = placed.whole_body
-        motion = PlannedMotion(cfg.robot, scene, wb.t_s, wb.q, wb.root_in_world, wb.handover_t_s)
+        motion = PlannedMotion(cfg.robot, acted_with(scene, placed.database.arm), wb.t_s, wb.q, wb.root_in_world,
+                               wb.handover_t_s)
         label, steps, summary = scene.name, footstep_rows(wb.footsteps), {"scene": scene.name, "gait": gait_summary(wb)}
     summary.update({"source": str(source), "robot": cfg.robot.name})
     log_path = Path(args.log) if args.log else Path("out") / f"{label}_dryrun.mcap"

@@ -67,6 +67,7 @@ class ActionContext:
     gait: Gait | None = None  # for the walk's legs and corrective steps
     body_checker: planner.CollisionChecker | None = None  # the whole body, for the walk's legs and corrective steps
     arm_cycle: np.ndarray | None = None  # the arms' swing while walking
+    approach_in_world: np.ndarray | None = None  # the direction the hand moves into the target, when it asks for one
 
 
 def action_context(cfg: RobotConfig, scene: planner.Scene, gait: Gait | None = None) -> ActionContext:
@@ -77,7 +78,8 @@ def action_context(cfg: RobotConfig, scene: planner.Scene, gait: Gait | None = N
     upper = planner.CollisionChecker(robot, body.obstacle_set, links=upper_body_links(robot))
     walking = walking_for(robot)
     return ActionContext(robot, db, upper, np.asarray(scene.target.position_in_world_m, dtype=float),
-                         joint_drive(cfg), WholeBodyParams(), gait, body, walking.arm_cycle if walking else None)
+                         joint_drive(cfg), WholeBodyParams(), gait, body, walking.arm_cycle if walking else None,
+                         scene.target.approach_in_world)
 
 
 @dataclass
@@ -301,7 +303,7 @@ def _closed_loop(bus: DynamixelBus, cfg: RobotConfig, planned: Phase, source: Pl
         for share in (1.0, REPLAN_CLEARANCE_FALLBACK_SHARE):
             params = replace(context.params, clearance_m=share * context.params.clearance_m)
             timed = plan_action_at(robot, context.database, context.upper_checker, context.target_in_world_m, base,
-                                   q_now, context.drive, params)
+                                   q_now, context.drive, params, approach_in_world=context.approach_in_world)
             if timed.plan.success:
                 break
         _log_placement(log, source.name, run.planned_placement, measured, timed.plan.success, attempt)

@@ -303,15 +303,24 @@ class TimedAction:
 
 def plan_action_at(robot: Robot, db: ActionDatabase, upper_checker: CollisionChecker, target_in_world_m: np.ndarray,
                    base: np.ndarray, q_stance: np.ndarray, drive: JointDrive | None = None,
-                   params: WholeBodyParams | None = None, seed: int = 0) -> TimedAction:
+                   params: WholeBodyParams | None = None, seed: int = 0,
+                   approach_in_world: np.ndarray | None = None) -> TimedAction:
     """The action planned with the robot's root at ``base`` (where it was measured to stand) and the legs held at
     ``q_stance``'s, with the clearance of ``params``, re-timed under ``drive``: the closed loop at the hand-over
-    (the action planner takes milliseconds). ``plan.success`` says whether it worked."""
+    (the action planner takes milliseconds). ``plan.success`` says whether it worked; with ``approach_in_world``
+    (see :func:`plan_whole_body`) a motion approaching further off it than the action's tolerance fails."""
     p = params or WholeBodyParams()
     checker = upper_checker.with_clearance(p.clearance_m).at(base)
     target_in_root = transform_points(invert_transform(base), np.asarray(target_in_world_m, dtype=float)[None])[0]
     plan = plan_action(robot, db, checker, target_in_root, q_a=q_stance,
                        params=replace(p.action, n_max=p.action_n_max, joint_fallback=p.joint_fallback), seed=seed)
+    approach = _approach(db, approach_in_world)
+    if approach is not None and plan.success:
+        err = hand_approach_error_deg(robot, db.arm, plan, base, approach)
+        tolerance = action_spec(db.action).approach_tolerance_deg
+        if tolerance is not None and not err <= tolerance:
+            plan = replace(plan, success=False, reason=f"the hand approaches the target too far off the direction "
+                           f"it asks for ({err:.0f} deg; at most {tolerance:g})")
     if not plan.success:
         return TimedAction(plan, np.zeros(0), np.zeros((0, robot.tree.n_q)), base, 1.0)
     q = plan.q.copy()

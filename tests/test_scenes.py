@@ -172,6 +172,16 @@ def test_a_press_orientation_sets_the_direction_the_hand_moves_into_the_switch()
     # measured again from the motion itself: the hand's last 2 cm before the stroke run into the side wall's face
     assert hand_approach_error_deg(robot, "right", placed.plan, placed.base_pose, np.array([0.0, 1.0, 0.0])) <= 15.0
     assert abs(wb.placement[2] - np.pi / 2) <= np.radians(15.0)  # the body faces the side wall
+    # the closed loop's re-plan where the robot stands keeps to the approach too
+    from planner.whole_body import plan_action_at
+
+    q = wb.q[np.searchsorted(wb.t_s, wb.handover_t_s)]
+    ok = plan_action_at(robot, placed.database, placed.checker, scene.target.position_in_world_m, placed.base_pose, q,
+                        approach_in_world=np.array([0.0, 1.0, 0.0]))
+    assert ok.plan.success, ok.plan.reason
+    up = plan_action_at(robot, placed.database, placed.checker, scene.target.position_in_world_m, placed.base_pose, q,
+                        approach_in_world=np.array([0.0, 0.0, 1.0]))
+    assert not up.plan.success and "approaches the target too far off the direction it asks for" in up.plan.reason
     # without the orientation nothing is asked of the approach, and none is reported
     free = replace(scene, target=replace(scene.target, orientation_in_world=None))
     other = plan_scene_action(free, robot, seed=0)
@@ -251,3 +261,23 @@ def test_an_enclosed_target_fails_at_once_naming_what_closes_it() -> None:
     scene = replace(light, obstacles=tuple(_cubby(closed=False)), target=replace(light.target, position_in_world_m=target))
     placed = plan_scene_action(scene, robot, seed=0)
     assert placed is not None and "enclosed" not in placed.plan.reason
+
+
+def test_a_plan_with_no_arm_named_is_run_and_judged_with_the_arm_it_acts_with(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    # the light switch sits right of the robot's path: with no arm named the planner takes the right arm (the robot's
+    # first arm is the left); the dry run's judge and the closed loop's re-plan must use the right one too
+    from blendwalk.cli import _motion_of_plan_file, main
+    from blendwalk.config import load_robot_config
+    from blendwalk.planfile import load_plan
+    from tests.conftest import ROBOTS
+
+    text = (SCENES / "light_switch.toml").read_text()
+    text = text.replace('arm = "right"\n', "").replace('robot = "../robots/', f'robot = "{ROBOTS}/').replace(
+        '"assets/', f'"{SCENES}/assets/')
+    (tmp_path / "no_arm.toml").write_text(text)
+    cfg = load_robot_config("bw_humanoid")
+    assert next(iter(cfg.robot.arms)) == "left"
+    assert main(["plan", str(tmp_path / "no_arm.toml"), "--out", str(tmp_path / "p.npz"), "--quiet"]) == 0
+    assert "press with the right arm planned" in capsys.readouterr().out
+    motion = _motion_of_plan_file(load_plan(tmp_path / "p.npz"), cfg)
+    assert motion.scene is not None and motion.arm == "right"
