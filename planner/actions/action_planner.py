@@ -501,23 +501,31 @@ def _joint_fallback(search: _Search, robot: Robot, initial: np.ndarray, T: np.nd
                    iterations: int, seed: int, stats: PlanStats) -> np.ndarray | None:
     """M(w_g) (``initial``, at frames T) with its colliding window re-planned in joint space: first between the
     free postures t_delta before and after the window, then, failing that, over the whole reach (q_a to q_g).
-    The path is spread evenly by joint-space arc length over the window's samples."""
+    The acting arm's path is spread evenly by joint-space arc length over the window's samples; the other joints
+    the blend moves go straight from the window's first posture to its last (the motion is checked whole after)."""
     n = len(T)
     margin = int(round(search.t_delta / search.step))
-    cA, cB = search.kernels()
+    # only the acting arm is searched: the rest (the other arm's counter-motion, the head) goes on from the window's
+    # first posture to its last as the blend had it, instead of wandering through joint space with the search
+    arm = np.intersect1d(search.moving, np.asarray(robot.arm(search.db.arm).q_indices, dtype=np.int64))
+    joints = arm if len(arm) else search.moving
+    others = np.setdiff1d(search.moving, joints)
+    cA, cB = search.kernels(joints)
     q_ref = search.reference_posture()
     tree = robot.tree
     attempts = [(max(int(bad[0]) - margin, 0), min(int(bad[-1]) + margin, n - 1)), (0, n - 1)]
     for attempt, (i, j) in enumerate(dict.fromkeys(attempts)):
         # near the stroke of a contact action the hand may touch the target's obstacle: the contact checker there
         c = cB if (search.contact_checker is not None and T[j] >= search.t_contact) else cA
-        path, counters = joint_path(c, search.moving, tree.lower, tree.upper, q_ref, initial[i], initial[j],
+        path, counters = joint_path(c, joints, tree.lower, tree.upper, q_ref, initial[i], initial[j],
                                     seed=seed * 31 + attempt, max_iterations=iterations)
         stats.fallback_iterations += int(counters[0])
         stats.fallback_segments += int(counters[2])
         if path is not None:
             out = initial.copy()
             out[i:j + 1] = resample_by_arc_length(path, j - i + 1)
+            s = np.linspace(0.0, 1.0, j - i + 1)[:, None]
+            out[i:j + 1, others] = (1.0 - s) * initial[i, others] + s * initial[j, others]
             return out
     return None
 
