@@ -93,6 +93,10 @@ def _topp(t: np.ndarray, qs: np.ndarray, v_max: np.ndarray, a_max: np.ndarray) -
     return t_planned, np.concatenate([[0.0], np.cumsum(dt)])
 
 
+VELOCITY_PASSES = 4  # passes slowing the output steps that run over a velocity bound
+VELOCITY_MARGIN = 1e-3
+
+
 def retime(t_s: np.ndarray, q: np.ndarray, v_max: np.ndarray, a_max: np.ndarray,
            dt_s: float = OUTPUT_DT_S) -> Retiming:
     """The motion (t_s, q) (N, n_q) re-timed under ``v_max`` and ``a_max`` (n_q,), as the module describes. Still
@@ -127,4 +131,15 @@ def retime(t_s: np.ndarray, q: np.ndarray, v_max: np.ndarray, a_max: np.ndarray,
     t_out = np.arange(steps + 1) * dt_s
     s_out = np.interp(t_out, t_map, s_map)
     q_out = np.stack([np.interp(s_out, t, q[:, j]) for j in range(q.shape[1])], axis=1)
-    return Retiming(t[0] + t_out, q_out, s_out, float(t_map[-1] / (t[-1] - t[0])), slowest)
+    # TOPP-RA timed a spline through the samples; read back through the samples themselves, a sharp corner (a
+    # joint-space path's) can still run up to ~15 % over a velocity bound for a step: those steps are slowed
+    for _ in range(VELOCITY_PASSES):
+        over = np.max(np.abs(np.diff(q_out, axis=0)) / (dt_s * np.maximum(v_max, 1e-12)), axis=1)
+        if over.max(initial=0.0) <= 1.0 + 1e-9:
+            break
+        t_new = np.concatenate([[0.0], np.cumsum(dt_s * np.maximum(over, 1.0) * (1.0 + VELOCITY_MARGIN))])
+        steps = max(int(np.ceil(t_new[-1] / dt_s - 1e-9)), 1)  # whole output steps again (a step faster at most)
+        s_out = np.interp(np.arange(steps + 1) * (t_new[-1] / steps), t_new, s_out)
+        q_out = np.stack([np.interp(s_out, t, q[:, j]) for j in range(q.shape[1])], axis=1)
+        t_out = np.arange(steps + 1) * dt_s
+    return Retiming(t[0] + t_out, q_out, s_out, float(t_out[-1] / (t[-1] - t[0])), slowest)
