@@ -3,6 +3,7 @@ only where it must be, soles planted while standing up, clearance from obstacles
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -220,3 +221,18 @@ def test_the_action_is_replanned_from_the_root_as_the_legs_hold_it(cfg) -> None:
     pitch = math.atan2(-T[2, 0], math.hypot(T[0, 0], T[1, 0]))
     assert abs(abs(pitch) - 0.03) < 1e-6  # (its sign is the ankle axis's)
     assert math.atan2(T[1, 0], T[0, 0]) == pytest.approx(0.3, abs=1e-9)  # the heading stays the placement's
+
+
+def test_re_timing_keeps_a_sharp_cornered_path_within_its_velocity_bounds() -> None:
+    # a joint-space path (RRT-Connect's: straight segments meeting at sharp corners), read back through its samples
+    # after TOPP-RA timed a spline through them, must not run over a bound for a step either
+    rng = np.random.default_rng(3)
+    corners = np.cumsum(rng.normal(scale=0.6, size=(6, 3)), axis=0)
+    q = np.concatenate([np.linspace(a, b, 12, endpoint=False) for a, b in itertools.pairwise(corners)]
+                       + [corners[-1:]])
+    t = np.linspace(0.0, 1.0, len(q))
+    v_max, a_max = np.array([2.0, 3.0, 4.0]), np.array([40.0, 40.0, 40.0])
+    r = retime(t, q, v_max, a_max, 0.01)
+    v = np.abs(np.diff(r.q, axis=0)) / np.diff(r.t_s)[:, None]
+    assert np.all(v <= v_max * 1.02), (v / v_max).max()
+    np.testing.assert_allclose(r.q[[0, -1]], q[[0, -1]], atol=1e-9)

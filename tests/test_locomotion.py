@@ -240,6 +240,12 @@ def test_where_the_blending_space_is_blocked_the_whole_body_planner_falls_back_t
         wb = plan_whole_body(robot, db, body, upper, target_w, (0.0, 0.0, 0.0), None, None, None)
         assert wb.success and wb.action is not None and wb.action.fallback, wb.reason
         assert not upper.at(base).exact_collides(wb.q).any()
+        # the fallback searched the acting arm only: the other hand moves as the blend moves it, not across the body
+        other = robot.arm("left").end_effector_link
+        fall = robot.tree.fk_batch(wb.action.q)[:, other, :3, 3]
+        blend = robot.tree.fk_batch(db.blend(wb.action.weights_goal)[: db.stroke_frame + 1])[:, other, :3, 3]
+        moved = float(np.linalg.norm(fall - fall[0], axis=1).max())
+        assert moved <= float(np.linalg.norm(blend - blend[0], axis=1).max()) + 0.01, moved
         break
     else:
         pytest.fail("no blocked problem found")

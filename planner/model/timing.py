@@ -93,8 +93,7 @@ def _topp(t: np.ndarray, qs: np.ndarray, v_max: np.ndarray, a_max: np.ndarray) -
     return t_planned, np.concatenate([[0.0], np.cumsum(dt)])
 
 
-VELOCITY_PASSES = 4  # passes slowing the output steps that run over a velocity bound
-VELOCITY_MARGIN = 1e-3
+VELOCITY_MARGIN = 1e-3  # the output stays this share under a velocity bound where the read-back is slowed
 
 
 def retime(t_s: np.ndarray, q: np.ndarray, v_max: np.ndarray, a_max: np.ndarray,
@@ -132,14 +131,20 @@ def retime(t_s: np.ndarray, q: np.ndarray, v_max: np.ndarray, a_max: np.ndarray,
     s_out = np.interp(t_out, t_map, s_map)
     q_out = np.stack([np.interp(s_out, t, q[:, j]) for j in range(q.shape[1])], axis=1)
     # TOPP-RA timed a spline through the samples; read back through the samples themselves, a sharp corner (a
-    # joint-space path's) can still run up to ~15 % over a velocity bound for a step: those steps are slowed
-    for _ in range(VELOCITY_PASSES):
-        over = np.max(np.abs(np.diff(q_out, axis=0)) / (dt_s * np.maximum(v_max, 1e-12)), axis=1)
-        if over.max(initial=0.0) <= 1.0 + 1e-9:
-            break
-        t_new = np.concatenate([[0.0], np.cumsum(dt_s * np.maximum(over, 1.0) * (1.0 + VELOCITY_MARGIN))])
-        steps = max(int(np.ceil(t_new[-1] / dt_s - 1e-9)), 1)  # whole output steps again (a step faster at most)
-        s_out = np.interp(np.arange(steps + 1) * (t_new[-1] / steps), t_new, s_out)
-        q_out = np.stack([np.interp(s_out, t, q[:, j]) for j in range(q.shape[1])], axis=1)
+    # joint-space path's) could still run over a velocity bound for a step: the time map is slowed, segment by
+    # segment of the samples, to the bound the straight segment between two samples sets
+    grid = np.union1d(s_map, t)
+    t_grid = np.interp(grid, s_map, t_map)
+    slope = np.abs(np.diff(q, axis=0)) / np.maximum(np.diff(t), 1e-12)[:, None]  # dq/ds on each sample segment
+    seg = np.clip(np.searchsorted(t, 0.5 * (grid[1:] + grid[:-1])) - 1, 0, len(t) - 2)
+    rate = np.min(np.where(slope[seg] > 1e-12, np.maximum(v_max, 1e-12) / np.maximum(slope[seg], 1e-12), np.inf),
+                  axis=1)  # the fastest ds/dt each interval allows
+    dt_grid = np.maximum(np.diff(t_grid), np.diff(grid) / rate * (1.0 + VELOCITY_MARGIN))
+    if np.any(dt_grid > np.diff(t_grid) + 1e-12):
+        t_grid = np.concatenate([[0.0], np.cumsum(dt_grid)])
+        steps = max(int(np.ceil(t_grid[-1] / dt_s - 1e-9)), 1)
+        t_grid = t_grid * (steps * dt_s / t_grid[-1])  # whole output steps: at most one step slower
         t_out = np.arange(steps + 1) * dt_s
+        s_out = np.interp(t_out, t_grid, grid)
+        q_out = np.stack([np.interp(s_out, t, q[:, j]) for j in range(q.shape[1])], axis=1)
     return Retiming(t[0] + t_out, q_out, s_out, float(t_out[-1] / (t[-1] - t[0])), slowest)
