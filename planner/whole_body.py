@@ -314,13 +314,7 @@ def plan_action_at(robot: Robot, db: ActionDatabase, upper_checker: CollisionChe
     target_in_root = transform_points(invert_transform(base), np.asarray(target_in_world_m, dtype=float)[None])[0]
     plan = plan_action(robot, db, checker, target_in_root, q_a=q_stance,
                        params=replace(p.action, n_max=p.action_n_max, joint_fallback=p.joint_fallback), seed=seed)
-    approach = _approach(db, approach_in_world)
-    if approach is not None and plan.success:
-        err = hand_approach_error_deg(robot, db.arm, plan, base, approach)
-        tolerance = action_spec(db.action).approach_tolerance_deg
-        if tolerance is not None and not err <= tolerance:
-            plan = replace(plan, success=False, reason=f"the hand approaches the target too far off the direction "
-                           f"it asks for ({err:.0f} deg; at most {tolerance:g})")
+    plan = _kept_to_approach(robot, db, plan, base, _approach(db, approach_in_world))
     if not plan.success:
         return TimedAction(plan, np.zeros(0), np.zeros((0, robot.tree.n_q)), base, 1.0)
     q = plan.q.copy()
@@ -501,10 +495,11 @@ def scene_conflicts(robot: Robot, body_checker: CollisionChecker, target_in_worl
                             f"{depth * 1000:.0f} mm inside obstacle {o.name!r}: a {action} target must be on its "
                             "surface or in free space"))
     if not action_spec(action).points and not out:  # (a target inside a solid is also closed in: said above)
-        walls = enclosing_obstacles(obstacles, target, arm_length_m(robot))
+        reach = arm_length_m(robot)
+        walls = enclosing_obstacles(obstacles, target, reach)
         if walls:
             out.append(("target.position_m", f"the target {tuple(round(float(v), 3) for v in target)} is enclosed: "
-                        f"every straight way out of it within {arm_length_m(robot):.2f} m (the arm's length) meets "
+                        f"every straight way out of it within {reach:.2f} m (the arm's length) meets "
                         f"{', '.join(repr(w) for w in walls)}, so no hand gets in: open a side or move the target"))
     base = robot.base_pose(*start)
     if body_checker.at(base).collides(robot.home()):  # name the obstacle nearest the body's joints and capsules
@@ -651,6 +646,21 @@ def _start_segments(robot: Robot, graph: MotionGraph, paths: list[SegmentPath], 
     return [i for i in graph.kept.tolist() if i not in spots]
 
 
+def _kept_to_approach(robot: Robot, db: ActionDatabase, plan: ActionPlan, base: np.ndarray,
+                      approach: np.ndarray | None) -> ActionPlan:
+    """``plan``, failed when its hand approaches the target further off ``approach`` (checked by :func:`_approach`)
+    than the action's tolerance; as it is without an approach or when it failed already."""
+    if approach is None or not plan.success:
+        return plan
+    err = hand_approach_error_deg(robot, db.arm, plan, base, approach)
+    tolerance = action_spec(db.action).approach_tolerance_deg
+    assert tolerance is not None  # _approach checked it
+    if err <= tolerance:
+        return plan
+    return replace(plan, success=False, reason=f"the hand approaches the target too far off the direction it asks "
+                   f"for ({err:.0f} deg; at most {tolerance:g})")
+
+
 def _standing_placement(steps: list[Footstep]) -> tuple[float, float, float]:
     a, b = steps[-1], steps[-2]
     yaw = math.atan2(math.sin(a.yaw_rad) + math.sin(b.yaw_rad), math.cos(a.yaw_rad) + math.cos(b.yaw_rad))
@@ -704,14 +714,7 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
                            params=replace(action_params, joint_fallback=True) if fallback else action_params, seed=seed)
         stats["ms_actions"] += (time.perf_counter() - t0) * 1e3
         stats["placements_tried"] += 1
-        if approach is not None and plan.success:
-            err = hand_approach_error_deg(robot, db.arm, plan, base, approach)
-            tolerance = action_spec(db.action).approach_tolerance_deg
-            assert tolerance is not None  # _approach checked it
-            if not err <= tolerance:
-                plan = replace(plan, success=False, reason=f"the hand approaches the target too far off the direction "
-                               f"it asks for ({err:.0f} deg; at most {tolerance:g})")
-        return plan, base
+        return _kept_to_approach(robot, db, plan, base, approach), base
 
     retimed: dict[str, float] = {}
 

@@ -127,9 +127,6 @@ def retime(t_s: np.ndarray, q: np.ndarray, v_max: np.ndarray, a_max: np.ndarray,
     s_map, t_map = np.concatenate(src), np.concatenate(dst)
     steps = max(int(np.ceil(t_map[-1] / dt_s - 1e-9)), 1)  # a whole number of output steps, ending on the last
     t_map = t_map * (steps * dt_s / t_map[-1])  # posture: at most one step slower
-    t_out = np.arange(steps + 1) * dt_s
-    s_out = np.interp(t_out, t_map, s_map)
-    q_out = np.stack([np.interp(s_out, t, q[:, j]) for j in range(q.shape[1])], axis=1)
     # TOPP-RA timed a spline through the samples; read back through the samples themselves, a sharp corner (a
     # joint-space path's) could still run over a velocity bound for a step: the time map is slowed, segment by
     # segment of the samples, to the bound the straight segment between two samples sets
@@ -141,10 +138,10 @@ def retime(t_s: np.ndarray, q: np.ndarray, v_max: np.ndarray, a_max: np.ndarray,
                   axis=1)  # the fastest ds/dt each interval allows
     dt_grid = np.maximum(np.diff(t_grid), np.diff(grid) / rate * (1.0 + VELOCITY_MARGIN))
     if np.any(dt_grid > np.diff(t_grid) + 1e-12):
-        t_grid = np.concatenate([[0.0], np.cumsum(dt_grid)])
-        steps = max(int(np.ceil(t_grid[-1] / dt_s - 1e-9)), 1)
-        t_grid = t_grid * (steps * dt_s / t_grid[-1])  # whole output steps: at most one step slower
-        t_out = np.arange(steps + 1) * dt_s
-        s_out = np.interp(t_out, t_grid, grid)
-        q_out = np.stack([np.interp(s_out, t, q[:, j]) for j in range(q.shape[1])], axis=1)
+        s_map, t_map = grid, np.concatenate([[0.0], np.cumsum(dt_grid)])
+        steps = max(int(np.ceil(t_map[-1] / dt_s - 1e-9)), 1)
+        t_map = t_map * (steps * dt_s / t_map[-1])
+    t_out = np.arange(steps + 1) * dt_s
+    s_out = np.interp(t_out, t_map, s_map)
+    q_out = np.stack([np.interp(s_out, t, q[:, j]) for j in range(q.shape[1])], axis=1)
     return Retiming(t[0] + t_out, q_out, s_out, float(t_out[-1] / (t[-1] - t[0])), slowest)
