@@ -90,7 +90,11 @@ def test_press_touches_the_switch(setup) -> None:  # type: ignore[no-untyped-def
     robot, dbs = setup
     scene, checker, target = _scene_checker(robot, "light_switch", (1.0, 0.02, 0.0))
     plan = plan_action(robot, dbs["press"], checker, target, q_a=robot.home(), seed=0)
-    _assert_valid_plan(robot, plan, checker, robot.home(), target, planner.action_spec("press").tolerance_m, contact=True)
+    spec = planner.action_spec("press")
+    # the hand aims past the switch's face, straight ahead of the body, so that it presses it
+    assert spec.contact_depth_m > 0
+    np.testing.assert_allclose(plan.hand_goal_m, target + [spec.contact_depth_m, 0.0, 0.0], atol=1e-12)
+    _assert_valid_plan(robot, plan, checker, robot.home(), plan.hand_goal_m, spec.tolerance_m, contact=True)
     # only the hand may touch, and only what the switch is on: everything else is clear
     others = planner.CollisionChecker(robot, [scene.obstacle("plant")], checker.base_pose, links=UPPER_BODY)
     assert not others.exact_collides(plan.q).any()

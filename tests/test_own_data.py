@@ -166,6 +166,12 @@ def test_a_new_action_defined_in_a_file(tmp_path: Path, capsys: pytest.CaptureFi
     assert main(["database", "wave", "--clips", str(clips), "--robot", "bw_upper"]) == 2
     err = capsys.readouterr().err
     assert "action.toml" in err and "action.target" in err and "direction" in err, err
+    # an action that does not touch its target has no contact depth to aim past it
+    (clips / "wave" / "action.toml").write_text('[action]\nname = "wave"\ntarget = "position"\ntolerance_m = 0.005\n'
+                                                'stance_m = [0.2, 0.6]\ncontact_depth_m = 0.005\n', encoding="utf-8")
+    assert main(["database", "wave", "--clips", str(clips), "--robot", "bw_upper"]) == 2
+    err = capsys.readouterr().err
+    assert "action.contact_depth_m" in err and "contact = true" in err, err
 
 
 def test_the_views_of_a_point_draw_a_ray_through_the_target(tmp_path: Path) -> None:

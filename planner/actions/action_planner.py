@@ -71,6 +71,7 @@ __all__ = ["PlannerParams", "Node", "PlanStats", "ActionPlan", "plan_action", "e
 # Target precision by action (m): a press must land on the button; a point is judged by direction.
 # Actions whose hand touches what the target sits on, and how near the target an obstacle must be to count.
 CONTACT_RADIUS_M = 0.02
+BODY_FORWARD = np.array([1.0, 0.0, 0.0])  # the robot's root frame faces +x
 
 
 def ease(u: np.ndarray | float) -> np.ndarray:
@@ -574,7 +575,8 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     target = np.asarray(target_in_root_m, dtype=float)
     t0 = time.perf_counter()
     spec = action_spec(db.action)
-    hand_goal = pointing_goal(robot, db, target) if spec.points else target
+    # a point aims its ray; a contact action may aim past its target, straight ahead of the body, into the surface
+    hand_goal = pointing_goal(robot, db, target) if spec.points else target + spec.contact_depth_m * BODY_FORWARD
     ib = inverse_blend(db, robot, hand_goal, k=p.k, tolerance_m=spec.tolerance_m / 2)
     stats.ms_inverse_blending = (time.perf_counter() - t0) * 1e3
     if spec.points and ib.success:  # a point is judged by its direction: back along the ray when blocked

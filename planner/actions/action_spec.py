@@ -11,6 +11,8 @@ An action is defined by a TOML file (``configs/actions/<name>/action.toml`` besi
     arms = ["left", "right"]   # the arms its examples may act with (leave out for any)
     approach_tolerance_deg = 15  # a target's orientation is honoured: the hand's last 2 cm run within this of its
                                  # x axis (the direction into the surface); leave out for actions that take none
+    contact_depth_m = 0.005    # a contact action aims this far past its target, straight ahead of the body (a press
+                               # pushes its button in; servo sag would otherwise leave the hand short); default 0
 
 Definitions are registered by name (:func:`register_action`, as ``blendwalk`` does for the shipped four and for
 those beside your clips) and looked up by the planner through the database's action name (:func:`action_spec`).
@@ -32,6 +34,7 @@ ACTION_TARGETS = ("position", "direction")
 MAX_TOLERANCE_M = 0.1
 MAX_STANCE_M = 5.0
 MAX_APPROACH_TOLERANCE_DEG = 90.0
+MAX_CONTACT_DEPTH_M = 0.05
 NAME_RE = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
 
 
@@ -44,6 +47,7 @@ class ActionSpec:
     stance_m: tuple[float, float]
     arms: tuple[str, ...] = ()  # empty: any arm
     approach_tolerance_deg: float | None = None  # None: a target orientation means nothing to this action
+    contact_depth_m: float = 0.0  # how far past the target, straight ahead of the body, a contact action aims
 
     @property
     def takes_orientation(self) -> bool:
@@ -63,7 +67,8 @@ def load_action_spec(path: str | Path) -> ActionSpec:
     """An action definition from its TOML (see the module's text); ConfigError naming the field on bad input."""
     p = Path(path)
     f = Fields(load_toml(p), p).table("action")
-    f.reject_unknown(["name", "target", "tolerance_m", "contact", "stance_m", "arms", "approach_tolerance_deg"])
+    f.reject_unknown(["name", "target", "tolerance_m", "contact", "stance_m", "arms", "approach_tolerance_deg",
+                      "contact_depth_m"])
     name = f.string("name")
     if not NAME_RE.match(name):
         raise f.error("name", "a lower-case name of letters, digits and _ (up to 32), e.g. 'wave'", repr(name))
@@ -78,8 +83,15 @@ def load_action_spec(path: str | Path) -> ActionSpec:
             raise f.error("approach_tolerance_deg", "nothing for a 'direction' target (a pointing ray has no approach)",
                           f.data["approach_tolerance_deg"])
         approach = f.number("approach_tolerance_deg", positive=True, maximum=MAX_APPROACH_TOLERANCE_DEG)
-    return ActionSpec(name, target, f.number("tolerance_m", positive=True, maximum=MAX_TOLERANCE_M),
-                      f.boolean("contact", False), (float(stance[0]), float(stance[1])), arms, approach)
+    contact = f.boolean("contact", False)
+    depth = 0.0
+    if f.has("contact_depth_m"):
+        if not contact or target != "position":
+            raise f.error("contact_depth_m", "nothing for an action without contact = true and target = 'position'",
+                          f.data["contact_depth_m"])
+        depth = f.number("contact_depth_m", positive=True, maximum=MAX_CONTACT_DEPTH_M)
+    return ActionSpec(name, target, f.number("tolerance_m", positive=True, maximum=MAX_TOLERANCE_M), contact,
+                      (float(stance[0]), float(stance[1])), arms, approach, depth)
 
 
 def register_action(spec: ActionSpec) -> None:
