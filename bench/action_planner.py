@@ -219,11 +219,13 @@ def main() -> int:
     ap.add_argument("--no-rrt", action="store_true", help="skip the OMPL baseline")
     ap.add_argument("--no-fallback", action="store_true", help="skip ours with the joint-space fallback")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    ap.add_argument("--examples", type=Path, default=None,
+                    help="a folder of example clips (<folder>/point/*.bvh) instead of the shipped ones")
     ap.add_argument("--n-max", type=int, default=500, help="N_max, the expansion limit (default 500, the paper's)")
     args = ap.parse_args()
 
     robot = planner.load_robot(ROOT / "configs" / "robots" / "bw_humanoid.toml")
-    db = load_action_database(robot, "point", "right")
+    db = load_action_database(robot, "point", "right", folder=args.examples)
     arm = robot.arm("right")
     arm_idx = list(arm.q_indices)
     eef = arm.end_effector_link

@@ -150,10 +150,12 @@ def main() -> int:
     ap.add_argument("--l1", type=float, default=1.1, help="largest weight change (L1) between layers")
     ap.add_argument("--check-solved", type=int, default=30, help="solved problems the dense search is also run on")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    ap.add_argument("--examples", type=Path, default=None,
+                    help="a folder of example clips (<folder>/point/*.bvh) instead of the shipped ones")
     args = ap.parse_args()
 
     robot = planner.load_robot(ROOT / "configs" / "robots" / "bw_humanoid.toml")
-    db = load_action_database(robot, "point", "right")
+    db = load_action_database(robot, "point", "right", folder=args.examples)
     shapes = meshes()
     grids = [planner.MeshObstacle(f"m{i}", np.eye(4), v, f).bake() for i, (v, f) in enumerate(shapes)]
     rng = np.random.default_rng(0)

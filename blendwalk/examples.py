@@ -3,7 +3,7 @@
 A human skeleton with CMU joint names (Y up, facing +Z, left +X, metres) performs
 families of actions — point, reach, press, pour — toward targets spread over the
 workspace in front of the body: rest -> stroke -> rest, a minimum-jerk time law along a
-smooth path through a via point (straight, over, around or below), a natural elbow
+smooth path through a via point (straight, over, around, below or tucked), a natural elbow
 (down and slightly out), a torso lean toward far targets, and the other arm's
 counter-motion (it swings back, more for pouring, as in the paper's Fig. 9).
 Deterministic under its seed. The same BVH reader and retargeting serve these files
@@ -33,12 +33,15 @@ SHOULDER_UP_M, SHOULDER_IN_M, SHOULDER_OUT_M = 0.18, 0.03, 0.15
 # Body frame (x forward, y left, z up) -> BVH frame (X left, Y up, Z forward).
 BODY_TO_BVH = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
 MAX_REACH_SHARE = 0.985  # the elbow never locks completely
+VIA_MIN_REACH_SHARE = 0.5
 # a press ends with a push: the last PRESS_PUSH_M in PRESS_PUSH_S, straight ahead of the body and level, as a hand
 # presses a switch or a button on a wall it faces (the surface's normal is where the body faces)
 PRESS_PUSH_M, PRESS_PUSH_S = 0.06, 0.3
 PRESS_PUSH_DIRECTION = np.array([1.0, 0.0, 0.0])
+# where the hand passes on its way (from the midpoint of rest and target); "tucked" draws it in toward the chest,
+# elbow bent, before it extends, as a person brings the hand past something right in front of it
 VIA_OFFSETS_M = {"straight": np.zeros(3), "over": np.array([0.0, 0.0, 0.16]), "around": np.array([0.0, -0.16, 0.0]),
-                 "below": np.array([0.05, 0.0, -0.14])}
+                 "below": np.array([0.05, 0.0, -0.14]), "tucked": np.array([-0.12, 0.10, 0.06])}
 
 
 @dataclass(frozen=True)
@@ -62,6 +65,7 @@ class ExampleSpec:
 
 def _spec_grid(action: str, azimuths: list[float], elevations: list[float], reaches: list[float], vias: list[str],
                hold_s: float, counter_deg: float, rng: np.random.Generator) -> list[ExampleSpec]:
+    """One example per grid point, its via taken in turn from ``vias``."""
     out = []
     k = 0
     for r_i, reach in enumerate(reaches):
@@ -74,12 +78,43 @@ def _spec_grid(action: str, azimuths: list[float], elevations: list[float], reac
     return out
 
 
+def _strategy_grid(action: str, azimuths: list[float], elevations: list[float],
+                   strategies: list[tuple[float, Callable[[float, float], list[str]]]], hold_s: float,
+                   counter_deg: float, rng: np.random.Generator) -> list[ExampleSpec]:
+    """For each reach share, every via that ``vias(azimuth, elevation)`` names to each grid point: the same target
+    (one jitter per point) reached by several strategies, so that a blend can pass an obstacle that lies on one
+    strategy's way by leaning toward another's."""
+    out: list[ExampleSpec] = []
+    for reach, vias in strategies:
+        for el in elevations:
+            for az in azimuths:
+                d_az, d_el = rng.uniform(-3, 3), rng.uniform(-3, 3)
+                for via in vias(az, el):
+                    out.append(ExampleSpec(action, len(out), az + d_az, el + d_el, reach, via,
+                                           0.9 + 0.25 * reach + rng.uniform(-0.08, 0.08), hold_s, counter_deg))
+    return out
+
+
+TUCK_MAX_AZIMUTH_DEG, TUCK_MAX_ELEVATION_DEG = 60.0, 45.0
+
+
+def _pointing_vias(azimuth_deg: float, elevation_deg: float) -> list[str]:
+    """Straight, over and tucked; far to the side or above the shoulder, where a tucked hand would cross the face or
+    wind the upper arm past its twist, around instead."""
+    if azimuth_deg > TUCK_MAX_AZIMUTH_DEG or elevation_deg > TUCK_MAX_ELEVATION_DEG:
+        return ["straight", "over", "around"]
+    return ["straight", "over", "tucked"]
+
+
 def action_specs(action: str, seed: int = 2011) -> list[ExampleSpec]:
-    """The example family of one action (pointing has 36, like the paper's database)."""
+    """The example family of one action. Pointing: 20 directions from the right shoulder, -20 to +80 deg of azimuth
+    (toward the right; the left arm's mirrored examples cover -80 to +20) and -40 to +60 deg of elevation, each
+    reached three ways with the arm outstretched (see _pointing_vias), and straight with the elbow bent (a pointing
+    hand drawn back along its ray, past something in the way): 80 examples, where the paper's database has 36."""
     rng = np.random.default_rng([seed, ACTION_FAMILIES.index(action)])
     if action == "point":
-        return _spec_grid(action, [-20, 0, 20, 40, 60, 80], [-40, -10, 20], [0.97, 0.97], ["straight", "over"],
-                          0.35, 12.0, rng)[:36]
+        return _strategy_grid(action, [-20, 5, 30, 55, 80], [-40, -7, 27, 60],
+                              [(0.97, _pointing_vias), (0.75, lambda az, el: ["straight"])], 0.35, 12.0, rng)
     if action == "reach":
         return _spec_grid(action, [-15, 10, 35, 60], [-30, 0, 25], [0.7, 0.9], ["straight", "around", "below"],
                           0.3, 10.0, rng)
@@ -197,6 +232,11 @@ def generate_clip(spec: ExampleSpec) -> tuple[BvhMotion, int]:
     # a press's curve ends where its push starts: PRESS_PUSH_M short of the target, straight behind it
     end = target - PRESS_PUSH_M * PRESS_PUSH_DIRECTION if spec.action == "press" else target
     via = 0.5 * (rest_wrist + end) + VIA_OFFSETS_M[spec.via] * (1.0 if spec.action != "press" else 0.6)
+    # the arm rises in an arc: on its way the hand keeps VIA_MIN_REACH_SHARE of the arm's length from the shoulder
+    # (a straight line from the hanging hand to a target high in front would fold the elbow against the shoulder)
+    out = via - shoulders[-1.0][stroke_frame]
+    if np.linalg.norm(out) < VIA_MIN_REACH_SHARE * ARM_REACH_M:
+        via = shoulders[-1.0][stroke_frame] + out / np.linalg.norm(out) * VIA_MIN_REACH_SHARE * ARM_REACH_M
     control = 2 * via - 0.5 * (rest_wrist + end)
     # arc-length parametrisation, so that the hand's speed follows the bell of the time law
     fine = np.linspace(0.0, 1.0, 400)[:, None]
@@ -206,7 +246,11 @@ def generate_clip(spec: ExampleSpec) -> tuple[BvhMotion, int]:
     bez = (1 - s_go) ** 2 * rest_wrist + 2 * s_go * (1 - s_go) * control + s_go**2 * end
     if spec.action == "press":  # then the push: straight ahead and level, into a surface the body faces
         bez = bez + PRESS_PUSH_M * PRESS_PUSH_DIRECTION * _min_jerk((t[:, None] - (t2 - push_s)) / push_s)
-    wrist_r = np.where((t < t3)[:, None], bez, target + (rest_wrist - target) * ret[:, None])
+    # and back the way it came (a press first draws back out of its push), on the return's own time law
+    s_back = np.interp((1.0 - ret) * arc[-1], arc, fine[:, 0])[:, None]
+    back = (1 - s_back) ** 2 * rest_wrist + 2 * s_back * (1 - s_back) * control + s_back**2 * end + \
+        (target - end) * (1.0 - ret[:, None])
+    wrist_r = np.where((t < t3)[:, None], bez, back)
     # the left arm swings back, in step with the stroke
     beta = np.radians(spec.counter_deg) * progress
     wrist_l = shoulders[1.0] + np.stack([hang[0] - np.sin(beta) * 0.5, np.zeros(n), -np.cos(beta)], axis=1) * \

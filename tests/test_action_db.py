@@ -11,6 +11,7 @@ import pytest
 import planner
 from blendwalk.databases import DEFAULT_SKELETON_MAP, load_action_database
 from blendwalk.examples import action_specs, generate_clip
+from planner.actions.action_db import detect_stroke_frame
 from retarget import BvhError, load_skeleton_map, parse_bvh, read_bvh, retarget_arms, write_bvh
 from tests.conftest import ROBOTS, ROOT, SHARED
 
@@ -105,12 +106,13 @@ def test_every_real_clip_loads_and_retargets_within_limits(robot_name: str) -> N
 
 def test_generated_clips_retarget_closely_and_within_limits(humanoid: planner.Robot) -> None:
     smap = load_skeleton_map(DEFAULT_SKELETON_MAP)
-    for action in ("point", "pour"):
-        for spec in action_specs(action)[::5]:
+    for action in ("point", "reach", "press", "pour"):
+        for spec in action_specs(action):
             motion, _ = generate_clip(spec)
             Q, results = retarget_arms(motion, smap, humanoid)
             assert np.all(Q >= humanoid.tree.lower - 1e-12) and np.all(Q <= humanoid.tree.upper + 1e-12)
-            assert results["right"].residual_m.max() < 0.01, (spec.name, results["right"].residual_m.max())
+            # (13 mm at most: a tucked point far to the right meets the shoulder's yaw limit on its way)
+            assert results["right"].residual_m.max() < 0.015, (spec.name, results["right"].residual_m.max())
             assert results["right"].residual_m.mean() < 0.002
 
 
@@ -135,7 +137,7 @@ def test_generator_is_deterministic() -> None:
     a, sa = generate_clip(action_specs("reach", seed=5)[3])
     b, sb = generate_clip(action_specs("reach", seed=5)[3])
     assert sa == sb and np.array_equal(a.values, b.values)
-    assert len(action_specs("point")) == 36
+    assert len(action_specs("point")) == 80
 
 
 @pytest.fixture(scope="module")
@@ -147,12 +149,13 @@ def point_db(tmp_path_factory: pytest.TempPathFactory) -> tuple[planner.Robot, p
 
 def test_database_is_aligned_and_cached(point_db: tuple[planner.Robot, planner.ActionDatabase], tmp_path: Path) -> None:
     robot, db = point_db
-    assert db.n_examples == 36 and 0 < db.stroke_frame < db.n_frames - 1
+    assert db.n_examples == 80 and 0 < db.stroke_frame < db.n_frames - 1
     eef = robot.tree.fk_batch(db.motions.reshape(-1, robot.tree.n_q))[:, robot.arm("right").end_effector_link, :3, 3]
     eef = eef.reshape(db.n_examples, db.n_frames, 3)
-    # the common stroke frame is each example's extreme
-    excursion = np.linalg.norm(eef - eef[:, :1], axis=2)
-    assert np.all(excursion[:, db.stroke_frame] >= 0.97 * excursion.max(axis=1))
+    # the common stroke frame is where each example's hand arrives at its hold: it stays there for the next frames
+    # (an example over or around its way may pass farther out before)
+    hold = eef[:, db.stroke_frame: db.stroke_frame + 4]
+    assert np.all(np.linalg.norm(hold - hold[:, :1], axis=2) < 0.01)
     np.testing.assert_allclose(eef[:, db.stroke_frame], db.reached_m, atol=1e-12)
     cache = tmp_path / "c"
     first = load_action_database(robot, "point", "right", cache_dir=cache)
@@ -202,7 +205,7 @@ def test_cli_examples_and_database(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "blendwalk", "examples", "point", "--out", str(tmp_path / "clips")],
                           capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    assert len(list((tmp_path / "clips" / "point").glob("*.bvh"))) == 36
+    assert len(list((tmp_path / "clips" / "point").glob("*.bvh"))) == 80
     png = tmp_path / "db.png"
     proc = subprocess.run([sys.executable, "-m", "blendwalk", "database", "point", "--clips", str(tmp_path / "clips"),
                            "--png", str(png)], capture_output=True, text=True, cwd=ROOT, timeout=300)
@@ -357,3 +360,19 @@ def test_retarget_out_on_a_legged_robot_keeps_the_arms_and_reports_map_axis_and_
     with pytest.raises(SystemExit):
         main(["database", "--help"])
     assert "--map" in capsys.readouterr().out
+
+
+def test_stroke_is_the_hold_not_a_via_passing_farther_out() -> None:
+    """A hand that rises high over an obstacle and comes down onto a low target: the stroke is its arrival there."""
+    tau = np.linspace(0.0, 1.0, 41)
+    bell = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    rest, via, target = np.zeros(3), np.array([0.15, 0.0, 0.35]), np.array([0.3, 0.0, 0.05])
+    s = bell[:, None]
+    go = (1 - s) ** 2 * rest + 2 * s * (1 - s) * (2 * via - 0.5 * (rest + target)) + s**2 * target
+    path = np.concatenate([np.zeros((5, 3)), go, np.repeat(target[None], 10, axis=0), go[::-1]])
+    assert np.linalg.norm(path - rest, axis=1).argmax() < 5 + 35  # it does pass farther out on its way
+    stroke = detect_stroke_frame(path)
+    assert 5 + 36 <= stroke <= 5 + 40 and np.linalg.norm(path[stroke] - target) < 0.002
+    # a straight reach that turns back at once: its farthest point
+    straight = np.concatenate([np.zeros((5, 3)), go * [1, 1, 0], go[::-1] * [1, 1, 0]])
+    assert abs(detect_stroke_frame(straight) - (5 + 40)) <= 3

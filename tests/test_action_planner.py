@@ -9,7 +9,7 @@ import pytest
 
 import planner
 from blendwalk.databases import load_action_database
-from planner.actions.action_planner import PlannerParams, ease, plan_action, pointing_goal
+from planner.actions.action_planner import POINTING_REACH_SHARES, PlannerParams, ease, plan_action, pointing_goal
 from planner.actions.blend_search import sample_weight_time, seed_rng
 from tests.conftest import ROBOTS, SCENES
 
@@ -50,11 +50,14 @@ def _assert_valid_plan(robot: planner.Robot, plan: planner.ActionPlan, checker: 
 def test_blend_that_collides_is_repaired(setup) -> None:  # type: ignore[no-untyped-def]
     robot, dbs = setup
     scene, checker, target = _scene_checker(robot, "point_over", (0.0, 0.0, 0.0))
+    checker = checker.with_clearance(0.01)  # as the whole-body planner keeps it (servo sag)
     q_a = robot.home()
     plan = plan_action(robot, dbs["point"], checker, target, q_a=q_a, seed=1)
-    assert plan.initial_collisions.any()  # inverse blending alone would hit the cabinet
+    assert plan.initial_collisions.any()  # inverse blending alone would pass too near the cabinet
     assert plan.stats.expansions > 0 and len(plan.chain) > 2
-    goal = pointing_goal(robot, dbs["point"], target)
+    # the fingertip's goal is on the pointing ray, backed along it where the outstretched arm would pass too near
+    goal = plan.hand_goal_m
+    assert any(np.allclose(goal, pointing_goal(robot, dbs["point"], target, s)) for s in POINTING_REACH_SHARES)
     _assert_valid_plan(robot, plan, checker, q_a, goal, planner.action_spec("point").tolerance_m)
     # the fingertip points at the target: the target lies on the shoulder -> fingertip ray
     poses = robot.tree.fk(plan.q[plan.stroke_index])
@@ -205,8 +208,9 @@ def test_a_frame_at_which_every_example_collides_stops_the_search(setup) -> None
     robot, dbs = setup
     db = dbs["point"]
     eef = robot.arm("right").end_effector_link
-    mid = int(0.6 * db.stroke_frame)
-    hands = robot.tree.fk_batch(db.motions[:, mid])[:, eef, :3, 3]  # every example's hand on its way to the stroke
+    # every example's hand early on its way to the stroke (later, their strategies spread it over much of the reach)
+    mid = int(0.4 * db.stroke_frame)
+    hands = robot.tree.fk_batch(db.motions[:, mid])[:, eef, :3, 3]
     centre = hands.mean(axis=0)
     ball = planner.SphereObstacle("ball", planner.make_transform(centre),
                                   float(np.linalg.norm(hands - centre, axis=1).max()) + 0.005)

@@ -77,7 +77,7 @@ def test_record_through_the_cli_on_a_backdriven_pty_simulator(tmp_path: Path) ->
         proc = run("record", "point", "--port", device, "--seconds", "1.2", "--rate", "25", "--yes", "--name", "t1",
                    "--out", str(folder), "--quiet")
         assert proc.returncode == 0, proc.stdout + proc.stderr
-        assert "the point database now has 37 examples" in proc.stdout, proc.stdout
+        assert "the point database now has 81 examples" in proc.stdout, proc.stdout
         rec = load_recorded_clip(folder / "point" / "t1.robot.npz")
         assert abs(rec.q_rad[-1, robot.joint_names.index("r_sho_pitch")] - 1.0) < 0.02
         again = one_clear_line(run("record", "point", "--port", device, "--yes", "--name", "t1", "--out", str(folder)))

@@ -14,6 +14,7 @@ import hashlib
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -23,9 +24,12 @@ from ..model.robot import Robot
 
 __all__ = ["ExampleClip", "ActionDatabase", "build_action_database", "detect_stroke_frame", "DATABASE_SCHEMA"]
 
-DATABASE_SCHEMA = 1
+DATABASE_SCHEMA = 2  # 2: strokes at the farthest hold, not at a via passing farther out
+SAME_SPOT_M = 0.01  # strokes ending this close reach one spot (one target, several strategies)
 # A stroke is the first frame within this share of the farthest excursion from the rest posture.
 _STROKE_SHARE = 0.995
+_HOLD_SPEED_SHARE = 0.1
+_HOLD_FAR_SHARE = 0.5
 
 
 @dataclass(frozen=True)
@@ -39,9 +43,21 @@ class ExampleClip:
 
 
 def detect_stroke_frame(eef_positions: np.ndarray) -> int:
-    """The frame where the end effector is (first) at its extreme distance from where it started."""
-    d = np.linalg.norm(eef_positions - eef_positions[0], axis=1)
-    return int(np.argmax(d >= _STROKE_SHARE * d.max()))
+    """The frame where the end effector arrives at its stroke: the hold farthest from where it started (a frame
+    slower than _HOLD_SPEED_SHARE of the peak speed, at least _HOLD_FAR_SHARE of the farthest distance out), first
+    reached within (1 - _STROKE_SHARE) of the farthest distance. A path that passes farther out on its way (a via
+    over or around an obstacle) is not taken for the stroke. Without such a hold: the frame first at the extreme
+    distance from the start."""
+    p = np.asarray(eef_positions, dtype=float)
+    d = np.linalg.norm(p - p[0], axis=1)
+    speed = np.zeros(len(p))
+    speed[1:-1] = 0.5 * np.linalg.norm(p[2:] - p[:-2], axis=1)
+    hold = (speed <= _HOLD_SPEED_SHARE * speed.max()) & (d >= _HOLD_FAR_SHARE * d.max())
+    hold[[0, -1]] = False
+    if not hold.any():
+        return int(np.argmax(d >= _STROKE_SHARE * d.max()))
+    at = p[int(np.argmax(np.where(hold, d, -1.0)))]
+    return int(np.argmax(np.linalg.norm(p - at, axis=1) <= (1.0 - _STROKE_SHARE) * d.max()))
 
 
 def _warp(q: np.ndarray, stroke: int, length: int, common_stroke: int) -> np.ndarray:
@@ -93,9 +109,25 @@ class ActionDatabase:
         return pair[0] * (1 - f) + pair[1] * f
 
     def nearest(self, position_m: np.ndarray, k: int) -> np.ndarray:
-        """Indices of the k examples whose stroke positions are nearest ``position_m``."""
+        """Indices of the examples at the k stroke spots nearest ``position_m``: examples whose strokes end within
+        SAME_SPOT_M of one another (one target reached by several strategies, e.g. straight and over) are one spot,
+        and all of a chosen spot's examples are returned (nearest first)."""
         d = np.linalg.norm(self.reached_m - position_m, axis=1)
-        return np.argsort(d, kind="stable")[: min(k, self.n_examples)]
+        order = np.argsort(d, kind="stable")
+        spot = self.spots
+        chosen: list[int] = []
+        for i in order:
+            if spot[i] not in chosen:
+                if len(chosen) == k:
+                    break
+                chosen.append(int(spot[i]))
+        return order[np.isin(spot[order], chosen)]
+
+    @cached_property
+    def spots(self) -> np.ndarray:
+        """(E,) for each example the index of the first example whose stroke ends within SAME_SPOT_M of its own."""
+        d = np.linalg.norm(self.reached_m[:, None] - self.reached_m[None], axis=2)
+        return np.argmax(d <= SAME_SPOT_M, axis=1)
 
     # -- persistence ------------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:

@@ -579,14 +579,13 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     hand_goal = pointing_goal(robot, db, target) if spec.points else target + spec.contact_depth_m * BODY_FORWARD
     ib = inverse_blend(db, robot, hand_goal, k=p.k, tolerance_m=spec.tolerance_m / 2)
     stats.ms_inverse_blending = (time.perf_counter() - t0) * 1e3
-    if spec.points and ib.success:  # a point is judged by its direction: back along the ray when blocked
+    if spec.points:  # a point is judged by its direction: back along the ray when blocked or out of the blends' reach
         for share in POINTING_REACH_SHARES[1:]:
-            pose = _hand_goal_posture(db, ib.weights)
-            if not checker.collides(pose):
+            if ib.success and not checker.collides(_hand_goal_posture(db, ib.weights)):
                 break
             goal = pointing_goal(robot, db, target, share)
             nearer = inverse_blend(db, robot, goal, k=p.k, tolerance_m=spec.tolerance_m / 2)
-            if nearer.success:
+            if nearer.success or (not ib.success and nearer.residual_m < ib.residual_m):
                 hand_goal, ib = goal, nearer
         stats.ms_inverse_blending = (time.perf_counter() - t0) * 1e3
     frame_dt = db.frame_time_s

@@ -1,6 +1,6 @@
 """Inverse blending (Huang and Kallmann 2010, as used by the paper): weights that reach a target.
 
-Start from the k examples whose stroke positions are nearest the target, with weights
+Start from the examples at the k stroke spots nearest the target (ActionDatabase.nearest), with weights
 from inverse distances; then minimise the end effector's distance to the target at the
 stroke over the simplex (w >= 0, sum w = 1), parametrised as w = x^2 / |x|^2 so that
 Levenberg-Marquardt runs unconstrained. It stops when the residual is below the
@@ -20,7 +20,8 @@ from .action_db import ActionDatabase
 
 __all__ = ["InverseBlendResult", "inverse_blend", "DEFAULT_K", "DEFAULT_TOLERANCE_M"]
 
-DEFAULT_K = 10
+# stroke spots: with 10, inverse blending missed 66 of 1,500 targets drawn as the planner bench draws them (3 with 16)
+DEFAULT_K = 16
 DEFAULT_TOLERANCE_M = 0.001
 _MAX_ITERATIONS = 40
 # Levenberg-Marquardt on x with w = x^2 / |x|^2 (the simplex without inequality constraints)
@@ -44,7 +45,7 @@ class InverseBlendResult:
     success: bool
     reason: str
     iterations: int
-    used: np.ndarray  # indices of the k examples blended
+    used: np.ndarray  # indices of the examples blended (those at the k nearest stroke spots)
     reached_m: np.ndarray  # end effector at the stroke for the weights
 
 
