@@ -11,7 +11,7 @@ An action is defined by a TOML file (``configs/actions/<name>/action.toml`` besi
     arms = ["left", "right"]   # the arms its examples may act with (leave out for any)
     approach_tolerance_deg = 15  # a target's orientation is honoured: the hand's last 2 cm run within this of its
                                  # x axis (the direction into the surface); leave out for actions that take none
-    contact_depth_m = 0.005    # a contact action aims this far past its target, straight ahead of the body (a press
+    contact_depth_m = 0.003    # a contact action aims this far past its target, straight ahead of the body (a press
                                # pushes its button in; servo sag would otherwise leave the hand short); default 0
 
 Definitions are registered by name (:func:`register_action`, as ``blendwalk`` does for the shipped four and for
