@@ -63,7 +63,8 @@ __all__ = ["WholeBodyParams", "WholeBodyPlan", "plan_whole_body", "scene_conflic
            "enclosing_obstacles", "arm_length_m",
            "OUTPUT_DT_S",
            "WHOLE_BODY_SCHEMA", "TimedAction", "plan_action_at", "STAND_DROP_M", "CorrectiveWalk", "corrective_walk",
-           "walk_leg", "stand_up", "MIN_STAND_KNEE_RAD", "LEG_DRIVE_SHARE", "walk_samples", "hand_approach_error_deg"]
+           "walk_leg", "stand_up", "MIN_STAND_KNEE_RAD", "LEG_DRIVE_SHARE", "walk_samples", "hand_approach_error_deg",
+           "stance_from_coverage"]
 
 WHOLE_BODY_SCHEMA = 1
 OUTPUT_DT_S = 0.01
@@ -575,6 +576,42 @@ def coverage_conflict(robot: Robot, db: ActionDatabase, target_in_world_m: np.nd
     return ""
 
 
+STANCE_HEIGHT_BAND_M = 0.06  # the strokes within this of a position target's height say where to stand for it
+STANCE_SLACK_M = 0.03  # the stance ring reaches this far beyond the nearest and the farthest of them
+STANCE_BAND_MIN_STROKES = 4  # fewer strokes in the band: the nearest in height instead
+
+
+def stance_from_coverage(robot: Robot, db: ActionDatabase, target_in_world_m: np.ndarray,
+                         base_z_m: float) -> tuple[float, float]:
+    """[nearest, farthest] root-to-target distances on the floor from which the examples reach the target, measured
+    on the database. A position target: the horizontal distances of the strokes at about its height (within
+    STANCE_HEIGHT_BAND_M; at least the STANCE_BAND_MIN_STROKES nearest in height), widened by STANCE_SLACK_M, within
+    the action's ``stance_m`` where they overlap. A
+    pointing target: from where the ray to it leaves the shoulder no steeper (up or down) than the examples' steepest
+    strokes, for as wide a ring as the action's ``stance_m``; no nearer than its nearest."""
+    spec = action_spec(db.action)
+    z = float(target_in_world_m[2]) - base_z_m  # the target's height in the root frame
+    if spec.points:
+        shoulder = robot.tree.fk(robot.home())[robot.shoulder_centre_link(db.arm), :3, 3]
+        rel = db.reached_m - shoulder
+        elevation = np.arctan2(rel[:, 2], np.hypot(rel[:, 0], rel[:, 1]))
+        h = z - float(shoulder[2])
+        steepest = float(elevation.max() if h >= 0.0 else -elevation.min())
+        lo = abs(h) / math.tan(steepest) if steepest > 0.0 else math.inf  # from the shoulder, on the floor
+        near = max(spec.stance_m[0], lo + float(shoulder[0]))
+        return near, near + spec.stance_m[1] - spec.stance_m[0]
+    height_off = np.abs(db.reached_m[:, 2] - z)
+    band = height_off <= STANCE_HEIGHT_BAND_M
+    if band.sum() < STANCE_BAND_MIN_STROKES:
+        band = np.zeros(len(height_off), bool)
+        band[np.argsort(height_off)[:STANCE_BAND_MIN_STROKES]] = True
+    d = np.hypot(db.reached_m[band, 0], db.reached_m[band, 1])
+    lo, hi = max(0.0, float(d.min()) - STANCE_SLACK_M), float(d.max()) + STANCE_SLACK_M
+    # within the action's stance_m, where they overlap
+    bounded = max(lo, spec.stance_m[0]), min(hi, spec.stance_m[1])
+    return bounded if bounded[0] < bounded[1] else (lo, hi)
+
+
 class FailureTally:
     """Why the placements failed, counted by kind (the reason's words before its figures), with, for inverse
     blending, the smallest residual of each kind, and for an approach off the target's direction, the smallest
@@ -782,7 +819,7 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
         return finish(plan, base, [], np.zeros((0, 4)), None, [])
     if graph is None or paths is None or transforms is None:
         return failure("a legged robot needs a motion graph to walk with")
-    lo, hi = action_spec(db.action).stance_m
+    lo, hi = stance_from_coverage(robot, db, target, robot.base_height_m - stance_drop)
     region = ReachRegion((float(target[0]), float(target[1])), lo, hi)
     if approach is not None and math.hypot(approach[0], approach[1]) > APPROACH_HORIZONTAL_SHARE:
         # the body faces along the approach: the examples push straight ahead of it

@@ -281,3 +281,31 @@ def test_a_plan_with_no_arm_named_is_run_and_judged_with_the_arm_it_acts_with(tm
     assert "press with the right arm planned" in capsys.readouterr().out
     motion = _motion_of_plan_file(load_plan(tmp_path / "p.npz"), cfg)
     assert motion.scene is not None and motion.arm == "right"
+
+
+def test_where_to_stand_comes_from_the_examples_reach() -> None:
+    """The ring of placements tried is measured on the database: a press stands where strokes at the target's height
+    end; a point at something high stands back, as far as the examples' steepest ray needs."""
+    from blendwalk.config import load_robot_config
+    from blendwalk.databases import load_action_database
+    from planner.whole_body import STANCE_HEIGHT_BAND_M, STANCE_SLACK_M, STAND_DROP_M, stance_from_coverage
+
+    robot = load_robot_config("bw_humanoid").robot
+    base_z = robot.base_height_m - STAND_DROP_M
+    press = load_action_database(robot, "press", "right")
+    for z in (0.30, 0.45):
+        lo, hi = stance_from_coverage(robot, press, np.array([1.0, 0.0, z]), base_z)
+        at_height = np.abs(press.reached_m[:, 2] + base_z - z) <= STANCE_HEIGHT_BAND_M
+        d = np.hypot(*press.reached_m[at_height, :2].T)
+        assert at_height.sum() >= 4 and np.isclose(lo, d.min() - STANCE_SLACK_M) and np.isclose(hi, d.max() + STANCE_SLACK_M)
+    point = load_action_database(robot, "point", "right")
+    shoulder = robot.tree.fk(robot.home())[robot.shoulder_centre_link("right"), :3, 3]
+    rel = point.reached_m - shoulder
+    steepest = np.arctan2(rel[:, 2], np.hypot(rel[:, 0], rel[:, 1])).max()
+    near = [stance_from_coverage(robot, point, np.array([1.0, 0.0, z]), base_z)[0] for z in (1.0, 2.0, 3.0)]
+    assert near[0] < near[1] < near[2]
+    # from the ring's near edge, the ray to the target leaves the shoulder no steeper than the steepest example
+    h = 3.0 - base_z - shoulder[2]
+    assert np.degrees(np.arctan2(h, near[2] - shoulder[0])) <= np.degrees(steepest) + 1e-9
+    at_shoulder = stance_from_coverage(robot, point, np.array([1.0, 0.0, 0.6]), base_z)
+    assert np.allclose(at_shoulder, planner.action_spec("point").stance_m)  # near shoulder height: the file's ring
