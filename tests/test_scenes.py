@@ -297,7 +297,9 @@ def test_where_to_stand_comes_from_the_examples_reach() -> None:
         lo, hi = stance_from_coverage(robot, press, np.array([1.0, 0.0, z]), base_z)
         at_height = np.abs(press.reached_m[:, 2] + base_z - z) <= STANCE_HEIGHT_BAND_M
         d = np.hypot(*press.reached_m[at_height, :2].T)
-        assert at_height.sum() >= 4 and np.isclose(lo, d.min() - STANCE_SLACK_M) and np.isclose(hi, d.max() + STANCE_SLACK_M)
+        bounds = planner.action_spec("press").stance_m  # the measured ring, within the file's bounds
+        assert at_height.sum() >= 4 and np.isclose(lo, max(d.min() - STANCE_SLACK_M, bounds[0]))
+        assert np.isclose(hi, min(d.max() + STANCE_SLACK_M, bounds[1])) and lo > bounds[0]
     point = load_action_database(robot, "point", "right")
     shoulder = robot.tree.fk(robot.home())[robot.shoulder_centre_link("right"), :3, 3]
     rel = point.reached_m - shoulder

@@ -7,7 +7,7 @@ An action is defined by a TOML file (``configs/actions/<name>/action.toml`` besi
     target = "position"        # "position": the hand goes to the target; "direction": its pointing ray passes it
     tolerance_m = 0.002        # how near the hand (or the ray) must come
     contact = true             # the hand may touch the obstacle the target sits on (a switch on a wall)
-    stance_m = [0.05, 0.40]    # distances on the floor from the target to the body's placements tried: a position
+    stance_m = [0.08, 0.24]    # distances on the floor from the target to the body's placements tried: a position
                                # target's are measured on the examples (where their strokes at its height end) and
                                # kept within these; a pointing target's ring is this wide, from where the examples'
                                # steepest ray reaches it (planner.whole_body.stance_from_coverage)
