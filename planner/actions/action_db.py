@@ -114,14 +114,10 @@ class ActionDatabase:
         and all of a chosen spot's examples are returned (nearest first)."""
         d = np.linalg.norm(self.reached_m - position_m, axis=1)
         order = np.argsort(d, kind="stable")
-        spot = self.spots
-        chosen: list[int] = []
-        for i in order:
-            if spot[i] not in chosen:
-                if len(chosen) == k:
-                    break
-                chosen.append(int(spot[i]))
-        return order[np.isin(spot[order], chosen)]
+        spot_in_order = self.spots[order]
+        _, first = np.unique(spot_in_order, return_index=True)  # where each spot is first met, nearest first
+        chosen = spot_in_order[np.sort(first)[:k]]
+        return order[np.isin(spot_in_order, chosen)]
 
     @cached_property
     def spots(self) -> np.ndarray:
