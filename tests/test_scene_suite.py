@@ -22,7 +22,9 @@ EXPECTED: dict[str, dict[str, str]] = {
     "doorway_point": dict.fromkeys(ROBOTS, "solved"),
     "elevator_button": dict.fromkeys(ROBOTS, "solved"),
     "facing_away": dict.fromkeys(ROBOTS, "solved"),
+    "high_point": dict.fromkeys(ROBOTS, "solved"),  # before session 9: out of reach from every placement (80-87 mm)
     "left_switch": dict.fromkeys(ROBOTS, "solved:left"),
+    "low_table_button": dict.fromkeys(ROBOTS, "solved"),  # before session 9, bw_humanoid: 19 mm out of reach
     "lwall_switch": dict.fromkeys(ROBOTS, "solved:right"),
     "pour_vase": {"bw_humanoid": "solved", "op3": "fails:inverse blending: out of reach, best"},
     "shelf_cubby": dict.fromkeys(ROBOTS, "solved"),
