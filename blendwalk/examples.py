@@ -112,7 +112,7 @@ def action_specs(action: str, seed: int = 2011) -> list[ExampleSpec]:
     reached three ways with the arm outstretched (see _pointing_vias), and straight with the elbow bent (a pointing
     hand drawn back along its ray, past something in the way): 80 examples, where the paper's database has 36.
     Press and reach: -45 to +45 deg of elevation at two reaches, from a table's height to above the head of the
-    shipped robots (0.26-0.55 m on bw_humanoid, whose head is at 0.46 m)."""
+    shipped robots (0.26-0.55 m on bw_humanoid, whose head is at 0.46 m). Pour: -50 to +10 deg."""
     rng = np.random.default_rng([seed, ACTION_FAMILIES.index(action)])
     if action == "point":
         return _strategy_grid(action, [-20, 5, 30, 55, 80], [-40, -7, 27, 60],
@@ -124,7 +124,7 @@ def action_specs(action: str, seed: int = 2011) -> list[ExampleSpec]:
         return _spec_grid(action, [-15, 10, 35, 60], [-45, -15, 15, 45], [0.72, 0.9], ["straight", "over"], 0.25, 8.0,
                           rng)
     if action == "pour":
-        return _spec_grid(action, [-10, 20, 50], [-40, -20, 0], [0.75, 0.9], ["straight", "over", "around"],
+        return _spec_grid(action, [-10, 20, 50], [-50, -30, -10, 10], [0.75, 0.9], ["straight", "over", "around"],
                           1.0, 30.0, rng)
     raise ValueError(f"unknown action {action!r}; choose one of {', '.join(ACTION_FAMILIES)}")
 

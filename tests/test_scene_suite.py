@@ -26,7 +26,7 @@ EXPECTED: dict[str, dict[str, str]] = {
     "left_switch": dict.fromkeys(ROBOTS, "solved:left"),
     "low_table_button": dict.fromkeys(ROBOTS, "solved"),  # before session 9, bw_humanoid: 19 mm out of reach
     "lwall_switch": dict.fromkeys(ROBOTS, "solved:right"),
-    "pour_vase": {"bw_humanoid": "solved", "op3": "fails:inverse blending: out of reach, best"},
+    "pour_vase": dict.fromkeys(ROBOTS, "solved"),  # before session 9, op3: out of reach by 8-9 mm
     "shelf_cubby": dict.fromkeys(ROBOTS, "solved"),
     "start_in_wall": dict.fromkeys(ROBOTS, "fails:stands inside obstacle 'wall': move the start"),
     "table_button_pillar": dict.fromkeys(ROBOTS, "solved"),
