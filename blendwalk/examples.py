@@ -227,9 +227,10 @@ def generate_clip(spec: ExampleSpec) -> tuple[BvhMotion, int]:
     R_lean = _rot_y_body(lean)  # (n, 3, 3)
     shoulders = {s: spine_pivot + np.einsum("nij,j->ni", R_lean, shoulder_rest[s] - spine_pivot) for s in (1.0, -1.0)}
     # the target is set from the shoulder as it is at the stroke (the lean helps to reach it)
-    target = shoulders[-1.0][stroke_frame] + spec.reach_share * ARM_REACH_M * direction
+    shoulder = shoulders[-1.0][stroke_frame]
+    target = shoulder + spec.reach_share * ARM_REACH_M * direction
 
-    # right hand: rest -> (via) -> target along a quadratic Bezier, min-jerk in time; then straight back
+    # right hand: rest -> (via) -> target along a quadratic Bezier, min-jerk in time; then back the same way
     hang = np.array([0.06, 0.0, -MAX_REACH_SHARE * ARM_REACH_M])
     rest_wrist = shoulder_rest[-1.0] + hang
     # a press's curve ends where its push starts: PRESS_PUSH_M short of the target, straight behind it
@@ -237,9 +238,9 @@ def generate_clip(spec: ExampleSpec) -> tuple[BvhMotion, int]:
     via = 0.5 * (rest_wrist + end) + VIA_OFFSETS_M[spec.via] * (1.0 if spec.action != "press" else 0.6)
     # the arm rises in an arc: on its way the hand keeps VIA_MIN_REACH_SHARE of the arm's length from the shoulder
     # (a straight line from the hanging hand to a target high in front would fold the elbow against the shoulder)
-    out = via - shoulders[-1.0][stroke_frame]
-    if np.linalg.norm(out) < VIA_MIN_REACH_SHARE * ARM_REACH_M:
-        via = shoulders[-1.0][stroke_frame] + out / np.linalg.norm(out) * VIA_MIN_REACH_SHARE * ARM_REACH_M
+    out, out_m = via - shoulder, float(np.linalg.norm(via - shoulder))
+    if out_m < VIA_MIN_REACH_SHARE * ARM_REACH_M:
+        via = shoulder + out / out_m * VIA_MIN_REACH_SHARE * ARM_REACH_M
     control = 2 * via - 0.5 * (rest_wrist + end)
     # arc-length parametrisation, so that the hand's speed follows the bell of the time law
     fine = np.linspace(0.0, 1.0, 400)[:, None]

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .actions.action_db import ActionDatabase
-from .actions.action_planner import ActionPlan, PlannerParams, plan_action
+from .actions.action_planner import ActionPlan, PlannerParams, plan_action, shoulder_and_reach
 from .actions.action_spec import action_spec
 from .actions.joint_rrt import joint_path
 from .actions.metrics import approach_error_deg
@@ -592,7 +592,7 @@ def stance_from_coverage(robot: Robot, db: ActionDatabase, target_in_world_m: np
     spec = action_spec(db.action)
     z = float(target_in_world_m[2]) - base_z_m  # the target's height in the root frame
     if spec.points:
-        shoulder = robot.tree.fk(robot.home())[robot.shoulder_centre_link(db.arm), :3, 3]
+        shoulder = shoulder_and_reach(robot, db)[0]
         rel = db.reached_m - shoulder
         elevation = np.arctan2(rel[:, 2], np.hypot(rel[:, 0], rel[:, 1]))
         h = z - float(shoulder[2])

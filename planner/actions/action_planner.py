@@ -66,7 +66,7 @@ from .inverse_blending import DEFAULT_K, inverse_blend
 from .joint_rrt import joint_path, resample_by_arc_length
 
 __all__ = ["PlannerParams", "Node", "PlanStats", "ActionPlan", "plan_action", "ease", "pointing_goal",
-           "contact_checker", "POINTING_REACH_SHARES"]
+           "contact_checker", "POINTING_REACH_SHARES", "shoulder_and_reach"]
 
 # Target precision by action (m): a press must land on the button; a point is judged by direction.
 # Actions whose hand touches what the target sits on, and how near the target an obstacle must be to count.
@@ -488,8 +488,9 @@ def _gaze(robot: Robot, q: np.ndarray, target_in_root: np.ndarray) -> np.ndarray
     return out
 
 
-def _shoulder_and_reach(robot: Robot, db: ActionDatabase) -> tuple[np.ndarray, float]:
-    """Where the acting arm's shoulder axes meet, and the examples' median reach from there (kept per pair)."""
+def shoulder_and_reach(robot: Robot, db: ActionDatabase) -> tuple[np.ndarray, float]:
+    """Where the acting arm's shoulder axes meet in the rest posture (root frame), and the examples' median reach
+    from there (kept per pair)."""
 
     def build() -> tuple[np.ndarray, float]:
         shoulder = robot.tree.fk(robot.home())[robot.shoulder_centre_link(db.arm), :3, 3].copy()
@@ -537,7 +538,7 @@ POINTING_REACH_SHARES = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5)  # where the goal posture
 def pointing_goal(robot: Robot, db: ActionDatabase, target: np.ndarray, reach_share: float = 1.0) -> np.ndarray:
     """Where the fingertip goes to point at ``target``: on the ray from the shoulder, at ``reach_share`` of the
     examples' reach."""
-    shoulder, reach = _shoulder_and_reach(robot, db)
+    shoulder, reach = shoulder_and_reach(robot, db)
     reach *= reach_share
     d = target - shoulder
     dist = float(np.linalg.norm(d))
