@@ -11,6 +11,7 @@ robot's root frame) indexes the example for inverse blending. Blending
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -18,6 +19,7 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from ..errors import PlannerError
 from ..model.robot import Robot
@@ -103,7 +105,7 @@ class ActionDatabase:
 
     def posture(self, weights: np.ndarray, frame: float) -> np.ndarray:
         """q(w, t): frame ``frame`` (fractional allowed) of M(w)."""
-        i0 = int(np.clip(np.floor(frame), 0, self.n_frames - 2))
+        i0 = min(max(int(math.floor(frame)), 0), self.n_frames - 2)
         f = frame - i0
         pair = np.tensordot(np.asarray(weights, dtype=float), self.motions[:, i0:i0 + 2], axes=(0, 0))
         return pair[0] * (1 - f) + pair[1] * f
@@ -112,12 +114,8 @@ class ActionDatabase:
         """Indices of the examples at the k stroke spots nearest ``position_m``: examples whose strokes end within
         SAME_SPOT_M of one another (one target reached by several strategies, e.g. straight and over) are one spot,
         and all of a chosen spot's examples are returned (nearest first)."""
-        d = np.linalg.norm(self.reached_m - position_m, axis=1)
-        order = np.argsort(d, kind="stable")
-        spot_in_order = self.spots[order]
-        _, first = np.unique(spot_in_order, return_index=True)  # where each spot is first met, nearest first
-        chosen = spot_in_order[np.sort(first)[:k]]
-        return order[np.isin(spot_in_order, chosen)]
+        return _nearest_spots(np.ascontiguousarray(self.reached_m, dtype=np.float64), self.spots,
+                              np.asarray(position_m, dtype=np.float64), int(k))
 
     @cached_property
     def spots(self) -> np.ndarray:
@@ -146,6 +144,33 @@ class ActionDatabase:
                                   tuple(str(x) for x in z["joint_names"]), tuple(str(x) for x in z["example_names"]),
                                   z["motions"], int(z["stroke_frame"]), z["reached_m"], z["durations_s"],
                                   float(z["frame_time_s"]), str(z["source_hash"]))
+
+
+@njit(cache=True)
+def _nearest_spots(reached, spots, position, k):  # pragma: no cover - compiled
+    """ActionDatabase.nearest: the examples of the k spots met first in order of distance, nearest first."""
+    n = reached.shape[0]
+    d = np.empty(n)
+    for i in range(n):
+        dx = reached[i, 0] - position[0]
+        dy = reached[i, 1] - position[1]
+        dz = reached[i, 2] - position[2]
+        d[i] = math.sqrt(dx * dx + dy * dy + dz * dz)
+    order = np.argsort(d, kind="mergesort")  # stable: ties keep the examples' order
+    chosen = np.zeros(n, dtype=np.bool_)  # by spot (a spot is named by its first example)
+    n_chosen = 0
+    for i in range(n):
+        s = spots[order[i]]
+        if not chosen[s] and n_chosen < k:
+            chosen[s] = True
+            n_chosen += 1
+    out = np.empty(n, dtype=np.int64)
+    m = 0
+    for i in range(n):
+        if chosen[spots[order[i]]]:
+            out[m] = order[i]
+            m += 1
+    return out[:m]
 
 
 def build_action_database(action: str, arm: str, robot: Robot, clips: Sequence[ExampleClip],

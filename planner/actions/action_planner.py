@@ -41,6 +41,7 @@ database:
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -57,7 +58,7 @@ from .blend_search import (
     STATUS_EXHAUSTED,
     STATUS_FOUND,
     blend_postures,
-    chain_sample_counts,
+    chain_samples,
     collisions_along,
     first_blocked_time,
     search_kernel,
@@ -306,42 +307,33 @@ class _Search:
     def chain_samples(self, CW: np.ndarray, CT: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Weights and frames of a node chain's eased edges at the check resolution, both ends included (the
         samples the edge checks took)."""
-        CW = np.ascontiguousarray(CW, dtype=np.float64)
-        CT = np.ascontiguousarray(CT, dtype=np.float64)
-        counts = np.zeros(len(CT) - 1, dtype=np.int64)
-        chain_sample_counts(self.motion_data(), CW, CT, self.step, counts)
-        edge = np.repeat(np.arange(len(counts)), counts)
-        starts = np.cumsum(counts) - counts
-        u = (np.arange(int(counts.sum())) - starts[edge] + 1) / counts[edge]
-        s = ease(u)[:, None]
-        W = CW[edge] * (1 - s) + CW[edge + 1] * s
-        T = CT[edge] + (CT[edge + 1] - CT[edge]) * u
-        return np.concatenate([CW[:1], W]), np.concatenate([CT[:1], T])
+        return chain_samples(self.motion_data(), np.ascontiguousarray(CW, dtype=np.float64),
+                             np.ascontiguousarray(CT, dtype=np.float64), self.step)
 
     # -- trees -------------------------------------------------------------------------------------
     def seed(self, first_invalid: int, last_invalid: int, n_samples: int) -> None:
         """Seed T1 on [0, first_invalid) and T2 on (last_invalid, end] (sample indices of M(w_g))."""
         k = self.p.seeds_per_piece
-        idx1 = np.unique(np.linspace(0, max(first_invalid - 1, 0), k).round().astype(int))
+        idx1 = _spread(0, max(first_invalid - 1, 0), k)
         # T2's root is the goal sample: seeds from t_g backward
-        idx2 = np.unique(np.linspace(n_samples - 1, min(last_invalid + 1, n_samples - 1), k).round().astype(int))[::-1]
-        capacity = len(idx1) + len(idx2) + 2 * self.p.n_max + 2
+        idx2 = _spread(n_samples - 1, min(last_invalid + 1, n_samples - 1), k)[::-1]
         E = self.db.n_examples
         self.arrays = []
         for idx in (idx1, idx2):
-            # (entries past the tree's size are never read: every loop runs to it)
+            # an expansion adds at most one node to each tree; entries past the tree's size are never read
+            capacity = len(idx) + self.p.n_max + 1
             W = np.empty((capacity, E))
             T = np.empty(capacity)
             P = np.empty(capacity, dtype=np.int64)
             C = np.empty(capacity, dtype=np.bool_)
             F = np.zeros(capacity, dtype=np.int64)
             A = np.empty(capacity, dtype=np.bool_)
-            for j, i in enumerate(idx):
-                W[j] = self.w_goal
-                T[j] = i * self.step
-                P[j] = j - 1
-                C[j] = True
-                A[j] = True
+            n = len(idx)
+            W[:n] = self.w_goal
+            T[:n] = idx * self.step
+            P[:n] = np.arange(-1, n - 1)
+            C[:n] = True
+            A[:n] = True
             self.arrays.append((W, T, P, C, F, A))
         self.sizes = np.array([len(idx1), len(idx2)], dtype=np.int64)
         self.window = (first_invalid * self.step, last_invalid * self.step)
@@ -402,14 +394,29 @@ class _Search:
         return out[0], out[1]
 
 
+def _spread(start: int, stop: int, k: int) -> np.ndarray:
+    """The distinct rounded values of k evenly spaced points from ``start`` to ``stop``, ascending (as
+    ``np.unique(np.linspace(start, stop, k).round().astype(int))``, without its overhead)."""
+    if k <= 1:
+        return np.array([start])
+    step = (stop - start) / (k - 1)
+    return np.array(sorted({round(i * step + start) for i in range(k - 1)} | {stop}))
+
+
 _GAUSS_TRUNCATE = 4.0  # the kernel reaches this many sigmas (as scipy.ndimage.gaussian_filter1d)
 
 
 def _gaussian_weights(sigma: float) -> np.ndarray:
-    radius = int(_GAUSS_TRUNCATE * sigma + 0.5)
-    k = np.arange(-radius, radius + 1)
-    weights = np.exp(-0.5 * (k / sigma) ** 2)
-    return weights / weights.sum()
+    hit = _GAUSS_WEIGHTS.get(sigma)
+    if hit is None:
+        radius = int(_GAUSS_TRUNCATE * sigma + 0.5)
+        k = np.arange(-radius, radius + 1)
+        weights = np.exp(-0.5 * (k / sigma) ** 2)
+        hit = _GAUSS_WEIGHTS[sigma] = weights / weights.sum()
+    return hit
+
+
+_GAUSS_WEIGHTS: dict[float, np.ndarray] = {}  # by sigma (a handful of values in use)
 
 
 @njit(cache=True)
@@ -456,18 +463,48 @@ def _retime(robot: Robot, db: ActionDatabase, q: np.ndarray, weights: np.ndarray
     ref_s = _REF_ARCS.get((db.motions, robot), (ref, eef), arc_length)
     if sol_path is None:
         sol_path = robot.tree.fk_batch(q)[:, eef, :3, 3]
-    sol_s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(sol_path, axis=0), axis=1))])
-    if ref_s[-1] <= 0 or sol_s[-1] <= 0:
+    out = np.empty_like(q)
+    if not _retime_into(np.ascontiguousarray(q, dtype=np.float64), ref_s,
+                        np.ascontiguousarray(sol_path, dtype=np.float64), RETIME_TIME_SHARE, out):
         return q
-    a = RETIME_TIME_SHARE
-    ref_p = (1 - a) * ref_s / ref_s[-1] + a * np.linspace(0.0, 1.0, len(ref_s))
-    sol_p = (1 - a) * sol_s / sol_s[-1] + a * np.linspace(0.0, 1.0, len(sol_s))
-    tau = np.linspace(0.0, 1.0, len(q))
-    progress = np.interp(tau, np.linspace(0.0, 1.0, len(ref_p)), ref_p)
-    sigma = np.interp(progress, sol_p, np.arange(len(q)))
-    i0 = np.clip(np.floor(sigma).astype(int), 0, len(q) - 2)
-    f = (sigma - i0)[:, None]
-    return q[i0] * (1 - f) + q[i0 + 1] * f
+    return out
+
+
+@njit(cache=True)
+def _unit_ramp(n):  # pragma: no cover - compiled
+    """np.linspace(0.0, 1.0, n), the same floats."""
+    out = np.empty(n)
+    step = 1.0 / (n - 1) if n > 1 else 0.0
+    for i in range(n):
+        out[i] = i * step
+    if n > 1:
+        out[n - 1] = 1.0
+    return out
+
+
+@njit(cache=True)
+def _retime_into(q, ref_s, sol_path, a, out):  # pragma: no cover - compiled
+    """_retime's resampling of q into out; False (out untouched) when either hand path has no length."""
+    n = q.shape[0]
+    sol_s = np.empty(n)
+    sol_s[0] = 0.0
+    for i in range(1, n):
+        dx = sol_path[i, 0] - sol_path[i - 1, 0]
+        dy = sol_path[i, 1] - sol_path[i - 1, 1]
+        dz = sol_path[i, 2] - sol_path[i - 1, 2]
+        sol_s[i] = sol_s[i - 1] + math.sqrt(dx * dx + dy * dy + dz * dz)
+    if ref_s[-1] <= 0 or sol_s[-1] <= 0:
+        return False
+    ref_p = (1 - a) * ref_s / ref_s[-1] + a * _unit_ramp(ref_s.shape[0])
+    sol_p = (1 - a) * sol_s / sol_s[-1] + a * _unit_ramp(n)
+    progress = np.interp(_unit_ramp(n), _unit_ramp(ref_p.shape[0]), ref_p)
+    sigma = np.interp(progress, sol_p, np.arange(n) * 1.0)
+    for i in range(n):
+        i0 = min(max(int(math.floor(sigma[i])), 0), n - 2)
+        f = sigma[i] - i0
+        for j in range(q.shape[1]):
+            out[i, j] = q[i0, j] * (1 - f) + q[i0 + 1, j] * f
+    return True
 
 
 def _gaze(robot: Robot, q: np.ndarray, target_in_root: np.ndarray) -> np.ndarray:
@@ -483,7 +520,7 @@ def _gaze(robot: Robot, q: np.ndarray, target_in_root: np.ndarray) -> np.ndarray
     tilt = float(np.arctan2(-d[2], np.hypot(d[0], d[1])))
     s = ease(np.linspace(0.0, 3.0, len(q)))
     for qi, angle in ((head.pan_q_index, pan), (head.tilt_q_index, tilt)):
-        angle = float(np.clip(angle, tree.lower[qi], tree.upper[qi]))
+        angle = min(max(angle, float(tree.lower[qi])), float(tree.upper[qi]))
         out[:, qi] = q[:, qi] * (1 - s) + angle * s
     return out
 

@@ -24,7 +24,7 @@ from numba import njit
 
 from ..collision.moving_check import collides_moving
 
-__all__ = ["search_kernel", "sample_weight_time", "seed_rng", "blend_postures", "collisions_along", "chain_sample_counts",
+__all__ = ["search_kernel", "sample_weight_time", "seed_rng", "blend_postures", "collisions_along", "chain_samples",
            "edge_sample_count", "first_blocked_time", "STATUS_FOUND", "STATUS_EXHAUSTED"]
 
 STATUS_EXHAUSTED = 0
@@ -384,29 +384,52 @@ def collisions_along(Q, T, t_contact, use_contact, cA, cB, first_only, out):  # 
 
 
 @njit(cache=True)
-def chain_sample_counts(md, CW, CT, step, counts):  # pragma: no cover - compiled
-    """Samples of each edge of a node chain (weights CW (n, E), frames CT (n,)), as the edge checks take them."""
-    for i in range(CW.shape[0] - 1):
+def chain_samples(md, CW, CT, step):  # pragma: no cover - compiled
+    """Weights and frames of a node chain's eased edges (weights CW (n, E), frames CT (n,)) at the check
+    resolution, both ends included: the samples the edge checks took."""
+    n_edges = CW.shape[0] - 1
+    counts = np.empty(n_edges, dtype=np.int64)
+    total = 1
+    for i in range(n_edges):
         counts[i] = max(edge_sample_count(md, CW[i], CT[i], CW[i + 1], CT[i + 1], step), 1)
+        total += counts[i]
+    W = np.empty((total, CW.shape[1]))
+    T = np.empty(total)
+    W[0] = CW[0]
+    T[0] = CT[0]
+    m = 1
+    for i in range(n_edges):
+        for j in range(1, counts[i] + 1):
+            u = j / counts[i]
+            s = _ease(u)
+            for e in range(CW.shape[1]):
+                W[m, e] = CW[i, e] * (1 - s) + CW[i + 1, e] * s
+            T[m] = CT[i] + (CT[i + 1] - CT[i]) * u
+            m += 1
+    return W, T
 
 
 @njit(cache=True)
 def first_blocked_time(md, T, t_contact, use_contact, cA, cB):  # pragma: no cover - compiled
     """Index of the first frame T[i] at which every example's own posture (weight 1 on it, the start offset faded
-    in) collides, or -1 when each frame has a free example. At each frame the examples are tried until one is free."""
+    in) collides, or -1 when each frame has a free example. At each frame the examples are tried until one is
+    free, from the one free at the frame before."""
     E = md[0].shape[1]
     w = np.zeros(E)
     q = np.empty(md[0].shape[2])
     poses = cA[0].copy()
     scratch = np.empty((3, 4))
+    free = 0  # the example found free at the previous frame is tried first (it is most often free at the next)
     for i in range(T.shape[0]):
         blocked = True
-        for e in range(E):
+        for j in range(E):
+            e = (free + j) % E
             w[e] = 1.0
             _posture(md, w, T[i], q)
             w[e] = 0.0
             if not collides_moving(q, cB if (use_contact and T[i] >= t_contact) else cA, poses, scratch):
                 blocked = False
+                free = e
                 break
         if blocked:
             return i

@@ -149,14 +149,16 @@ def _segment_trace(ax, ay, az, bx, by, bz, radius, k, kind, param, margin, gidx,
         s += step
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mask, o_kind, o_inv, o_param, o_center,
                         o_radius, o_margin, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band, pairs,
                         stop_below):  # pragma: no cover
     """Smallest clearance of the posed capsules. With stop_below = -inf it is exact; otherwise the answer to
     "is it below stop_below?" is exact, and a value above stop_below is only known to be above it (it may be
-    any lower bound of the clearance, or 1e9)."""
+    any lower bound of the clearance, or 1e9). (Inlined where it is called: a call passing its ~20 arrays cost
+    2.4 -> 2.1 us a posture on the planner bench.)"""
     best = 1e9
+    yes_no = stop_below > -1e300
     nc = env_caps.shape[0]
     wa = np.empty((cap_link.shape[0], 3))
     wb = np.empty((cap_link.shape[0], 3))
@@ -179,7 +181,8 @@ def _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mas
             hz = 0.5 * (wb[c, 2] - wa[c, 2])
             lower = math.sqrt(mx * mx + my * my + mz * mz) - math.sqrt(hx * hx + hy * hy + hz * hz) - o_radius[k]
             lower -= cap_r[c] + o_margin[k]
-            if lower >= best or lower > 0.5:
+            # (a yes/no question needs no distance above stop_below: the bound answers it)
+            if lower >= best or lower > 0.5 or (yes_no and lower > stop_below):
                 if lower < best:
                     best = lower
                 continue
@@ -190,7 +193,7 @@ def _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mas
             bx = M[0, 0] * wb[c, 0] + M[0, 1] * wb[c, 1] + M[0, 2] * wb[c, 2] + M[0, 3]
             by = M[1, 0] * wb[c, 0] + M[1, 1] * wb[c, 1] + M[1, 2] * wb[c, 2] + M[1, 3]
             bz = M[2, 0] * wb[c, 0] + M[2, 1] * wb[c, 1] + M[2, 2] * wb[c, 2] + M[2, 3]
-            if stop_below > -1e300:
+            if yes_no:
                 # a yes/no question: one distance at the capsule's middle bounds the whole capsule (1-Lipschitz)
                 mid = _sdf_local(o_kind[k], k, 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz), o_param, gidx,
                                  g_origin, g_cell, g_dims, g_off, g_data, g_band)
@@ -222,7 +225,6 @@ def _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mas
         cen[c, 1] = 0.5 * (wa[c, 1] + wb[c, 1])
         cen[c, 2] = 0.5 * (wa[c, 2] + wb[c, 2])
         reach_c[c] = 0.5 * math.sqrt(hx * hx + hy * hy + hz * hz) + cap_r[c]
-    yes_no = stop_below > -1e300
     for p in range(pairs.shape[0]):
         i = pairs[p, 0]
         j = pairs[p, 1]

@@ -40,7 +40,9 @@ _CULL_SLACK_M = 1e-6
 
 def moving_joints(varying: np.ndarray, start_offset: np.ndarray) -> np.ndarray:
     """Indices into q of the joints a search moves: those that vary, and those with a start offset to fade."""
-    return np.union1d(np.asarray(varying, dtype=np.int64), np.nonzero(np.asarray(start_offset) != 0.0)[0])
+    moves = np.asarray(start_offset) != 0.0
+    moves[np.asarray(varying, dtype=np.int64)] = True
+    return np.nonzero(moves)[0].astype(np.int64)
 
 
 @dataclass(frozen=True)
