@@ -199,16 +199,6 @@ def warm_up_fallback(robot: Robot, db: ActionDatabase) -> float:
     return time.perf_counter() - t0
 
 
-def _body_radius(robot: Robot, q: np.ndarray) -> float:
-    """The largest horizontal distance of the body's capsules from the root's vertical axis."""
-    poses = robot.tree.fk(q)
-    caps = robot.capsules
-    a = np.einsum("nij,nj->ni", poses[caps.link, :3, :3], caps.a_in_link) + poses[caps.link, :3, 3]
-    b = np.einsum("nij,nj->ni", poses[caps.link, :3, :3], caps.b_in_link) + poses[caps.link, :3, 3]
-    r = np.maximum(np.linalg.norm(a[:, :2], axis=1), np.linalg.norm(b[:, :2], axis=1)) + caps.radius_m
-    return float(r.max())
-
-
 APPROACH_M = 0.15
 LEG_LIMIT_SLACK_RAD = 0.01  # a standing leg's IK past a joint limit by this much is held at the limit
 MIN_STAND_KNEE_RAD = 0.15  # a standing knee's least bend (at STAND_DROP_M, bw_humanoid's is about 0.3 rad)
@@ -834,24 +824,15 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
     route_margin = p.sweep_margin_m + p.walk_drift_allowance_m
     approach_margin = p.approach_margin_m + p.clearance_m
 
-    # a cheap first test: the body's bounding cylinder against the obstacles' bounding spheres
-    body_radius = _body_radius(robot, q_stand) + max(route_margin, approach_margin)
-    o = body_checker.obstacle_set
-    o_xy, o_r = np.asarray(o.center)[:, :2], np.asarray(o.radius)
     base_z = robot.base_height_m
 
     def sweep_collides(poses_xyyaw: np.ndarray) -> bool:
-        if len(o_r):
-            d = np.linalg.norm(poses_xyyaw[:, None, :2] - o_xy[None], axis=2) - o_r[None]
-            if d.min() > body_radius:
-                return False
-        bases = planar_poses(poses_xyyaw[:, 0], poses_xyyaw[:, 1], base_z, poses_xyyaw[:, 2])
+        # (the check skips poses whose body is farther from every obstacle's bounding sphere than the margin)
         # the final approach may pass closer (slow steps next to the action's obstacles); the walk is checked anyway
         near = region.distances_to(poses_xyyaw[:, :2]) < APPROACH_M
-        for mask, margin in ((~near, route_margin), (near, approach_margin)):
-            if mask.any() and body_checker.first_collision_at(q_stand, bases[mask], margin) >= 0:
-                return True
-        return False
+        margins = np.where(near, approach_margin, route_margin)
+        return body_checker.first_collision_on_floor(q_stand, poses_xyyaw[:, :2], poses_xyyaw[:, 2], base_z,
+                                                     margins) >= 0
 
     last: ActionPlan | None = None
     # placements where the action failed in the blending space (for the fallback): place, steps, root path, segments

@@ -141,6 +141,34 @@ def test_batched_equals_single_on_a_scene(humanoid: planner.Robot, rng: np.rando
     assert not np.any(exact & ~batch)  # conservative
 
 
+@pytest.mark.parametrize("self_collision", [False, True])
+def test_placements_on_the_floor_agree_with_base_poses(humanoid: planner.Robot, rng: np.random.Generator,
+                                                       self_collision: bool) -> None:
+    """The walk's swept-body check (link poses moved per placement) gives the verdicts of the check at each base
+    pose (forward kinematics per pose), including the placements it skips as far from every obstacle."""
+    scene = planner.load_scene(__import__("tests.conftest", fromlist=["SCENES"]).SCENES / "pour_table.toml")
+    checker = planner.CollisionChecker(humanoid, scene.obstacles, self_collision=self_collision)
+    q = humanoid.home()
+    if self_collision:  # a posture that collides with itself collides wherever it stands
+        q[humanoid.tree.joint_index("r_sho_roll")] = humanoid.tree.lower[humanoid.tree.joint_index("r_sho_roll")]
+    xy = rng.uniform([-0.5, -1.0], [2.0, 1.0], size=(300, 2))
+    yaw = rng.uniform(-np.pi, np.pi, size=300)
+    margins = rng.choice([0.0, 0.01, 0.05], size=300)
+    bases = np.stack([humanoid.base_pose(x, y, a) for (x, y), a in zip(xy, yaw, strict=True)])
+    each = np.array([checker.first_collision_at(q, b[None], m) == 0 for b, m in zip(bases, margins, strict=True)])
+    floor = np.array([checker.first_collision_on_floor(q, p[None], [a], humanoid.base_height_m, m) == 0
+                      for p, a, m in zip(xy, yaw, margins, strict=True)])
+    assert np.array_equal(floor, each)
+    if self_collision:
+        assert each.all()  # never skipped as far from the obstacles
+    else:
+        assert 0 < each.sum() < len(each)  # both outcomes seen
+    first = checker.first_collision_on_floor(q, xy, yaw, humanoid.base_height_m, margins)
+    assert first == (int(np.argmax(each)) if each.any() else -1)
+    with pytest.raises(planner.CollisionError, match="one of each per placement"):
+        checker.first_collision_on_floor(q, xy, yaw[:-1], humanoid.base_height_m)
+
+
 @pytest.mark.parametrize("contact", [False, True])
 def test_checker_specialised_to_moving_joints_agrees_with_the_full_one(humanoid: planner.Robot,
                                                                         rng: np.random.Generator,

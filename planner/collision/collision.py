@@ -282,6 +282,57 @@ def _collisions_at_bases(q, bases, parent, jtype, qidx, origin, axis, n_links, c
 
 
 @njit(cache=True)
+def _first_collision_on_floor(q, xy, yaw, z, margins, parent, jtype, qidx, origin, axis, n_links, cap_link, cap_a,
+                              cap_b, cap_r, env_caps, pair_mask, o_kind, o_inv, o_param, o_center, o_radius, o_margin,
+                              gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band, pairs):  # pragma: no cover
+    """The first i at which configuration q comes closer than margins[i] with the root at (xy[i], z) turned by
+    yaw[i] about z (-1: none). The link poses are computed once in the root's frame and moved per pose; a pose
+    whose body (the capsules' reach from the root on the floor) is farther from every obstacle's bounding sphere
+    than its margin is not checked further (without self-collision pairs)."""
+    rel = np.empty((n_links, 4, 4))
+    _fk_into(q, np.eye(4), parent, jtype, qidx, origin, axis, rel)
+    bearing = np.zeros(n_links, dtype=np.bool_)
+    reach = 0.0  # of the capsules from the root's vertical axis
+    for c in range(cap_link.shape[0]):
+        k = cap_link[c]
+        bearing[k] = True
+        for end in (cap_a[c], cap_b[c]):
+            px = rel[k, 0, 0] * end[0] + rel[k, 0, 1] * end[1] + rel[k, 0, 2] * end[2] + rel[k, 0, 3]
+            py = rel[k, 1, 0] * end[0] + rel[k, 1, 1] * end[1] + rel[k, 1, 2] * end[2] + rel[k, 1, 3]
+            reach = max(reach, math.sqrt(px * px + py * py) + cap_r[c])
+    links = np.nonzero(bearing)[0]
+    poses = rel.copy()
+    for i in range(xy.shape[0]):
+        far = pairs.shape[0] == 0  # (a self-collision does not depend on where the body stands)
+        for k in range(o_center.shape[0] if far else 0):
+            dx = xy[i, 0] - o_center[k, 0]
+            dy = xy[i, 1] - o_center[k, 1]
+            if math.sqrt(dx * dx + dy * dy) - o_radius[k] - o_margin[k] <= reach + margins[i]:
+                far = False
+                break
+        if far:
+            continue
+        cy = math.cos(yaw[i])
+        sy = math.sin(yaw[i])
+        for k in links:
+            for col in range(4):
+                r0 = rel[k, 0, col]
+                r1 = rel[k, 1, col]
+                poses[k, 0, col] = cy * r0 - sy * r1
+                poses[k, 1, col] = sy * r0 + cy * r1
+                poses[k, 2, col] = rel[k, 2, col]
+            poses[k, 0, 3] += xy[i, 0]
+            poses[k, 1, 3] += xy[i, 1]
+            poses[k, 2, 3] += z
+        d = _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mask, o_kind, o_inv, o_param,
+                                o_center, o_radius, o_margin, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band,
+                                pairs, margins[i])
+        if d < margins[i]:
+            return i
+    return -1
+
+
+@njit(cache=True)
 def _first_collision(Q, base, parent, jtype, qidx, origin, axis, n_links, cap_link, cap_a, cap_b, cap_r, env_caps,
                      pair_mask, o_kind, o_inv, o_param, o_center, o_radius, o_margin, gidx, g_origin, g_cell, g_dims,
                      g_off, g_data, g_band, pairs, margin):  # pragma: no cover
@@ -462,6 +513,28 @@ class CollisionChecker:
         """Index of the first base pose (N, 4, 4) at which configuration ``q`` collides, -1 when none does
         (a body swept along a path, e.g. a walk's root poses); stops there."""
         return self._at_bases(q, base_poses, margin_m, True)[0]
+
+    def first_collision_on_floor(self, q: np.ndarray, root_xy_m: np.ndarray, root_yaw_rad: np.ndarray,
+                                 root_z_m: float, margins_m: np.ndarray | float = 0.0) -> int:
+        """Index of the first root placement on the floor, at (root_xy_m[i] (N, 2), root_z_m) turned by
+        root_yaw_rad[i] about the vertical, at which configuration ``q`` comes closer than its margin (one per
+        placement, or one for all); -1 when none does. As :meth:`first_collision_at` with those base poses, for a
+        body swept along a walk, without its forward kinematics per pose."""
+        tree, caps, o = self.robot.tree, self.robot.capsules, self.obstacle_set
+        xy = np.ascontiguousarray(root_xy_m, dtype=np.float64).reshape(-1, 2)
+        yaw = np.ascontiguousarray(root_yaw_rad, dtype=np.float64).reshape(-1)
+        margins = (np.full(len(yaw), float(margins_m)) if np.ndim(margins_m) == 0
+                   else np.ascontiguousarray(margins_m, dtype=np.float64))
+        if margins.shape != yaw.shape or xy.shape[0] != len(yaw):
+            raise CollisionError(f"first_collision_on_floor: {xy.shape[0]} positions, {len(yaw)} headings and "
+                                 f"{margins.size} margins; give one of each per placement")
+        return int(_first_collision_on_floor(np.ascontiguousarray(q, dtype=np.float64), xy, yaw, float(root_z_m),
+                                             margins, tree.parent_link, tree.joint_type, tree.q_index, tree.origin,
+                                             tree.axis, tree.n_links, caps.link, caps.a_in_link, caps.b_in_link,
+                                             caps.radius_m, self.env_capsules, self.pair_mask, o.kind,
+                                             o.world_to_local, o.param, o.center, o.radius, o.margin, o.grid_index,
+                                             o.grid_origin, o.grid_cell, o.grid_dims, o.grid_offset, o.grid_data,
+                                             o.grid_band, self._pairs))
 
     def collides_at_each(self, q: np.ndarray, base_poses: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
         """Boolean (N,): configuration ``q`` collides with the robot at each base pose (N, 4, 4)."""

@@ -242,18 +242,29 @@ def unroll(graph: MotionGraph, paths: list[SegmentPath], transforms: dict[tuple[
         heapq.heappush(heap, (node.time_s + greed * cost_to_go(x, y), counter, node))
         counter += 1
 
+    swept: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, float]] = {}
+
+    def swept_path(segment: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """The root poses checked along a segment (its own frame), its end and its duration (kept per call)."""
+        hit = swept.get(segment)
+        if hit is None:
+            p = paths[segment]
+            idx = list(range(0, len(p.yaw_rad), SWEEP_STRIDE))
+            if idx[-1] != len(p.yaw_rad) - 1:
+                idx.append(len(p.yaw_rad) - 1)
+            hit = swept[segment] = (p.root_xy_m[idx], p.yaw_rad[idx], p.end, p.duration_s)
+        return hit
+
     def place(segment: int, W: np.ndarray, t0: float, parent: WalkNode | None) -> WalkNode | None:
-        p = paths[segment]
+        xy_local, yaw_local, end, duration_s = swept_path(segment)
         st.generated += 1
-        idx = list(range(0, len(p.yaw_rad), SWEEP_STRIDE))
-        if idx[-1] != len(p.yaw_rad) - 1:
-            idx.append(len(p.yaw_rad) - 1)
-        xy = (W[:2, :2] @ p.root_xy_m[idx].T).T + W[:2, 2]
-        yaw = p.yaw_rad[idx] + math.atan2(W[1, 0], W[0, 0])
-        if sweep_collides(np.column_stack([xy, yaw])):
+        poses = np.empty((len(yaw_local), 3))
+        poses[:, :2] = xy_local @ W[:2, :2].T + W[:2, 2]
+        poses[:, 2] = yaw_local + math.atan2(W[1, 0], W[0, 0])
+        if sweep_collides(poses):
             st.swept_rejected += 1
             return None
-        return WalkNode(segment, W, se2_xyyaw(W @ p.end), t0 + p.duration_s, parent)
+        return WalkNode(segment, W, se2_xyyaw(W @ end), t0 + duration_s, parent)
 
     for s in starts:
         node = place(s, W0, 0.0, None)
