@@ -9,7 +9,14 @@ import pytest
 
 import planner
 from blendwalk.databases import load_action_database
-from planner.actions.action_planner import POINTING_REACH_SHARES, PlannerParams, ease, plan_action, pointing_goal
+from planner.actions.action_planner import (
+    BLOCKED_CHECK_AFTER,
+    POINTING_REACH_SHARES,
+    PlannerParams,
+    ease,
+    plan_action,
+    pointing_goal,
+)
 from planner.actions.blend_search import sample_weight_time, seed_rng
 from tests.conftest import ROBOTS, SCENES
 
@@ -234,7 +241,7 @@ def test_the_planner_stops_early_where_every_example_is_blocked(setup) -> None: 
         if "collides on its own" not in plan.reason:
             continue
         stopped += 1
-        assert not plan.success and plan.stats.expansions == 0
+        assert not plan.success and plan.stats.expansions == BLOCKED_CHECK_AFTER  # asked once those did not connect
         assert plan.initial_collisions.any() and not plan.initial_collisions[[0, -1]].any()  # the search's case
         # searching anyway finds no motion either (what the stop saves)
         searched = plan_action(robot, db, checker, target, q_a=robot.home(), seed=1,

@@ -5,11 +5,12 @@ database:
 
 1. **Start** — inverse blending gives ``w_g``; if ``M(w_g)`` is collision-free over
    [t_a, t_g] at the check resolution, it is the answer.
-2. **Seeding** — otherwise, unless at some invalid frame every example's own posture
-   collides too (then no blend is expected to pass there, and the planner says so:
-   ``stop_when_blocked``), ``M(w_g)`` is split at its invalid frames; a few frames
+2. **Seeding** — otherwise ``M(w_g)`` is split at its invalid frames; a few frames
    equally spaced in time on the valid piece from t_a seed tree T1, on the valid piece
-   to t_g tree T2 (only when ``q_g = M(w_g)(t_g)`` is valid).
+   to t_g tree T2 (only when ``q_g = M(w_g)(t_g)`` is valid). A search that has not
+   connected after BLOCKED_CHECK_AFTER expansions stops when at some invalid frame every
+   example's own posture collides too (then no blend is expected to pass there, and the
+   planner says so: ``stop_when_blocked``).
 3. **Sampling** — t_rand in [t_a + dt_a, t_g - dt_b] (biased toward nodes that failed
    to expand: obstacle proximity, within +-t_delta; and toward M(w_g)'s colliding frames,
    ``window_bias``); w_rand puts a weight in [0.5, 1]
@@ -66,8 +67,8 @@ from .blend_search import (
 from .inverse_blending import DEFAULT_K, inverse_blend
 from .joint_rrt import joint_path, resample_by_arc_length
 
-__all__ = ["PlannerParams", "Node", "PlanStats", "ActionPlan", "plan_action", "ease", "pointing_goal",
-           "contact_checker", "POINTING_REACH_SHARES", "shoulder_and_reach"]
+__all__ = ["PlannerParams", "BLOCKED_CHECK_AFTER", "Node", "PlanStats", "ActionPlan", "plan_action", "ease",
+           "pointing_goal", "contact_checker", "POINTING_REACH_SHARES", "shoulder_and_reach"]
 
 # Target precision by action (m): a press must land on the button; a point is judged by direction.
 # Actions whose hand touches what the target sits on, and how near the target an obstacle must be to count.
@@ -102,8 +103,9 @@ class PlannerParams:
     # the weight on the sampled example is 1 - 0.5 u^weight_power (u uniform in [0, 1]): in [0.5, 1] as in the
     # paper, uniform for a power of 1, mostly near 1 (samples close to one example) for larger powers
     weight_power: float = 8.0
-    # before searching: stop when at some frame where M(w_g) collides every example's own posture collides too
-    # (then no blend is expected to pass there; on 500 bench problems none of those was solved even at N_max 3,000)
+    # stop a search that has not connected after BLOCKED_CHECK_AFTER expansions when at some frame where M(w_g)
+    # collides every example's own posture collides too (then no blend is expected to pass there; on 500 bench
+    # problems none of those was solved even at N_max 3,000)
     stop_when_blocked: bool = True
     # a new node is inserted only when its posture and these points of its edge to the parent (1/2, 1/4, 3/4, ...)
     # are free; the edge at full resolution is still checked only once the trees connect (0: the node only, the
@@ -193,6 +195,9 @@ class ActionPlan:
 
 
 _CHUNK = 100  # expansions per compiled call (the time limit is checked between calls)
+# expansions before a search that has not connected asks whether every example is blocked (stop_when_blocked); on
+# the planner bench 90 % of the solved searches connect within 81
+BLOCKED_CHECK_AFTER = 100
 
 
 _LAYOUTS: IdentityCache[tuple[np.ndarray, np.ndarray, np.ndarray]] = IdentityCache()
@@ -286,9 +291,16 @@ class _Search:
     def link_path(self, Q: np.ndarray, link: int) -> np.ndarray:
         """Positions (N, 3) of ``link`` in the world (the checker's frame) along postures of the search."""
         cA = self.kernels()[0]
-        if link - 1 in set(cA[1].tolist()):  # a moving link: only the moving joints are recomputed
+        if link - 1 in set(cA[1].tolist()):  # a moving link: only the moving joints above it are recomputed
+            tree = self.checker.robot.tree
+            above = set()
+            k = link
+            while k > 0:
+                above.add(k - 1)  # the joint whose child is link k
+                k = tree.parent_of_link(k)
+            chain = cA[:1] + (np.array([j for j in cA[1] if j in above], dtype=np.int64),) + cA[2:]
             out = np.empty((len(Q), 3))
-            link_positions(np.ascontiguousarray(Q, dtype=np.float64), cA, link, out)
+            link_positions(np.ascontiguousarray(Q, dtype=np.float64), chain, link, out)
             return out
         return self.checker.robot.tree.fk_batch(Q, self.checker.base_pose)[:, link, :3, 3]
 
@@ -336,39 +348,51 @@ class _Search:
             A[:n] = True
             self.arrays.append((W, T, P, C, F, A))
         self.sizes = np.array([len(idx1), len(idx2)], dtype=np.int64)
+        self._counters = np.zeros(6, dtype=np.int64)
+        self._result = np.zeros(2, dtype=np.int64)
+        self._chunk = 0
+        self._deadline: float | None = None
+        self.paused = False
         self.window = (first_invalid * self.step, last_invalid * self.step)
         self.n_seeds = (len(idx1), len(idx2))
 
-    def run(self) -> list[tuple[np.ndarray, float]] | None:
-        """Expansions in compiled chunks until the trees connect, N_max is reached or time runs out."""
+    def run(self, until: int | None = None) -> list[tuple[np.ndarray, float]] | None:
+        """Expansions in compiled chunks until the trees connect, N_max is reached or time runs out. With
+        ``until`` it pauses after that many expansions (``paused`` says so); a later call resumes exactly where it
+        stopped, as one uninterrupted run would have gone on."""
         p = self.p
         md = self.motion_data()
         cA, cB = self.kernels()  # the checkers specialised to the joints this search moves
         lo, hi = p.dt_a_share * self.t_goal, (1.0 - p.dt_b_share) * self.t_goal
-        counters = np.zeros(6, dtype=np.int64)
-        result = np.zeros(2, dtype=np.int64)
+        counters, result = self._counters, self._result
         (W1, T1, P1, C1, F1, A1), (W2, T2, P2, C2, F2, A2) = self.arrays
-        deadline = time.perf_counter() + p.time_limit_s
-        done = 0
-        chunk = 0
+        if self._deadline is None:
+            self._deadline = time.perf_counter() + p.time_limit_s
+        limit = p.n_max if until is None else min(until, p.n_max)
+        done = int(counters[4])
         status = STATUS_EXHAUSTED
-        while done < p.n_max:
-            n = min(_CHUNK, p.n_max - done)
+        timed_out = False
+        while done < limit:
+            n = min(_CHUNK, limit - done)
             status = search_kernel(md, self.w_goal, self.used, self.outside, self.step, self.t_delta, p.w_step,
                                    p.w_metric_frames, lo, hi, p.outside_k_bias, p.obstacle_bias,
                                    p.failed_node_threshold, p.weight_power, p.edge_probes, p.window_bias,
                                    self.window[0], self.window[1], n, self.t_contact,
-                                   self.contact_checker is not None, cA, cB, self.seed_value * 7919 + chunk,
+                                   self.contact_checker is not None, cA, cB, self.seed_value * 7919 + self._chunk,
                                    W1, T1, P1, C1, F1, A1, W2, T2, P2, C2, F2, A2, self.sizes, counters, result)
             done = int(counters[4])
-            chunk += 1
-            if status == STATUS_FOUND or time.perf_counter() > deadline:
+            self._chunk += 1
+            if status == STATUS_FOUND:
                 break
+            if time.perf_counter() > self._deadline:
+                timed_out = True
+                break
+        self.paused = status != STATUS_FOUND and not timed_out and done < p.n_max
         st = self.stats
         st.node_checks, st.edge_checks, st.connections_tried, st.broken_edges, st.expansions, st.edge_samples = (
             int(c) for c in counters)
         if status != STATUS_FOUND:
-            self.timed_out = done < p.n_max
+            self.timed_out = timed_out
             return None
         i1, i2 = int(result[0]), int(result[1])
 
@@ -659,19 +683,20 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
         bad = np.nonzero(collisions)[0]
         t2 = time.perf_counter()
         why = ""
-        if p.stop_when_blocked:
+        search.seed(int(bad[0]), int(bad[-1]), n_samples)
+        # most searches connect within their first expansions: only a search that has not is asked whether it can
+        found = search.run(until=BLOCKED_CHECK_AFTER if p.stop_when_blocked else None)
+        if found is None and search.paused:
             i_blocked = search.blocked_time(T[bad])
             if i_blocked >= 0:
                 why = (f"every one of the {db.n_examples} examples collides on its own at "
                        f"t = {T[bad][i_blocked] * frame_dt:.2f} s, so no blend of them is expected to pass the "
                        f"obstacle there (a heuristic; stop_when_blocked=False searches anyway)")
-        found = None
-        if not why:
-            search.seed(int(bad[0]), int(bad[-1]), n_samples)
-            found = search.run()
-            if found is None:
-                why = (f"time limit of {p.time_limit_s * 1e3:.0f} ms reached after {stats.expansions} expansions"
-                       if search.timed_out else f"no connection within N_max = {p.n_max} expansions")
+            else:
+                found = search.run()
+        if found is None and not why:
+            why = (f"time limit of {p.time_limit_s * 1e3:.0f} ms reached after {stats.expansions} expansions"
+                   if search.timed_out else f"no connection within N_max = {p.n_max} expansions")
         stats.ms_search = (time.perf_counter() - t2) * 1e3
         if found is None:
             if not p.joint_fallback:
