@@ -42,6 +42,8 @@ from planner.actions.action_spec import action_names, action_spec  # noqa: E402
 
 BASE_PACKAGE = "planner_base"
 WARM_TRIALS = 10
+WARM_TRIALS_MAX = 200
+WARM_SEED_OFFSET = 10_000  # warm-up problems come from their own stream, never the timed ones
 
 
 def import_base(commit: str, into: Path) -> Any:
@@ -85,9 +87,21 @@ def main() -> int:
         base_plan = importlib.import_module(f"{BASE_PACKAGE}.actions.action_planner")
         planners = {"this": (plan_action, PlannerParams(time_limit_s=args.budget_ms / 1e3)),
                     "base": (base_plan.plan_action, base_plan.PlannerParams(time_limit_s=args.budget_ms / 1e3))}
-        for p in problems[:WARM_TRIALS]:  # (compiles the base's kernels: its copy has no cache)
-            for fn, prm in planners.values():
-                fn(robot, db, p.checker, p.target, q_a=q_a, params=prm, seed=0)
+        # warm up on problems of another seed until both have solved WARM_TRIALS and failed once (a failing search
+        # runs the paths a solved one skips): numba compiles on first use, the base's copy has no cache at all
+        warm = draw_problems(robot, db, shapes, grids, args.seed + WARM_SEED_OFFSET)
+        solved_warm = {name: 0 for name in planners}
+        failed_warm = {name: 0 for name in planners}
+        for _ in range(WARM_TRIALS_MAX):
+            p = next(warm)
+            if p.checker is None:
+                continue
+            for name, (fn, prm) in planners.items():
+                ok = fn(robot, db, p.checker, p.target, q_a=q_a, params=prm, seed=0).success
+                solved_warm[name] += ok
+                failed_warm[name] += not ok
+            if min(solved_warm.values()) >= WARM_TRIALS and min(failed_warm.values()) >= 1:
+                break
         rows: dict[str, list[tuple[bool, float]]] = {"this": [], "base": []}
         identical, largest = 0, 0.0
         bar = progress_bar("trials", args.quiet)

@@ -149,14 +149,13 @@ def _segment_trace(ax, ay, az, bx, by, bz, radius, k, kind, param, margin, gidx,
         s += step
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mask, o_kind, o_inv, o_param, o_center,
                         o_radius, o_margin, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band, pairs,
                         stop_below):  # pragma: no cover
     """Smallest clearance of the posed capsules. With stop_below = -inf it is exact; otherwise the answer to
     "is it below stop_below?" is exact, and a value above stop_below is only known to be above it (it may be
-    any lower bound of the clearance, or 1e9). (Inlined where it is called: a call passing its ~20 arrays cost
-    2.4 -> 2.1 us a posture on the planner bench.)"""
+    any lower bound of the clearance, or 1e9)."""
     best = 1e9
     yes_no = stop_below > -1e300
     nc = env_caps.shape[0]
