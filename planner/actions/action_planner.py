@@ -42,6 +42,7 @@ database:
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -293,12 +294,8 @@ class _Search:
         cA = self.kernels()[0]
         if link - 1 in set(cA[1].tolist()):  # a moving link: only the moving joints above it are recomputed
             tree = self.checker.robot.tree
-            above = set()
-            k = link
-            while k > 0:
-                above.add(k - 1)  # the joint whose child is link k
-                k = tree.parent_of_link(k)
-            chain = cA[:1] + (np.array([j for j in cA[1] if j in above], dtype=np.int64),) + cA[2:]
+            above = [j for j in cA[1] if tree.is_below(link, int(j) + 1)]  # (joint j's child is link j + 1)
+            chain = cA[:1] + (np.array(above, dtype=np.int64),) + cA[2:]
             out = np.empty((len(Q), 3))
             link_positions(np.ascontiguousarray(Q, dtype=np.float64), chain, link, out)
             return out
@@ -430,17 +427,12 @@ def _spread(start: int, stop: int, k: int) -> np.ndarray:
 _GAUSS_TRUNCATE = 4.0  # the kernel reaches this many sigmas (as scipy.ndimage.gaussian_filter1d)
 
 
+@functools.cache  # (a handful of sigmas in use)
 def _gaussian_weights(sigma: float) -> np.ndarray:
-    hit = _GAUSS_WEIGHTS.get(sigma)
-    if hit is None:
-        radius = int(_GAUSS_TRUNCATE * sigma + 0.5)
-        k = np.arange(-radius, radius + 1)
-        weights = np.exp(-0.5 * (k / sigma) ** 2)
-        hit = _GAUSS_WEIGHTS[sigma] = weights / weights.sum()
-    return hit
-
-
-_GAUSS_WEIGHTS: dict[float, np.ndarray] = {}  # by sigma (a handful of values in use)
+    radius = int(_GAUSS_TRUNCATE * sigma + 0.5)
+    k = np.arange(-radius, radius + 1)
+    weights = np.exp(-0.5 * (k / sigma) ** 2)
+    return weights / weights.sum()
 
 
 @njit(cache=True)
@@ -519,9 +511,11 @@ def _retime_into(q, ref_s, sol_path, a, out):  # pragma: no cover - compiled
         sol_s[i] = sol_s[i - 1] + math.sqrt(dx * dx + dy * dy + dz * dz)
     if ref_s[-1] <= 0 or sol_s[-1] <= 0:
         return False
-    ref_p = (1 - a) * ref_s / ref_s[-1] + a * _unit_ramp(ref_s.shape[0])
-    sol_p = (1 - a) * sol_s / sol_s[-1] + a * _unit_ramp(n)
-    progress = np.interp(_unit_ramp(n), _unit_ramp(ref_p.shape[0]), ref_p)
+    ref_ramp = _unit_ramp(ref_s.shape[0])
+    tau = _unit_ramp(n)
+    ref_p = (1 - a) * ref_s / ref_s[-1] + a * ref_ramp
+    sol_p = (1 - a) * sol_s / sol_s[-1] + a * tau
+    progress = np.interp(tau, ref_ramp, ref_p)
     sigma = np.interp(progress, sol_p, np.arange(n) * 1.0)
     for i in range(n):
         i0 = min(max(int(math.floor(sigma[i])), 0), n - 2)
