@@ -203,11 +203,11 @@ def plan_message(summary: Mapping[str, Any], motion: PlannedMotion) -> dict[str,
 def dry_run_plan(cfg: RobotConfig, motion: PlannedMotion, footsteps: np.ndarray, log_path: Path,
                  summary: Mapping[str, Any], rate_hz: float = DEFAULT_RATE_HZ, physics: bool = True,
                  name: str = "dryrun", placement_from: str = "twin", p_gain: int | None = None,
-                 faults: sim.Faults | None = None) -> tuple[DryRunResult, BodyVerdict | None]:
+                 faults: sim.Faults | None = None, feedforward: bool = True) -> tuple[DryRunResult, BodyVerdict | None]:
     """Dry-run a plan on the simulated bus — with the physics twin's body behind it unless ``physics`` is False —
     into an MCAP log, in phases: after the walk the action is re-planned where the robot stands, measured from
-    ``placement_from`` ("twin", "odometry" or "none"), with ``faults`` injected by the bus; returns the run and the
-    body's verdict."""
+    ``placement_from`` ("twin", "odometry" or "none"), with ``faults`` injected by the bus, and with the servos' sag
+    fed forward unless ``feedforward`` is False; returns the run and the body's verdict."""
     if placement_from not in ("twin", "odometry", "none"):
         raise ValueError(f"placement_from must be twin, odometry or none, got {placement_from!r}")
     twin = build_twin(cfg, motion) if physics else None
@@ -227,7 +227,7 @@ def dry_run_plan(cfg: RobotConfig, motion: PlannedMotion, footsteps: np.ndarray,
                        extra: StreamHooks | None) -> StreamReport:
                 return stream_to_bus(b, trajectory, cfg.servo_map, lg, clock, rate_hz, on_exit, extra, t0=0.0)
 
-            run = run_phases(bus, cfg, motion, log, stream, source, context, hooks, footsteps)
+            run = run_phases(bus, cfg, motion, log, stream, source, context, hooks, footsteps, feedforward)
         result = DryRunResult(run.report, None, max((s for _, _, s in run.phases), key=lambda s: s.stretch),
                               goal_violations(simbus, cfg.servo_map, rate_hz), twin, run)
         verdict = None

@@ -33,6 +33,7 @@ from planner.whole_body import (
 from retarget.servo_mapping import TimeScaling, to_servo_trajectory
 
 from .action import upper_body_links
+from .compliance import COMPENSATION_SHARE, ServoStiffness, compensated_goals, read_stiffness
 from .config import RobotConfig
 from .databases import load_action_database
 from .limits import joint_drive
@@ -158,41 +159,59 @@ def _present_posture(bus: DynamixelBus, cfg: RobotConfig) -> np.ndarray:
 def run_phases(bus: DynamixelBus, cfg: RobotConfig, motion: PlannedMotion, log: TrajectoryLog | None,
                stream: Callable[[DynamixelBus, Any, TrajectoryLog | None, str, StreamHooks | None], StreamReport],
                source: PlacementSource | None, context: ActionContext | None,
-               hooks: StreamHooks | None = None, footsteps: np.ndarray | None = None) -> ExecutedRun:
+               hooks: StreamHooks | None = None, footsteps: np.ndarray | None = None,
+               feedforward: bool = True) -> ExecutedRun:
     """Stream ``motion`` phase by phase on ``bus``; with a ``source`` and a ``context``, close the loop: walk the
     planned ``footsteps`` in legs of WALK_LEG_STEPS, each laid from where the feet were measured to be, stand up
     where the robot is, and re-plan the action there. ``stream(bus, trajectory, log, on_exit, hooks)`` plays one
-    servo trajectory."""
+    servo trajectory. With ``feedforward``, each phase's goals carry the servos' sag under the motion's load
+    (:mod:`blendwalk.compliance`, with the gains the servos report at the start)."""
     run = ExecutedRun()
+    stiffness = read_stiffness(bus, cfg) if feedforward else None
+    if log is not None and stiffness is not None:
+        log.write("/events", {"t_s": 0.0, "kind": "feedforward", "data": {
+            "share": COMPENSATION_SHARE, "kp_nm_per_rad": {n: round(float(k), 3) for n, k, ok in zip(
+                cfg.robot.joint_names, stiffness.kp_nm_per_rad, stiffness.known, strict=True) if ok}}})
+
+    def streamed(ph: Phase, on_exit: str = "hold") -> bool:
+        return _stream_phase(bus, cfg, ph, log, stream, on_exit, hooks, run, stiffness)
+
     phases = split_at_handover(motion)
     if (len(phases) == 2 and source is not None and context is not None and context.gait is not None
             and cfg.robot.legged and footsteps is not None and len(footsteps) > 2):
-        if not _walk_in_legs(bus, cfg, motion, phases[0], footsteps, source, context, run, log,
-                             lambda ph: _stream_phase(bus, cfg, ph, log, stream, "hold", hooks, run)):
+        if not _walk_in_legs(bus, cfg, motion, phases[0], footsteps, source, context, run, log, streamed):
             return run
         phases = phases[1:]
     for k, phase in enumerate(phases):
         last = k == len(phases) - 1
         if phase.name == "action" and run.phases and source is not None and context is not None:
-            closed = _closed_loop(bus, cfg, phase, source, context, run, log,
-                                  lambda ph: _stream_phase(bus, cfg, ph, log, stream, "hold", hooks, run))
+            closed = _closed_loop(bus, cfg, phase, source, context, run, log, streamed)
             if closed is None:  # a corrective walk stopped, or the action cannot be run from where the robot is
                 return run
             phase = closed
-        if not _stream_phase(bus, cfg, phase, log, stream, cfg.servo_map.bus.on_exit if last else "hold", hooks, run):
+        if not streamed(phase, cfg.servo_map.bus.on_exit if last else "hold"):
             break
     return run
 
 
 def _stream_phase(bus: DynamixelBus, cfg: RobotConfig, phase: Phase, log: TrajectoryLog | None,
                   stream: Callable[[DynamixelBus, Any, TrajectoryLog | None, str, StreamHooks | None], StreamReport],
-                  on_exit: str, hooks: StreamHooks | None, run: ExecutedRun) -> bool:
-    """Map one phase to servo units and stream it; True when it completed."""
-    trajectory, scaling = to_servo_trajectory(phase.t_s, phase.q_rad, cfg.robot.joint_names, cfg.servo_map)
+                  on_exit: str, hooks: StreamHooks | None, run: ExecutedRun,
+                  stiffness: ServoStiffness | None = None) -> bool:
+    """Map one phase to servo units and stream it (its goals with the servos' sag fed forward when ``stiffness`` is
+    given: the legs, :func:`blendwalk.compliance.compensated_goals`); True when it completed. The run keeps the phase
+    as planned: the body is judged against the plan."""
+    goals = phase.q_rad if stiffness is None else \
+        compensated_goals(cfg, stiffness, phase.t_s, phase.q_rad, phase.root_in_world)
+    trajectory, scaling = to_servo_trajectory(phase.t_s, goals, cfg.robot.joint_names, cfg.servo_map)
     if log is not None:
+        offset = np.abs(goals - phase.q_rad)
+        j = int(np.argmax(offset.max(axis=0)))
         log.write("/events", {"t_s": 0.0, "kind": "phase", "data": {
             "name": phase.name, "samples": len(phase.t_s), "duration_s": float(phase.t_s[-1] - phase.t_s[0]),
-            "stretch": scaling.stretch, "limit": scaling.describe()}})
+            "stretch": scaling.stretch, "limit": scaling.describe(),
+            "feedforward_max_rad": round(float(offset[:, j].max()), 4),
+            "feedforward_joint": cfg.robot.joint_names[j] if stiffness is not None else ""}})
     report = stream(bus, trajectory, log, on_exit, hooks)
     run.phases.append((phase, report, scaling))
     return report.completed

@@ -18,7 +18,7 @@ if not os.environ.get("DISPLAY"):
 from .body import BodyModel, build_body, on_the_floor
 from .bus import Body, Faults, InjectedFault, PortVanished, SimBus
 from .errors import SimError
-from .motors import MOTORS, MotorSpec, motor_spec
+from .motors import MOTORS, X_PWM_FULL_SCALE, MotorSpec, compliance_gains, motor_spec, x_series_gains
 from .pty_server import PtyServer
 from .serial_port import SimSerial, install_url_handler, register, unregister, url_for
 from .servo import FirmwareState, MotionModel, SimServo
@@ -28,5 +28,6 @@ install_url_handler()
 
 __all__ = ["Faults", "MotionModel", "PortVanished", "PtyServer", "SimBus", "SimError", "SimSerial", "SimServo",
            "install_url_handler", "register", "unregister", "url_for", "Body", "BodyModel", "build_body",
-           "on_the_floor", "MOTORS", "MotorSpec", "motor_spec", "FirmwareState", "RECORD_PERIOD_S", "ContactEvent",
+           "on_the_floor", "MOTORS", "MotorSpec", "motor_spec", "x_series_gains", "compliance_gains",
+           "X_PWM_FULL_SCALE", "FirmwareState", "RECORD_PERIOD_S", "ContactEvent",
            "ImuReading", "InjectedFault", "PhysicsTwin", "TwinServo", "TwinTrace"]

@@ -65,7 +65,7 @@ def test_demo_runs_and_draws(demo_run) -> None:  # type: ignore[no-untyped-def]
     log = read_log(out / "light_switch_dryrun.mcap")
     assert len(log["/plan"]) == 1 and len(log["/joint_commands"]) > 100 and len(log["/joint_states"]) > 100
     kinds = [e["kind"] for e in log["/events"]]
-    assert kinds[:3] == ["phase", "servo_map", "start"] and kinds[-1] == "stop"  # the walk's phase first
+    assert kinds[:4] == ["feedforward", "phase", "servo_map", "start"] and kinds[-1] == "stop"  # the gains, the walk
     assert kinds.count("stop") == kinds.count("phase") >= 3  # the walk's legs, the stand-up, the action
 
 
