@@ -55,6 +55,7 @@ TOLERANCE = {"hand_error_m": 0.01, "pointing_error_deg": 2.0}
 GAINS_NM_PER_RAD = (14.0, 18.9, 25.0)  # the servos' stiffness around the model's (18.9: the XM430 at P gain 800)
 XM430_KP_PER_P_GAIN = 4.1 / 885 / 128 / (2 * math.pi / 4096)  # N·m/rad per unit of Position P Gain (sim/motors.py)
 PLACEMENT_FROM = "twin"  # where the closed loop at the hand-over measures the placement (--placement-from)
+FEEDFORWARD = True  # the legs' sag fed forward (blendwalk.compliance; --no-feedforward turns it off)
 KEYS = ("fell", "fell_at_s", "placement_error_m", "heading_error_deg", "hand_error_m", "pointing_error_deg",
         "unplanned_contacts", "planned_s", "executed_s", "max_tracking_error_rad")
 
@@ -86,15 +87,17 @@ def run_scene(scene: planner.Scene, robot_name: str, log: Path) -> tuple[dict[st
     wb = placed.whole_body
     motion = PlannedMotion(cfg.robot, scene, wb.t_s, wb.q, wb.root_in_world, wb.handover_t_s)
     result, verdict = dry_run_plan(cfg, motion, footstep_rows(wb.footsteps), log,
-                                   {"scene": scene.name, "gait": gait_summary(wb)}, placement_from=PLACEMENT_FROM)
+                                   {"scene": scene.name, "gait": gait_summary(wb)}, placement_from=PLACEMENT_FROM,
+                                   feedforward=FEEDFORWARD)
     assert verdict is not None
     return _row(verdict, result.scaling.stretch), verdict
 
 
-def _random_worker(job: tuple[int, int, str]) -> dict[str, Any]:
+def _random_worker(job: tuple[int, int, str, bool]) -> dict[str, Any]:
     from whole_body import random_scene
 
-    seed, k, out_dir = job
+    global FEEDFORWARD
+    seed, k, out_dir, FEEDFORWARD = job
     rng = np.random.default_rng(seed)
     scene = None
     for i in range(k + 1):  # the k-th scene of the seeded sequence, as bench/whole_body.py draws them
@@ -129,15 +132,19 @@ def main() -> int:
     ap.add_argument("--placement-from", choices=("twin", "odometry", "none"), default="twin",
                     help="the closed loop at the hand-over measures the placement from the twin (default), by leg "
                          "odometry, or not at all (open loop)")
+    ap.add_argument("--no-feedforward", action="store_true",
+                    help="stream the planned angles as they are everywhere (the open-loop rows run both ways anyway)")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args()
-    global PLACEMENT_FROM
+    global PLACEMENT_FROM, FEEDFORWARD
     PLACEMENT_FROM = args.placement_from
+    FEEDFORWARD = not args.no_feedforward
     import mujoco
 
     t_start = time.perf_counter()
     args.logs.mkdir(parents=True, exist_ok=True)
-    out: dict[str, Any] = {"engine": f"mujoco {mujoco.__version__}", "seed": args.seed, "tolerance": TOLERANCE}
+    out: dict[str, Any] = {"engine": f"mujoco {mujoco.__version__}", "seed": args.seed, "tolerance": TOLERANCE,
+                           "feedforward": FEEDFORWARD}
     cfg = load_robot_config("bw_humanoid")
     light = planner.load_scene(shipped_scene("light_switch"))
     first = plan_scene_action(light, cfg.robot, seed=0, drive=joint_drive(cfg))
@@ -152,16 +159,20 @@ def main() -> int:
     wb = first.whole_body
     motion = PlannedMotion(cfg.robot, light, wb.t_s, wb.q, wb.root_in_world, wb.handover_t_s)
     gains: dict[str, Any] = {"walk_speed_m_s": walk_speed_m_s(wb)}
-    for kp in GAINS_NM_PER_RAD:
-        p_gain = round(kp / XM430_KP_PER_P_GAIN)
-        v = dry_run_plan(cfg, motion, footstep_rows(wb.footsteps), args.logs / f"gain_{kp:g}.mcap",
-                         {"gait": gait_summary(wb)}, placement_from="none", p_gain=p_gain)[1]
-        assert v is not None
-        gains[f"kp_{kp:g}"] = {"position_p_gain": p_gain, "fell": v.fell, "fell_at_s": v.fell_at_s,
-                               "placement_error_m": v.placement_error_m, "heading_error_deg": v.heading_error_deg,
-                               "hand_error_m": v.hand_error_m, "unplanned_contacts": len(v.unplanned_contacts)}
-        print(f"open loop, kp {kp:g} N.m/rad (P gain {p_gain}): fell={v.fell}, drift at the hand-over "
-              f"{(v.placement_error_m or 0) * 1000:.0f} mm / {v.heading_error_deg or 0:.1f} deg")
+    # (and, as the baseline in the same run, without the legs' feed-forward: the planned angles streamed as they are)
+    for ff in dict.fromkeys((FEEDFORWARD, False)):
+        for kp in GAINS_NM_PER_RAD:
+            p_gain = round(kp / XM430_KP_PER_P_GAIN)
+            v = dry_run_plan(cfg, motion, footstep_rows(wb.footsteps), args.logs / f"gain_{kp:g}_{ff}.mcap",
+                             {"gait": gait_summary(wb)}, placement_from="none", p_gain=p_gain, feedforward=ff)[1]
+            assert v is not None
+            key = f"kp_{kp:g}" + ("" if ff else "_no_feedforward")
+            gains[key] = {"position_p_gain": p_gain, "feedforward": ff, "fell": v.fell, "fell_at_s": v.fell_at_s,
+                          "placement_error_m": v.placement_error_m, "heading_error_deg": v.heading_error_deg,
+                          "hand_error_m": v.hand_error_m, "unplanned_contacts": len(v.unplanned_contacts)}
+            print(f"open loop{'' if ff else ', no feed-forward'}, kp {kp:g} N.m/rad (P gain {p_gain}): fell={v.fell}, "
+                  f"drift at the hand-over {(v.placement_error_m or 0) * 1000:.0f} mm / {v.heading_error_deg or 0:.1f} deg, "
+                  f"hand {(v.hand_error_m or 0) * 1000:.1f} mm")
     out["gains"] = gains
     scenes: dict[str, dict[str, Any]] = {}
     header = (f"{'scene':<14}{'robot':<13}{'fell':>6}{'at_s':>7}{'drift_mm':>9}{'place_mm':>9}{'head_deg':>9}"
@@ -190,7 +201,7 @@ def main() -> int:
             show(name, robot, row)
     out["scenes"] = scenes
     bar = progress_bar("random scenes", args.quiet)
-    jobs = [(args.seed, k, str(args.logs)) for k in range(args.random)]
+    jobs = [(args.seed, k, str(args.logs), FEEDFORWARD) for k in range(args.random)]
     rows: list[dict[str, Any]] = []
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         for row in pool.map(_random_worker, jobs):

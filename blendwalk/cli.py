@@ -599,7 +599,7 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
         placement = "none"
     faults = faults_from_args(args, cfg.servo_map)
     result, verdict = dry_run_plan(cfg, motion, steps, log_path, summary, args.rate, physics=not args.no_physics,
-                                   placement_from=placement, faults=faults)
+                                   placement_from=placement, faults=faults, feedforward=not args.no_feedforward)
     rep = result.report
     completed = result.run.completed if result.run is not None else rep.completed
     reports = [r for _, r, _ in result.run.phases] if result.run is not None else [rep]
@@ -735,7 +735,8 @@ def cmd_execute(args: argparse.Namespace) -> int:
             def stream(b: Any, trajectory: Any, lg: Any, on_exit: str, extra: Any) -> Any:
                 return stream_to_bus(b, trajectory, smap, lg, clock, args.rate, on_exit, extra, t0=t0)
 
-            run = run_phases(bus, cfg, motion, log, stream, source, context, hooks, pf.footsteps)
+            run = run_phases(bus, cfg, motion, log, stream, source, context, hooks, pf.footsteps,
+                             feedforward=not args.no_feedforward)
     report = run.report
     cycles = sum(r.cycles for _, r, _ in run.phases)
     missed = sum(r.missed_cycles for _, r, _ in run.phases)
@@ -973,6 +974,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "is re-planned from there")
     p.add_argument("--open-loop", action="store_true",
                    help="do not re-plan the action after the walk: the plan file as it is")
+    p.add_argument("--no-feedforward", action="store_true",
+                   help="stream the planned angles as they are: do not feed the leg servos' sag under the motion's "
+                        "load forward (whole-body inverse dynamics over each servo's reported P gain, see "
+                        "blendwalk/compliance.py); the walk then lands its steps short")
     p.add_argument("--video", metavar="PATH", help="render the body's run to a video (.mp4 or .gif)")
     add_fault_arguments(p)
     p.add_argument("--map", help="skeleton map TOML naming the --walks clips' joints (default: recognised among "
@@ -1048,6 +1053,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "action runs as planned); the action is re-planned from there")
     p.add_argument("--given-placement", metavar="X,Y,YAW_DEG", help="the robot's placement after the walk, measured "
                                                                      "outside (metres, degrees)")
+    p.add_argument("--no-feedforward", action="store_true",
+                   help="stream the planned angles as they are: do not feed the leg servos' sag under the motion's "
+                        "load forward (whole-body inverse dynamics over each servo's reported P gain, see "
+                        "blendwalk/compliance.py); the walk then lands its steps short")
     p.add_argument("--speed-scale", type=float, default=1.0, metavar="S",
                    help="run the plan at this share of its speed, 0 < S <= 1 (default 1), for the first runs of a "
                         "new robot; a slowed walk is not balanced: hold the robot or put it on a stand")
