@@ -37,7 +37,7 @@ from drivers import DynamixelBus, Item
 from .config import RobotConfig
 
 __all__ = ["COMPENSATION_SHARE", "ServoStiffness", "servo_stiffness", "read_stiffness", "holding_torques",
-           "compensated_goals", "support_shares", "leg_joints"]
+           "compensated_goals", "support_shares", "leg_joints", "soles_down", "sole_heights"]
 
 COMPENSATION_SHARE = 1.0  # of the inverse dynamics' torque over kp: all of it (see the module's text)
 FOOT_DOWN_M = 1e-6  # a sole at most this far above its floor carries load (a planned sole is flat on it)
@@ -109,6 +109,26 @@ def _body(cfg: RobotConfig) -> sim.BodyModel:
     return body
 
 
+def soles_down(z_m: np.ndarray) -> np.ndarray:
+    """(N, n_legs) bool: each sole at its floor, from its heights ``z_m`` (N, n_legs) over a motion. A sole's floor
+    is the lowest it goes (a stand-up's soles stay where they were measured to be, a hair apart in height)."""
+    z = np.asarray(z_m, dtype=float)
+    if z.size == 0:
+        return np.zeros(z.shape, dtype=bool)
+    floor = np.where(z.min(axis=0) <= z.min() + FLOOR_STEP_M, z.min(axis=0), z.min())
+    return np.asarray(z <= floor + FOOT_DOWN_M)
+
+
+def sole_heights(robot: planner.Robot, q: np.ndarray, root_in_world: np.ndarray) -> np.ndarray:
+    """(N, n_legs) the height of each leg's sole over the motion ``q`` with its root at ``root_in_world``."""
+    legs = list(robot.legs.values())
+    out = np.zeros((len(q), len(legs)))
+    for k in range(len(q)):
+        poses = robot.tree.fk(q[k], root_in_world[k])
+        out[k] = [poses[leg.sole_link][2, 3] for leg in legs]
+    return out
+
+
 def support_shares(robot: planner.Robot, t_s: np.ndarray, q: np.ndarray, root_in_world: np.ndarray) -> np.ndarray:
     """(N, n_legs) the share of the floor's reaction on each sole: none on a sole more than :data:`FOOT_DOWN_M`
     above its floor (the lowest it goes in the motion).
@@ -126,10 +146,7 @@ def support_shares(robot: planner.Robot, t_s: np.ndarray, q: np.ndarray, root_in
         poses = robot.tree.fk(q[k], root_in_world[k])
         soles[k] = [poses[leg.sole_link][:3, 3] for leg in legs]
         com[k] = robot.center_of_mass(q[k], root_in_world[k])
-    z = soles[:, :, 2]
-    # each sole's floor is the lowest it goes (a stand-up's soles stay where they were measured to be, a hair apart)
-    floor = np.where(z.min(axis=0) <= z.min() + FLOOR_STEP_M, z.min(axis=0), z.min())
-    down = z <= floor + FOOT_DOWN_M
+    down = soles_down(soles[:, :, 2])
     shares = down.astype(float)
     if len(legs) != 2 or n < 3:
         return shares

@@ -33,14 +33,21 @@ from planner.whole_body import (
 from retarget.servo_mapping import TimeScaling, to_servo_trajectory
 
 from .action import upper_body_links
-from .compliance import COMPENSATION_SHARE, ServoStiffness, compensated_goals, read_stiffness
+from .compliance import (
+    COMPENSATION_SHARE,
+    ServoStiffness,
+    compensated_goals,
+    read_stiffness,
+    sole_heights,
+    soles_down,
+)
 from .config import RobotConfig
 from .databases import load_action_database
 from .limits import joint_drive
 from .locomotion import walking_for
 from .log import TrajectoryLog
 from .physics import PlannedMotion
-from .placement import PlacementSource, planar_of
+from .placement import LegOdometry, PlacementSource, planar_of, servo_lag_s
 
 __all__ = ["Phase", "ExecutedRun", "ActionContext", "action_context", "run_phases", "root_over_soles"]
 
@@ -173,8 +180,13 @@ def run_phases(bus: DynamixelBus, cfg: RobotConfig, motion: PlannedMotion, log: 
             "share": COMPENSATION_SHARE, "kp_nm_per_rad": {n: round(float(k), 3) for n, k, ok in zip(
                 cfg.robot.joint_names, stiffness.kp_nm_per_rad, stiffness.known, strict=True) if ok}}})
 
+    odometry = source if isinstance(source, LegOdometry) else None
+    lag_s = 0.0 if stiffness is not None else servo_lag_s(cfg)  # the feed-forward's back-EMF term takes the lag
+
     def streamed(ph: Phase, on_exit: str = "hold") -> bool:
-        return _stream_phase(bus, cfg, ph, log, stream, on_exit, hooks, run, stiffness)
+        return _stream_phase(bus, cfg, ph, log, stream, on_exit, hooks, run, stiffness,
+                             None if odometry is None else lambda times: odometry.expect(
+                                 times, soles_down(sole_heights(cfg.robot, ph.q_rad, ph.root_in_world)), lag_s))
 
     phases = split_at_handover(motion)
     if (len(phases) == 2 and source is not None and context is not None and context.gait is not None
@@ -197,10 +209,11 @@ def run_phases(bus: DynamixelBus, cfg: RobotConfig, motion: PlannedMotion, log: 
 def _stream_phase(bus: DynamixelBus, cfg: RobotConfig, phase: Phase, log: TrajectoryLog | None,
                   stream: Callable[[DynamixelBus, Any, TrajectoryLog | None, str, StreamHooks | None], StreamReport],
                   on_exit: str, hooks: StreamHooks | None, run: ExecutedRun,
-                  stiffness: ServoStiffness | None = None) -> bool:
+                  stiffness: ServoStiffness | None = None,
+                  before_streaming: Callable[[np.ndarray], None] | None = None) -> bool:
     """Map one phase to servo units and stream it (its goals with the servos' sag fed forward when ``stiffness`` is
-    given: the legs, :func:`blendwalk.compliance.compensated_goals`); True when it completed. The run keeps the phase
-    as planned: the body is judged against the plan."""
+    given: the legs, :func:`blendwalk.compliance.compensated_goals`), after ``before_streaming`` is told its times as
+    streamed; True when it completed. The run keeps the phase as planned: the body is judged against the plan."""
     goals = phase.q_rad if stiffness is None else \
         compensated_goals(cfg, stiffness, phase.t_s, phase.q_rad, phase.root_in_world)
     trajectory, scaling = to_servo_trajectory(phase.t_s, goals, cfg.robot.joint_names, cfg.servo_map)
@@ -212,6 +225,8 @@ def _stream_phase(bus: DynamixelBus, cfg: RobotConfig, phase: Phase, log: Trajec
             "stretch": scaling.stretch, "limit": scaling.describe(),
             "feedforward_max_rad": round(float(offset[:, j].max()), 4),
             "feedforward_joint": cfg.robot.joint_names[j] if stiffness is not None else ""}})
+    if before_streaming is not None:  # (the phase's times as streamed: the servo mapping may have stretched them)
+        before_streaming((phase.t_s - phase.t_s[0]) * scaling.stretch)
     report = stream(bus, trajectory, log, on_exit, hooks)
     run.phases.append((phase, report, scaling))
     return report.completed

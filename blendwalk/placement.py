@@ -92,6 +92,19 @@ class LegOdometry:
         if kind == "trajectory_start":
             self.t_start = t
 
+    def expect(self, t_s: np.ndarray, down: np.ndarray, lag_s: float = 0.0) -> None:
+        """The trajectory streamed next: its feet on the floor (``down``, (N, 2) left and right) at its times ``t_s``
+        from its start, as the servos reach them ``lag_s`` later. A walk streamed in legs, a stand-up or a
+        corrective walk each has its own timeline: the support is followed per trajectory, not by the plan's."""
+        times = np.asarray(t_s, dtype=float) - float(t_s[0])
+        flags = np.asarray(down, dtype=bool)
+
+        def support(t: float) -> tuple[bool, bool]:
+            k = int(np.clip(np.searchsorted(times, t - lag_s, side="right") - 1, 0, len(times) - 1))
+            return bool(flags[k, 0]), bool(flags[k, 1])
+
+        self.support = support
+
     def _angles(self, servos: Mapping[int, Mapping[Item, int]]) -> np.ndarray:
         q = self.q.copy()
         names = self.robot.joint_names

@@ -192,3 +192,24 @@ def test_after_the_walk_the_action_is_replanned_where_the_body_stands(humanoid_c
 
     kinds = [e["kind"] for e in read_log(tmp_path / "loop.mcap")["/events"]]
     assert kinds.count("phase") == len(names) and "placement" in kinds  # planned and measured placements logged
+
+
+def test_leg_odometry_follows_the_walk_streamed_in_legs(humanoid_cfg, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """The walk is streamed in legs of 5 steps, each on its own timeline: the odometry follows each leg's own
+    support (it read the plan's whole-walk timeline from every leg's start, and lost the feet from the second)."""
+    from blendwalk.limits import joint_drive
+    from blendwalk.planfile import footstep_rows, gait_summary
+
+    scene = planner.load_scene(SCENES / "light_switch.toml")
+    placed = plan_scene_action(scene, humanoid_cfg.robot, seed=0, drive=joint_drive(humanoid_cfg))
+    assert placed is not None and placed.plan.success
+    wb = placed.whole_body
+    motion = PlannedMotion(humanoid_cfg.robot, scene, wb.t_s, wb.q, wb.root_in_world, wb.handover_t_s)
+    result, verdict = dry_run_plan(humanoid_cfg, motion, footstep_rows(wb.footsteps), tmp_path / "odometry.mcap",
+                                   {"gait": gait_summary(wb)}, placement_from="odometry")
+    assert verdict is not None and result.run is not None
+    assert result.run.completed and [p.name for p, _, _ in result.run.phases][-2:] == ["stand", "action"]
+    assert verdict.replanned and verdict.placement_source == "leg odometry"
+    assert verdict.placement_error_m < 0.01 and verdict.heading_error_deg < 2.0  # what the odometry measured
+    assert verdict.hand_error_m is not None and verdict.hand_error_m < 0.01
+    assert not verdict.fell and not verdict.unplanned_contacts
