@@ -40,6 +40,7 @@ class ReviewSummary:
     damage: list[str] = field(default_factory=list)  # what of the file could not be read (see read_log_checked)
     pictures: list[str] = field(default_factory=list)
     body: dict[str, Any] | None = None  # the physics twin's verdict (a dry run with the body), or None
+    feedforward: str = ""  # how far the legs' fed-forward sag put the goals from the plan ("" when it was off)
 
     def as_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -107,6 +108,12 @@ def review_log(path: Path, out_dir: Path | None = None) -> ReviewSummary:
         summary.run_completed = bool(last.get("completed", summary.stop_reason == "completed"))
     else:
         summary.stop_reason = "no stop event: the run was interrupted before it ended"
+    if any(e.get("kind") == "feedforward" for e in events):
+        phases = [e["data"] for e in events if e.get("kind") == "phase" and e["data"].get("feedforward_joint")]
+        worst = max(phases, key=lambda d: float(d.get("feedforward_max_rad", 0.0)), default=None)
+        summary.feedforward = "the legs' sag fed forward" + (
+            f": goals up to {float(worst['feedforward_max_rad']):.3f} rad from the plan ({worst['feedforward_joint']}, "
+            f"{worst['name']})" if worst else "")
     skipped = [e for e in events if e.get("kind") == "phase_skipped"]
     if skipped:  # a planned phase never streamed: the run did not do what was planned
         summary.run_completed = False
@@ -285,7 +292,9 @@ def format_summary(s: ReviewSummary) -> str:
              f"{s.limit_violations}",
              *([_fault_line("status packets missed or corrupt", s.exchange_faults)] if s.exchange_faults else []),
              *([_fault_line("state reads missed", s.missed_reads)] if s.missed_reads else []),
-             f"{'joint':<16}{'max tracking error [deg]':>26}{'max temperature [C]':>22}"]
+             *([f"{s.feedforward}; the goal-present column below includes it (the body's verdict tracks the "
+                  "plan)"] if s.feedforward else []),
+             f"{'joint':<16}{'max goal-present [deg]':>26}{'max temperature [C]':>22}"]
     lines += [f"{j:<16}{e:>26.2f}{s.max_temperature_c.get(j, float('nan')):>22.1f}"
               for j, e in s.max_tracking_error_deg.items()]
     lines += [f"error: {e}" for e in s.errors]

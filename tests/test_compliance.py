@@ -155,3 +155,9 @@ def test_fed_forward_a_crouch_sags_less_in_the_twin(cfg, tmp_path: Path) -> None
         sag[ff] = abs(float(trace["q_rad"][-1, knee] - q[-1, knee]))
     assert sag[False] > 0.015  # the knee sags a degree or more on its own
     assert sag[True] < 0.3 * sag[False]
+    # the review says when the goals were fed forward, and how far from the plan
+    from blendwalk.review import format_summary, review_log
+
+    fed, plain = review_log(tmp_path / "ffTrue.mcap"), review_log(tmp_path / "ffFalse.mcap")
+    assert "rad from the plan" in fed.feedforward and "knee" in fed.feedforward
+    assert plain.feedforward == "" and "fed forward" not in format_summary(plain)
