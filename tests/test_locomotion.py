@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import time
 
 import numpy as np
@@ -13,7 +14,7 @@ from blendwalk.databases import load_action_database
 from blendwalk.locomotion import walking_for
 from blendwalk.planfile import load_plan, plan_file_of, save_plan
 from planner.locomotion.astar import ReachRegion, UnrollStats, unroll, walk_root_path
-from planner.locomotion.footsteps import footsteps_along, step_limit_violations
+from planner.locomotion.footsteps import footsteps_along, relative_step, step_limit_violations
 from planner.locomotion.leg_ik import leg_geometry, solve_leg, solve_leg_batch
 from planner.locomotion.walking_pattern import generate_walk, sole_rectangle, zmp_support_margins
 from planner.locomotion.zmp import PreviewController
@@ -83,6 +84,20 @@ def test_footsteps_along_a_curve_respect_the_step_limits(humanoid: planner.Robot
     assert [f.side for f in steps[2:]] == [("left", "right")[k % 2] for k in range(len(steps) - 2)]
     end = 0.5 * (steps[-1].xy + steps[-2].xy)
     assert np.linalg.norm(end - xy[-1]) < 0.02  # the walk ends where the path does
+
+
+def test_a_corner_in_the_route_is_walked_without_a_step_behind_the_other_foot(humanoid: planner.Robot) -> None:
+    """A motion graph's transition turns the root within a frame or two; laid step by step, the corner took short
+    steps on the spot, a foot landing behind the other (stutter steps): the heading is rounded first."""
+    n = 200
+    s = np.linspace(0.0, 1.0, n)
+    yaw = np.where(s < 0.4, 0.0, np.radians(-19.0)) + np.where(s < 0.7, 0.0, np.radians(12.0))  # two corners
+    xy = np.concatenate([[[0.0, 0.0]], np.cumsum(np.stack([np.cos(yaw), np.sin(yaw)], axis=1)[1:], axis=0)]) * (1.2 / n)
+    steps = footsteps_along(np.column_stack([s * 10, xy, yaw]), humanoid.steps)
+    assert step_limit_violations(steps, humanoid.steps) == []
+    advance = [relative_step(a, b)[0] for a, b in itertools.pairwise(steps[1:-1])]
+    assert min(advance) > 0.01, np.round(advance, 3)  # every step but the closing one lands ahead of the other foot
+    assert steps[0].yaw_rad == yaw[0] and abs(steps[-1].yaw_rad - yaw[-1]) < 1e-9  # the ends' headings are kept
 
 
 def test_feet_land_on_the_footsteps_and_the_zmp_stays_in_the_support_polygon(humanoid: planner.Robot) -> None:

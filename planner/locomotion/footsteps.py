@@ -3,7 +3,10 @@
 The root path comes from the motion-graph walk (human clips scaled to the robot's legs).
 Steps alternate sides along it; each advances the stance by at most the step length and
 turns by at most the turn limit (as many steps as the path needs), with the feet a
-constant width apart; the walk starts and ends with both feet side by side.
+constant width apart; the walk starts and ends with both feet side by side. The path's
+heading is first rounded over about a step's length (:func:`rounded_heading`): the
+motion graph's transitions turn the root within a frame or two, and a corner laid step
+by step would take several short steps on the spot (stutter steps).
 """
 
 from __future__ import annotations
@@ -15,7 +18,11 @@ import numpy as np
 
 from ..model.robot import StepLimits
 
-__all__ = ["Footstep", "footsteps_along", "step_limit_violations", "relative_step", "within_step_limits"]
+__all__ = ["Footstep", "footsteps_along", "rounded_heading", "step_limit_violations", "relative_step",
+           "within_step_limits"]
+
+# the heading is rounded with a Gaussian over the arc length of this many step lengths (its standard deviation)
+ROUNDING_STEPS = 1.0
 
 
 @dataclass(frozen=True)
@@ -66,6 +73,28 @@ def _arc_length(xy: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
 
 
+def rounded_heading(s_m: np.ndarray, yaw_rad: np.ndarray, sigma_m: float) -> np.ndarray:
+    """``yaw_rad`` (unwrapped, at ``s_m``: increasing distances along the path) smoothed by a Gaussian of
+    ``sigma_m`` over those distances, its first and last values kept: the correction that keeps them fades out
+    within 3 sigma of either end."""
+    total = float(s_m[-1])
+    if sigma_m <= 0.0 or total <= 1e-9 or len(s_m) < 3:
+        return yaw_rad.copy()
+    grid = np.linspace(0.0, total, max(int(math.ceil(total / (0.1 * sigma_m))), 2) + 1)
+    even = np.interp(grid, s_m, yaw_rad)
+    half = int(math.ceil(3.0 * sigma_m / (grid[1] - grid[0])))
+    kernel = np.exp(-0.5 * ((np.arange(-half, half + 1) * (grid[1] - grid[0])) / sigma_m) ** 2)
+    kernel /= kernel.sum()
+    smooth = np.convolve(np.pad(even, half, mode="edge"), kernel, mode="valid")
+    out = np.interp(s_m, grid, smooth)
+    fade = 3.0 * sigma_m
+    w0 = np.clip(1.0 - s_m / fade, 0.0, 1.0)
+    w1 = np.clip(1.0 - (total - s_m) / fade, 0.0, 1.0)
+    out += w0 * (yaw_rad[0] - out[0]) + w1 * (yaw_rad[-1] - out[-1])
+    out[0], out[-1] = yaw_rad[0], yaw_rad[-1]
+    return out
+
+
 def footsteps_along(root_path: np.ndarray, limits: StepLimits, t0_s: float = 0.0,
                     first_side: str = "right") -> list[Footstep]:
     """Footsteps following ``root_path`` rows (t, x, y, yaw) from its first pose to its last.
@@ -74,13 +103,17 @@ def footsteps_along(root_path: np.ndarray, limits: StepLimits, t0_s: float = 0.0
     of arc length (less where the heading turns faster than ``max_turn_rad`` per step, and
     shorter while turning, in proportion to the turn, down to half the step length at the
     turn limit, so the feet stay inside the width limits), offset sideways by half the
-    stance width; a step takes ``period_s``.
+    stance width; a step takes ``period_s``. The heading is rounded first (:func:`rounded_heading`, over
+    ``ROUNDING_STEPS`` step lengths); the first and the last pose are kept.
     """
     xy = root_path[:, 1:3]
-    yaw = np.unwrap(root_path[:, 3])
     s = _arc_length(xy)
     width = 0.5 * (limits.min_width_m + limits.max_width_m)
     half = 0.5 * width
+    raw_yaw = np.unwrap(root_path[:, 3])
+    # rounded over the way the feet go: a turn on the spot moves them by half the width per radian
+    feet_way = s + half * np.concatenate([[0.0], np.cumsum(np.abs(np.diff(raw_yaw)))])
+    yaw = rounded_heading(feet_way, raw_yaw, ROUNDING_STEPS * limits.max_length_m)
     # margin inside the limits: the relative step is measured from the previous foot, which sits half a width aside
     max_len = 0.97 * limits.max_length_m
     max_turn = 0.9 * limits.max_turn_rad
