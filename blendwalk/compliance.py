@@ -29,20 +29,21 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 import planner
 import sim
 from drivers import DynamixelBus, Item
+from planner.model.drive import GRAVITY_M_S2
 
 from .config import RobotConfig
 
 __all__ = ["COMPENSATION_SHARE", "ServoStiffness", "servo_stiffness", "read_stiffness", "holding_torques",
-           "compensated_goals", "support_shares", "leg_joints", "soles_down", "sole_heights"]
+           "compensated_goals", "support_shares", "leg_joints", "soles_down", "sole_positions"]
 
 COMPENSATION_SHARE = 1.0  # of the inverse dynamics' torque over kp: all of it (see the module's text)
 FOOT_DOWN_M = 1e-6  # a sole at most this far above its floor carries load (a planned sole is flat on it)
 FLOOR_STEP_M = 0.005  # soles whose lowest heights differ by less stand on one floor, each at its own height
-GRAVITY_M_S2 = 9.81
 SMOOTHING_S = 0.02  # the offset is smoothed over this (a Gaussian's sigma): the accelerations are differences
 VELOCITY_SHARE = 0.97  # of a servo's velocity limit, the most the goals may move
 DOUBLE_SUPPORT_S = 0.1  # a stop's double support, when the motion has no full one to measure
@@ -119,14 +120,11 @@ def soles_down(z_m: np.ndarray) -> np.ndarray:
     return np.asarray(z <= floor + FOOT_DOWN_M)
 
 
-def sole_heights(robot: planner.Robot, q: np.ndarray, root_in_world: np.ndarray) -> np.ndarray:
-    """(N, n_legs) the height of each leg's sole over the motion ``q`` with its root at ``root_in_world``."""
-    legs = list(robot.legs.values())
-    out = np.zeros((len(q), len(legs)))
-    for k in range(len(q)):
-        poses = robot.tree.fk(q[k], root_in_world[k])
-        out[k] = [poses[leg.sole_link][2, 3] for leg in legs]
-    return out
+def sole_positions(robot: planner.Robot, q: np.ndarray, root_in_world: np.ndarray) -> np.ndarray:
+    """(N, n_legs, 3) where each leg's sole is over the motion ``q`` with its root at ``root_in_world``."""
+    links = [leg.sole_link for leg in robot.legs.values()]
+    return np.array([robot.tree.fk(qk, root)[links, :3, 3] for qk, root in zip(q, root_in_world, strict=True)]
+                    ).reshape(len(q), len(links), 3)
 
 
 def support_shares(robot: planner.Robot, t_s: np.ndarray, q: np.ndarray, root_in_world: np.ndarray) -> np.ndarray:
@@ -140,16 +138,12 @@ def support_shares(robot: planner.Robot, t_s: np.ndarray, q: np.ndarray, root_in
     n = len(t_s)
     if not legs:
         return np.zeros((n, 0))
-    soles = np.zeros((n, len(legs), 3))
-    com = np.zeros((n, 3))
-    for k in range(n):
-        poses = robot.tree.fk(q[k], root_in_world[k])
-        soles[k] = [poses[leg.sole_link][:3, 3] for leg in legs]
-        com[k] = robot.center_of_mass(q[k], root_in_world[k])
+    soles = sole_positions(robot, q, root_in_world)
     down = soles_down(soles[:, :, 2])
     shares = down.astype(float)
     if len(legs) != 2 or n < 3:
         return shares
+    com = np.array([robot.center_of_mass(qk, root) for qk, root in zip(q, root_in_world, strict=True)])
     acc = np.gradient(np.gradient(com[:, :2], t_s, axis=0), t_s, axis=0)
     zmp = com[:, :2] - (com[:, 2:3] / GRAVITY_M_S2) * acc
     a, b = soles[:, 0, :2], soles[:, 1, :2]
@@ -221,18 +215,6 @@ def holding_torques(cfg: RobotConfig, t_s: np.ndarray, q: np.ndarray, root_in_wo
     return out
 
 
-def _smoothed(t_s: np.ndarray, x: np.ndarray, sigma_s: float) -> np.ndarray:
-    """``x`` (N, k) smoothed along its samples by a Gaussian of ``sigma_s`` (the ends held)."""
-    dt = float(np.median(np.diff(t_s))) if len(t_s) > 1 else 0.0
-    half = int(np.ceil(3.0 * sigma_s / dt)) if dt > 0.0 and sigma_s > 0.0 else 0
-    if half < 1:
-        return x
-    kernel = np.exp(-0.5 * ((np.arange(-half, half + 1) * dt) / sigma_s) ** 2)
-    kernel /= kernel.sum()
-    padded = np.pad(x, ((half, half), (0, 0)), mode="edge")
-    return np.stack([np.convolve(padded[:, j], kernel, mode="valid") for j in range(x.shape[1])], axis=1)
-
-
 def _rate_limited(t_s: np.ndarray, goals: np.ndarray, max_rad_s: np.ndarray) -> np.ndarray:
     """``goals`` (N, n) moved as little as possible, sample by sample, so that no joint's goal changes faster than
     its bound: where the feed-forward would need more, it catches up as soon as it can."""
@@ -268,7 +250,8 @@ def compensated_goals(cfg: RobotConfig, stiffness: ServoStiffness, t_s: np.ndarr
     use = stiffness.known & np.isin(np.array(names), np.array(chosen, dtype=object))
     kp = np.where(use, stiffness.kp_nm_per_rad, 1.0)
     offset = np.where(use, share * (tau + stiffness.kv_nm_s_per_rad * qd) / kp, 0.0)
-    goals = q + _smoothed(t_s, offset, SMOOTHING_S)
+    goals = q + gaussian_filter1d(offset, SMOOTHING_S / float(np.median(np.diff(t_s))), axis=0, mode="nearest",
+                                  truncate=3.0)
     specs = [cfg.servo_map.by_joint(name) for name in names]
     lower = np.array([s.min_position_rad for s in specs])
     upper = np.array([s.max_position_rad for s in specs])

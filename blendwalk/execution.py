@@ -38,7 +38,7 @@ from .compliance import (
     ServoStiffness,
     compensated_goals,
     read_stiffness,
-    sole_heights,
+    sole_positions,
     soles_down,
 )
 from .config import RobotConfig
@@ -186,7 +186,7 @@ def run_phases(bus: DynamixelBus, cfg: RobotConfig, motion: PlannedMotion, log: 
     def streamed(ph: Phase, on_exit: str = "hold") -> bool:
         return _stream_phase(bus, cfg, ph, log, stream, on_exit, hooks, run, stiffness,
                              None if odometry is None else lambda times: odometry.expect(
-                                 times, soles_down(sole_heights(cfg.robot, ph.q_rad, ph.root_in_world)), lag_s))
+                                 times, soles_down(sole_positions(cfg.robot, ph.q_rad, ph.root_in_world)[:, :, 2]), lag_s))
 
     phases = split_at_handover(motion)
     if (len(phases) == 2 and source is not None and context is not None and context.gait is not None

@@ -18,6 +18,27 @@ SCENES = CONFIGS / "scenes"
 SHARED = ROOT.parent / "shared"
 
 
+CROUCH = {"hip_pitch": 0.35, "knee": 0.7, "ank_pitch": 0.35}  # a standing posture with the knees bent
+
+
+def crouch(robot: planner.Robot) -> np.ndarray:
+    """``robot``'s home posture with both legs in :data:`CROUCH`."""
+    q = robot.home()
+    for side in ("l", "r"):
+        for joint, angle in CROUCH.items():
+            q[robot.joint_names.index(f"{side}_{joint}")] = angle
+    return q
+
+
+def hold(robot: planner.Robot, q: np.ndarray, seconds: float):  # type: ignore[no-untyped-def]
+    """A motion that holds ``q`` for ``seconds`` (100 Hz), standing on the floor at the base pose."""
+    from blendwalk.physics import PlannedMotion
+
+    t = np.linspace(0.0, seconds, int(seconds * 100) + 1)
+    root = sim.on_the_floor(robot, q, robot.base_pose())
+    return PlannedMotion(robot, None, t, np.repeat(q[None], len(t), axis=0), np.repeat(root[None], len(t), axis=0), 0.0)
+
+
 @pytest.fixture(scope="session")
 def humanoid() -> planner.Robot:
     return planner.load_robot(ROBOTS / "bw_humanoid.toml")

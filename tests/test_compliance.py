@@ -12,7 +12,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import sim
 from blendwalk.compliance import (
     COMPENSATION_SHARE,
     compensated_goals,
@@ -23,13 +22,11 @@ from blendwalk.compliance import (
 )
 from blendwalk.config import load_robot_config
 from blendwalk.dryrun import dry_run_plan
-from blendwalk.physics import PlannedMotion
 from drivers import Item, control_table
 from planner.locomotion.footsteps import footsteps_along
 from planner.locomotion.gait import retime_steps
 from planner.locomotion.walking_pattern import Gait, generate_walk, load_shares
-
-CROUCH = {"hip_pitch": 0.35, "knee": 0.7, "ank_pitch": 0.35}
+from tests.conftest import crouch, hold
 
 
 @pytest.fixture(scope="module")
@@ -37,20 +34,9 @@ def cfg():  # type: ignore[no-untyped-def]
     return load_robot_config("bw_humanoid")
 
 
-def _crouch(cfg) -> np.ndarray:  # type: ignore[no-untyped-def]
-    robot = cfg.robot
-    q = robot.home()
-    for side in ("l", "r"):
-        for joint, angle in CROUCH.items():
-            q[robot.joint_names.index(f"{side}_{joint}")] = angle
-    return q
-
-
 def _stand(cfg, seconds: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
-    q = _crouch(cfg)
-    t = np.linspace(0.0, seconds, int(seconds * 100) + 1)
-    root = sim.on_the_floor(cfg.robot, q, cfg.robot.base_pose())
-    return t, np.repeat(q[None], len(t), axis=0), np.repeat(root[None], len(t), axis=0)
+    m = hold(cfg.robot, crouch(cfg.robot), seconds)
+    return m.times_s, m.q_rad, m.root_in_world
 
 
 def _default_gains(cfg) -> dict[int, dict[Item, int]]:  # type: ignore[no-untyped-def]
@@ -143,8 +129,8 @@ def test_fed_forward_goals_stay_within_every_servos_limits(cfg, p_gains: list[in
 
 
 def test_fed_forward_a_crouch_sags_less_in_the_twin(cfg, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    t, q, roots = _stand(cfg, 2.0)
-    motion = PlannedMotion(cfg.robot, None, t, q, roots, 0.0)
+    motion = hold(cfg.robot, crouch(cfg.robot), 2.0)
+    q = motion.q_rad
     knee = cfg.robot.joint_names.index("l_knee")
     sag = {}
     for ff in (False, True):

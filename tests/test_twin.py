@@ -17,23 +17,7 @@ from blendwalk.config import load_robot_config
 from blendwalk.dryrun import dry_run_plan
 from blendwalk.physics import PlannedMotion
 from drivers import Item, ManualClock
-from tests.conftest import SCENES
-
-CROUCH = {"hip_pitch": 0.35, "knee": 0.7, "ank_pitch": 0.35}  # a standing posture with the knees bent
-
-
-def _crouch(robot: planner.Robot) -> np.ndarray:
-    q = robot.home()
-    for side in ("l", "r"):
-        for joint, angle in CROUCH.items():
-            q[robot.joint_names.index(f"{side}_{joint}")] = angle
-    return q
-
-
-def _hold(robot: planner.Robot, q: np.ndarray, seconds: float) -> PlannedMotion:
-    t = np.linspace(0.0, seconds, int(seconds * 100) + 1)
-    root = sim.on_the_floor(robot, q, robot.base_pose())
-    return PlannedMotion(robot, None, t, np.repeat(q[None], len(t), axis=0), np.repeat(root[None], len(t), axis=0), 0.0)
+from tests.conftest import SCENES, crouch, hold
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +26,7 @@ def humanoid_cfg():  # type: ignore[no-untyped-def]
 
 
 def test_standing_holds_for_five_seconds(humanoid_cfg, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    motion = _hold(humanoid_cfg.robot, _crouch(humanoid_cfg.robot), 5.0)
+    motion = hold(humanoid_cfg.robot, crouch(humanoid_cfg.robot), 5.0)
     result, verdict = dry_run_plan(humanoid_cfg, motion, np.zeros((0, 5)), tmp_path / "stand.mcap", {})
     assert verdict is not None and result.report.completed
     assert not verdict.fell and not verdict.unplanned_contacts, verdict
@@ -69,7 +53,7 @@ def _assert_foxglove_channels(log: Path, robot: planner.Robot) -> None:
 
 def test_a_motion_that_moves_the_centre_of_mass_out_of_the_feet_falls(humanoid_cfg, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     robot = humanoid_cfg.robot
-    q0 = _crouch(robot)
+    q0 = crouch(robot)
     t = np.linspace(0.0, 3.0, 301)
     q = np.repeat(q0[None], len(t), axis=0)
     lean = np.clip(t / 1.0, 0.0, 1.0) * 0.9  # both ankles pitch 0.9 rad within a second: the body tips forward
@@ -157,23 +141,29 @@ def test_the_demos_press_touches_the_switch_when_the_robot_stands_at_its_placeme
 
 def test_a_dry_run_with_the_twin_is_deterministic(humanoid_cfg, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     robot = humanoid_cfg.robot
-    motion = _hold(robot, _crouch(robot), 1.0)
+    motion = hold(robot, crouch(robot), 1.0)
     a = dry_run_plan(humanoid_cfg, motion, np.zeros((0, 5)), tmp_path / "a.mcap", {})[0].twin
     b = dry_run_plan(humanoid_cfg, motion, np.zeros((0, 5)), tmp_path / "b.mcap", {})[0].twin
     assert a is not None and b is not None
     assert np.array_equal(a.trace.arrays()["body_pos"], b.trace.arrays()["body_pos"])
 
 
-def test_after_the_walk_the_action_is_replanned_where_the_body_stands(humanoid_cfg, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def _light_switch_plan(cfg):  # type: ignore[no-untyped-def]
+    """The demo's whole-body plan on ``cfg``'s robot, and its motion for the twin."""
     from blendwalk.limits import joint_drive
+
+    scene = planner.load_scene(SCENES / "light_switch.toml")
+    placed = plan_scene_action(scene, cfg.robot, seed=0, drive=joint_drive(cfg))
+    assert placed is not None and placed.plan.success
+    wb = placed.whole_body
+    return wb, PlannedMotion(cfg.robot, scene, wb.t_s, wb.q, wb.root_in_world, wb.handover_t_s)
+
+
+def test_after_the_walk_the_action_is_replanned_where_the_body_stands(humanoid_cfg, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     from blendwalk.planfile import footstep_rows, gait_summary
     from planner.whole_body import LEG_DRIVE_SHARE
 
-    scene = planner.load_scene(SCENES / "light_switch.toml")
-    placed = plan_scene_action(scene, humanoid_cfg.robot, seed=0, drive=joint_drive(humanoid_cfg))
-    assert placed is not None and placed.plan.success
-    wb = placed.whole_body
-    motion = PlannedMotion(humanoid_cfg.robot, scene, wb.t_s, wb.q, wb.root_in_world, wb.handover_t_s)
+    wb, motion = _light_switch_plan(humanoid_cfg)
     result, verdict = dry_run_plan(humanoid_cfg, motion, footstep_rows(wb.footsteps), tmp_path / "loop.mcap",
                                    {"gait": gait_summary(wb)})
     assert verdict is not None and result.run is not None
@@ -197,14 +187,9 @@ def test_after_the_walk_the_action_is_replanned_where_the_body_stands(humanoid_c
 def test_leg_odometry_follows_the_walk_streamed_in_legs(humanoid_cfg, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     """The walk is streamed in legs of 5 steps, each on its own timeline: the odometry follows each leg's own
     support (it read the plan's whole-walk timeline from every leg's start, and lost the feet from the second)."""
-    from blendwalk.limits import joint_drive
     from blendwalk.planfile import footstep_rows, gait_summary
 
-    scene = planner.load_scene(SCENES / "light_switch.toml")
-    placed = plan_scene_action(scene, humanoid_cfg.robot, seed=0, drive=joint_drive(humanoid_cfg))
-    assert placed is not None and placed.plan.success
-    wb = placed.whole_body
-    motion = PlannedMotion(humanoid_cfg.robot, scene, wb.t_s, wb.q, wb.root_in_world, wb.handover_t_s)
+    wb, motion = _light_switch_plan(humanoid_cfg)
     result, verdict = dry_run_plan(humanoid_cfg, motion, footstep_rows(wb.footsteps), tmp_path / "odometry.mcap",
                                    {"gait": gait_summary(wb)}, placement_from="odometry")
     assert verdict is not None and result.run is not None

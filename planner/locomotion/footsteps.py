@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from ..model.robot import StepLimits
 
@@ -81,11 +82,8 @@ def rounded_heading(s_m: np.ndarray, yaw_rad: np.ndarray, sigma_m: float) -> np.
     if sigma_m <= 0.0 or total <= 1e-9 or len(s_m) < 3:
         return yaw_rad.copy()
     grid = np.linspace(0.0, total, max(int(math.ceil(total / (0.1 * sigma_m))), 2) + 1)
-    even = np.interp(grid, s_m, yaw_rad)
-    half = int(math.ceil(3.0 * sigma_m / (grid[1] - grid[0])))
-    kernel = np.exp(-0.5 * ((np.arange(-half, half + 1) * (grid[1] - grid[0])) / sigma_m) ** 2)
-    kernel /= kernel.sum()
-    smooth = np.convolve(np.pad(even, half, mode="edge"), kernel, mode="valid")
+    smooth = gaussian_filter1d(np.interp(grid, s_m, yaw_rad), sigma_m / (grid[1] - grid[0]), mode="nearest",
+                               truncate=3.0)
     out = np.interp(s_m, grid, smooth)
     fade = 3.0 * sigma_m
     w0 = np.clip(1.0 - s_m / fade, 0.0, 1.0)
