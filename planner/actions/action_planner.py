@@ -52,6 +52,7 @@ from numba import njit
 
 from ..collision.collision import CollisionChecker
 from ..collision.moving_check import link_positions, moving_joints, moving_kernel_args
+from ..model.kinematics import KinematicTree
 from ..model.memo import IdentityCache
 from ..model.robot import Robot
 from .action_db import ActionDatabase
@@ -65,7 +66,7 @@ from .blend_search import (
     first_blocked_time,
     search_kernel,
 )
-from .inverse_blending import DEFAULT_K, inverse_blend
+from .inverse_blending import DEFAULT_K, InverseBlendResult, inverse_blend
 from .joint_rrt import joint_path, resample_by_arc_length
 
 __all__ = ["PlannerParams", "BLOCKED_CHECK_AFTER", "Node", "PlanStats", "ActionPlan", "plan_action", "ease",
@@ -204,6 +205,7 @@ BLOCKED_CHECK_AFTER = 100
 _LAYOUTS: IdentityCache[tuple[np.ndarray, np.ndarray, np.ndarray]] = IdentityCache()
 _REF_ARCS: IdentityCache[np.ndarray] = IdentityCache(1024)
 _SHOULDERS: IdentityCache[tuple[np.ndarray, float]] = IdentityCache()
+_EYES: IdentityCache[np.ndarray] = IdentityCache()  # the camera's position by start posture (see _gaze)
 
 
 def _motion_layout(motions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -219,12 +221,28 @@ def _motion_layout(motions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
     return _LAYOUTS.get((motions,), None, build)
 
 
+_ABOVE: IdentityCache[np.ndarray | None] = IdentityCache()
+
+
+def _joints_above(tree: KinematicTree, fk_joints: np.ndarray, link: int) -> np.ndarray | None:
+    """Those of ``fk_joints`` (tree order) above ``link`` in the tree; None when the link is not among their children
+    (kept per tree, joint set and link)."""
+
+    def build() -> np.ndarray | None:
+        if link - 1 not in set(fk_joints.tolist()):
+            return None
+        return np.array([j for j in fk_joints if tree.is_below(link, int(j) + 1)], dtype=np.int64)  # (child j + 1)
+
+    return _ABOVE.get((tree,), (fk_joints.tobytes(), link), build)
+
+
 class _Search:
     """State of one bidirectional search: the trees (as arrays, for the compiled loop), postures, checks."""
 
     def __init__(self, db: ActionDatabase, checker: CollisionChecker, params: PlannerParams, stats: PlanStats,
                  t_goal: float, used: np.ndarray, w_goal: np.ndarray, contact_checker: CollisionChecker | None = None,
-                 seed: int = 0, start_offset: np.ndarray | None = None) -> None:
+                 seed: int = 0, start_offset: np.ndarray | None = None,
+                 kernel_cache: dict[bytes, tuple[tuple, tuple]] | None = None) -> None:  # type: ignore[type-arg]
         self.db, self.checker, self.p, self.stats = db, checker, params, stats
         self.contact_checker = contact_checker
         self.seed_value = seed
@@ -245,7 +263,8 @@ class _Search:
         self._md: tuple | None = None  # type: ignore[type-arg]
         self._q_ref: np.ndarray | None = None
         self.moving = moving_joints(self._varying, self.start_offset)  # the joints the search's postures move
-        self._kernels: dict[bytes, tuple[tuple, tuple]] = {}  # type: ignore[type-arg]
+        # the specialised checkers by moving joints; searches of one plan with the same checkers may share them
+        self._kernels: dict[bytes, tuple[tuple, tuple]] = {} if kernel_cache is None else kernel_cache  # type: ignore[type-arg]
         self.arrays: list[tuple[np.ndarray, ...]] = []
         self.sizes = np.zeros(2, dtype=np.int64)
         self.n_seeds = (0, 0)
@@ -268,10 +287,12 @@ class _Search:
     def kernels(self, moving: np.ndarray | None = None) -> tuple[tuple, tuple]:  # type: ignore[type-arg]
         """The checkers (full, contact) specialised to the joints ``moving`` (default: those the search moves)."""
         moving = self.moving if moving is None else moving
-        key = np.asarray(moving, dtype=np.int64).tobytes()
+        q_ref, m = self.reference_posture(), self.p.margin_m
+        static = q_ref.copy()
+        static[moving] = 0.0  # (the checkers depend on the reference posture's other joints only)
+        key = np.asarray(moving, dtype=np.int64).tobytes() + static.tobytes()
         hit = self._kernels.get(key)
         if hit is None:
-            q_ref, m = self.reference_posture(), self.p.margin_m
             cA = moving_kernel_args(self.checker, q_ref, moving, m)
             cB = moving_kernel_args(self.contact_checker, q_ref, moving, m) if self.contact_checker else cA
             hit = self._kernels[key] = (cA, cB)
@@ -292,14 +313,15 @@ class _Search:
     def link_path(self, Q: np.ndarray, link: int) -> np.ndarray:
         """Positions (N, 3) of ``link`` in the world (the checker's frame) along postures of the search."""
         cA = self.kernels()[0]
-        if link - 1 in set(cA[1].tolist()):  # a moving link: only the moving joints above it are recomputed
-            tree = self.checker.robot.tree
-            above = [j for j in cA[1] if tree.is_below(link, int(j) + 1)]  # (joint j's child is link j + 1)
-            chain = cA[:1] + (np.array(above, dtype=np.int64),) + cA[2:]
+        tree = self.checker.robot.tree
+        above = _joints_above(tree, cA[1], link)
+        if above is not None:  # a moving link: only the moving joints above it are recomputed
+            chain = cA[:1] + (above,) + cA[2:]
             out = np.empty((len(Q), 3))
             link_positions(np.ascontiguousarray(Q, dtype=np.float64), chain, link, out)
             return out
-        return self.checker.robot.tree.fk_batch(Q, self.checker.base_pose)[:, link, :3, 3]
+        return tree.fk_batch(Q, self.checker.base_pose)[:, link, :3, 3]
+
 
     def blocked_time(self, T: np.ndarray) -> int:
         """Index of the first frame of T at which every example's own posture collides (-1: none is blocked)."""
@@ -457,7 +479,7 @@ def _smooth(q: np.ndarray, sigma_samples: float) -> np.ndarray:
         return q
     out = np.empty_like(q)  # (compiled: a BLAS product here would wake its threads for a small matrix)
     _convolve_nearest(np.ascontiguousarray(q, dtype=np.float64), _gaussian_weights(float(sigma_samples)), out)
-    u = np.linspace(0.0, 1.0, len(q))[:, None]
+    u = _unit_column(len(q))
     return out + (1 - u) * (q[0] - out[0]) + u * (q[-1] - out[-1])
 
 
@@ -525,6 +547,22 @@ def _retime_into(q, ref_s, sol_path, a, out):  # pragma: no cover - compiled
     return True
 
 
+@functools.cache  # (a few lengths in use)
+def _gaze_ramp(n: int) -> np.ndarray:
+    """The gaze's ease-in over the first third of n samples (read-only)."""
+    ramp = ease(np.linspace(0.0, 3.0, n))
+    ramp.flags.writeable = False
+    return ramp
+
+
+@functools.cache
+def _unit_column(n: int) -> np.ndarray:
+    """np.linspace(0, 1, n) as a column (read-only)."""
+    column = np.linspace(0.0, 1.0, n)[:, None]
+    column.flags.writeable = False
+    return column
+
+
 def _gaze(robot: Robot, q: np.ndarray, target_in_root: np.ndarray) -> np.ndarray:
     """Head pan and tilt turn toward the target, eased in over the first third of the motion."""
     head = robot.head
@@ -532,11 +570,11 @@ def _gaze(robot: Robot, q: np.ndarray, target_in_root: np.ndarray) -> np.ndarray
         return q
     tree = robot.tree
     out = q.copy()
-    eye = tree.fk(q[0])[head.camera_link, :3, 3]
+    eye = _EYES.get((robot,), q[0].tobytes(), lambda: tree.fk(q[0])[head.camera_link, :3, 3].copy())
     d = target_in_root - eye
     pan = float(np.arctan2(d[1], d[0]))
     tilt = float(np.arctan2(-d[2], np.hypot(d[0], d[1])))
-    s = ease(np.linspace(0.0, 3.0, len(q)))
+    s = _gaze_ramp(len(q))
     for qi, angle in ((head.pan_q_index, pan), (head.tilt_q_index, tilt)):
         angle = min(max(angle, float(tree.lower[qi])), float(tree.upper[qi]))
         out[:, qi] = q[:, qi] * (1 - s) + angle * s
@@ -600,11 +638,6 @@ def pointing_goal(robot: Robot, db: ActionDatabase, target: np.ndarray, reach_sh
     return target.copy() if dist <= reach or dist < 1e-9 else shoulder + d * (reach / dist)
 
 
-def _hand_goal_posture(db: ActionDatabase, weights: np.ndarray) -> np.ndarray:
-    """The blend's posture at the stroke: M(w)(t_g)."""
-    return db.posture(weights, float(db.stroke_frame))
-
-
 def contact_checker(robot: Robot, db: ActionDatabase, checker: CollisionChecker, target: np.ndarray,
                     ) -> CollisionChecker | None:
     """A checker that lets the hand touch the obstacles the target sits on (within CONTACT_RADIUS_M)."""
@@ -635,9 +668,32 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     hand_goal = pointing_goal(robot, db, target) if spec.points else target + spec.contact_depth_m * BODY_FORWARD
     ib = inverse_blend(db, robot, hand_goal, k=p.k, tolerance_m=spec.tolerance_m / 2)
     stats.ms_inverse_blending = (time.perf_counter() - t0) * 1e3
+    t_goal = float(db.stroke_frame)
+    kernel_cache: dict[bytes, tuple[tuple, tuple]] = {}  # type: ignore[type-arg]  # (shared by the plan's searches)
+    contact_of_plan: list[CollisionChecker | None] = []
+    searches: list[tuple[InverseBlendResult, _Search]] = []
+
+    def search_for(res: InverseBlendResult) -> _Search:
+        """The search from q_a with res's weights as w_g (one per inverse-blending result)."""
+        for known, search in searches:
+            if known is res:
+                return search
+        if not searches:  # (the contact checker once, and only for a plan that gets this far)
+            contact_of_plan.append(contact_checker(robot, db, checker, target) if spec.contact else None)
+        offset = None if q_a is None else np.asarray(q_a, dtype=float) - res.weights @ db.motions[:, 0]
+        search = _Search(db, checker, p, stats, t_goal, res.used, res.weights, contact_of_plan[0], seed, offset,
+                         kernel_cache)
+        searches.append((res, search))
+        return search
+
+    def goal_collides(res: InverseBlendResult) -> bool:
+        """M(w_g)(t_g) collides (checked as the initial motion's last sample will be, by the search's checker)."""
+        s, at = search_for(res), np.array([t_goal])
+        return bool(s.collides(s.postures(res.weights[None], at), at)[0])
+
     if spec.points:  # a point is judged by its direction: back along the ray when blocked or out of the blends' reach
         for share in POINTING_REACH_SHARES[1:]:
-            if ib.success and not checker.collides(_hand_goal_posture(db, ib.weights)):
+            if ib.success and not goal_collides(ib):
                 break
             goal = pointing_goal(robot, db, target, share)
             nearer = inverse_blend(db, robot, goal, k=p.k, tolerance_m=spec.tolerance_m / 2)
@@ -656,10 +712,7 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     if not ib.success:
         return failure(f"inverse blending: {ib.reason} (residual {ib.residual_m * 1000:.1f} mm)")
     t1 = time.perf_counter()
-    t_goal = float(db.stroke_frame)
-    contact = contact_checker(robot, db, checker, target) if spec.contact else None
-    offset = None if q_a is None else np.asarray(q_a, dtype=float) - ib.weights @ db.motions[:, 0]
-    search = _Search(db, checker, p, stats, t_goal, ib.used, ib.weights, contact, seed, offset)
+    search = search_for(ib)
     n_samples = int(round(t_goal * p.samples_per_frame)) + 1
     T = np.linspace(0.0, t_goal, n_samples)
     initial = search.postures(np.tile(ib.weights, (n_samples, 1)), T)
