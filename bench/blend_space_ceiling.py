@@ -59,7 +59,7 @@ MIX_SHARES = (0.25, 0.5, 0.75)
 def _free_count(md, W, t, cA):  # pragma: no cover - compiled
     poses = cA[0].copy()
     scratch = np.empty((3, 4))
-    q = np.empty(md[0].shape[2])
+    q = np.empty(md[4].shape[0])
     n = 0
     for i in range(W.shape[0]):
         _posture(md, W[i], t, q)
@@ -75,7 +75,7 @@ def _reach_layers(md, S, times, nbr_ptr, nbr_idx, step, cA, start):  # pragma: n
     L = times.shape[0]
     poses = cA[0].copy()
     scratch = np.empty((3, 4))
-    q = np.empty(md[0].shape[2])
+    q = np.empty(md[4].shape[0])
     w = np.empty(S.shape[1])
     counters = np.zeros(6, np.int64)
     free = np.zeros((L, K), np.bool_)

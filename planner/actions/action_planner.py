@@ -209,14 +209,14 @@ _EYES: IdentityCache[np.ndarray] = IdentityCache()  # the camera's position by s
 
 
 def _motion_layout(motions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The examples frame-major (T, E, n_q), the indices of the joints that vary across them, and every joint's
-    value where it does not (kept per motions array: a database is loaded once and planned with many times)."""
+    """The examples frame-major, only the joints that vary across them (T, E, n_v), those joints' indices into q,
+    and every joint's value where it does not (kept per motions array: a database is loaded once and planned with many times)."""
 
     def build() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         spread = np.ptp(motions, axis=(0, 1))
         varying = np.nonzero(spread > 0.0)[0].astype(np.int64)
         const = np.ascontiguousarray(np.where(spread > 0.0, 0.0, motions[0, 0]))
-        return np.ascontiguousarray(motions.transpose(1, 0, 2)), varying, const
+        return np.ascontiguousarray(motions.transpose(1, 0, 2)[:, :, varying]), varying, const
 
     return _LAYOUTS.get((motions,), None, build)
 
@@ -256,7 +256,7 @@ class _Search:
         self.step = 1.0 / params.samples_per_frame
         self.t_delta = max(params.t_delta_share * t_goal, 2 * self.step)
         self.timed_out = False
-        self.by_frame, self._varying, self._const = _motion_layout(db.motions)  # (T, E, n_q)
+        self.by_frame, self._varying, self._const = _motion_layout(db.motions)  # (T, E, n_v)
         # the motion starts from the body's posture q_a: q_a - M(w_g)(t_a), faded out by START_FADE_SHARE of the reach
         self.start_offset = np.zeros(db.motions.shape[2]) if start_offset is None else np.asarray(start_offset, float)
         self.fade_frames = START_FADE_SHARE * t_goal

@@ -43,8 +43,9 @@ def seed_rng(seed):  # pragma: no cover - compiled
 def _posture(md, w, t, out):  # pragma: no cover - compiled
     """Frame t of M(w), plus the start offset faded out by t = md[2].
 
-    md = (by_frame (T, E, n_q), start offset (n_q,), fade frames, indices of the joints that vary across the
-    examples, values of all joints where they do not vary): only the varying joints are blended.
+    md = (by_frame (T, E, n_v): the examples' values of the n_v joints that vary across them, start offset (n_q,),
+    fade frames, indices of those joints into q (n_v,), values of all joints where they do not vary (n_q,)): only the
+    varying joints are blended.
     """
     by_frame = md[0]
     varying = md[3]
@@ -53,8 +54,8 @@ def _posture(md, w, t, out):  # pragma: no cover - compiled
     i0 = int(math.floor(tt))
     f = tt - i0
     E = by_frame.shape[1]
-    nq = by_frame.shape[2]
     const = md[4]
+    nq = const.shape[0]
     for j in range(nq):
         out[j] = const[j]
     for e in range(E):
@@ -63,9 +64,10 @@ def _posture(md, w, t, out):  # pragma: no cover - compiled
             continue
         a = we * (1.0 - f)
         b = we * f
+        row0 = by_frame[i0, e]
+        row1 = by_frame[i0 + 1, e]
         for jj in range(varying.shape[0]):
-            j = varying[jj]
-            out[j] += a * by_frame[i0, e, j] + b * by_frame[i0 + 1, e, j]
+            out[varying[jj]] += a * row0[jj] + b * row1[jj]
     fade_frames = md[2]
     if t < fade_frames:
         u = t / fade_frames
@@ -85,7 +87,7 @@ def _ease(u):  # pragma: no cover - compiled
 def edge_sample_count(md, wa, ta, wb, tb, step):  # pragma: no cover - compiled
     """Samples of an edge: every ``step`` frames, and so that the change of weights moves no joint more than
     JOINT_CHECK_STEP_RAD between samples (measured at the edge's middle time)."""
-    nq = md[0].shape[2]
+    nq = md[4].shape[0]
     q1 = np.empty(nq)
     q2 = np.empty(nq)
     tm = 0.5 * (ta + tb)
@@ -287,7 +289,7 @@ def search_kernel(md, w_goal, used, outside, step, t_delta, w_step, w_metric, lo
     np.random.seed(seed)
     poses = cA[0].copy()  # the static link poses; collides_moving overwrites only the moving links
     scratch = np.empty((3, 4))
-    nq = md[0].shape[2]
+    nq = md[4].shape[0]
     q = np.empty(nq)
     w = np.empty(md[0].shape[1])
     w_rand = np.empty(md[0].shape[1])
@@ -416,7 +418,7 @@ def first_blocked_time(md, T, t_contact, use_contact, cA, cB):  # pragma: no cov
     free, from the one free at the frame before."""
     E = md[0].shape[1]
     w = np.zeros(E)
-    q = np.empty(md[0].shape[2])
+    q = np.empty(md[4].shape[0])
     poses = cA[0].copy()
     scratch = np.empty((3, 4))
     free = 0  # the example found free at the previous frame is tried first (it is most often free at the next)
