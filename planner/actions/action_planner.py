@@ -314,7 +314,7 @@ class _Search:
         """Positions (N, 3) of ``link`` in the world (the checker's frame) along postures of the search."""
         cA = self.kernels()[0]
         tree = self.checker.robot.tree
-        above = _joints_above(tree, cA[1], link)
+        above = _joints_above(tree, cA[29], link)  # (every moving joint, the check's folded fixed ones too)
         if above is not None:  # a moving link: only the moving joints above it are recomputed
             chain = cA[:1] + (above,) + cA[2:]
             out = np.empty((len(Q), 3))

@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 
 from ..model.geometry import point_segment_distance
-from ..model.kinematics import JOINT_PRISMATIC, _fk_joints_into
+from ..model.kinematics import JOINT_FIXED, JOINT_PRISMATIC, _fk_joints_into
 from ..model.memo import IdentityCache
 from ..model.robot import Robot
 from .collision import CollisionChecker, _clearance_of_poses
@@ -50,6 +50,15 @@ class _MovingStructure:
     """What depends only on the robot and the set of moving joints (kept per robot and set)."""
 
     fk_joints: np.ndarray  # joints whose child link moves, tree order
+    # the same without the fixed joints among them: each one's pose product is folded into its children's origins
+    # and its capsules into its parent's frame (``parent``, ``origin`` and ``cap_*`` below), about a third of the
+    # per-posture products on an arm with a fixed wrist and finger tip
+    check_joints: np.ndarray
+    parent: np.ndarray  # (J,) the tree's parent links, with folded joints' children re-parented
+    origin: np.ndarray  # (J, 4, 4) the tree's origins, with folded joints' children's origins premultiplied
+    cap_link: np.ndarray  # (C,) capsules' links, those on a folded joint's child moved to the kept ancestor
+    cap_a: np.ndarray  # (C, 3) capsule ends in the frame of cap_link
+    cap_b: np.ndarray
     cap_moves: np.ndarray  # (C,) bool
     cap_anchor_link: np.ndarray  # (C,) the link whose origin anchors a moving capsule (0 for static ones)
     cap_reach: np.ndarray  # (C,) bound on the distance of a moving capsule's points from its anchor (inf: none)
@@ -84,7 +93,22 @@ def _build_structure(robot: Robot, pairs: np.ndarray, moving_q: np.ndarray) -> _
     extent = np.maximum(np.linalg.norm(caps.a_in_link, axis=1), np.linalg.norm(caps.b_in_link, axis=1))
     cap_reach = np.where(cap_moves, reach[caps.link] + extent + caps.radius_m, math.inf)
     any_moving = cap_moves[pairs].any(axis=1) if len(pairs) else np.zeros(0, dtype=bool)
-    return _MovingStructure(np.nonzero(link_moves[1:])[0].astype(np.int64), cap_moves,
+    fk_joints = np.nonzero(link_moves[1:])[0].astype(np.int64)
+    # fold the moving fixed joints (tree order: a folded joint's own entry is already resolved when its children
+    # are); the full list still computes every link right with the folded arrays, the check list skips the folded
+    parent, origin = tree.parent_link.copy(), tree.origin.copy()
+    cap_link, cap_a, cap_b = caps.link.copy(), caps.a_in_link.copy(), caps.b_in_link.copy()
+    folded = [int(j) for j in fk_joints if tree.joint_type[j] == JOINT_FIXED]
+    for f in folded:
+        k = f + 1
+        for j in np.nonzero(tree.parent_link == k)[0]:
+            parent[j], origin[j] = parent[f], origin[f] @ tree.origin[j]
+        on_k = cap_link == k
+        cap_link[on_k] = parent[f]
+        cap_a[on_k] = cap_a[on_k] @ origin[f][:3, :3].T + origin[f][:3, 3]
+        cap_b[on_k] = cap_b[on_k] @ origin[f][:3, :3].T + origin[f][:3, 3]
+    check_joints = np.array([j for j in fk_joints if int(j) not in set(folded)], dtype=np.int64)
+    return _MovingStructure(fk_joints, check_joints, parent, origin, cap_link, cap_a, cap_b, cap_moves,
                             np.where(cap_moves, anchor[caps.link], 0), cap_reach,
                             np.ascontiguousarray(pairs[any_moving]).reshape(-1, 2),
                             np.ascontiguousarray(pairs[~any_moving]).reshape(-1, 2))
@@ -156,9 +180,11 @@ def moving_kernel_args(checker: CollisionChecker, q_ref: np.ndarray, moving_q: n
     """Kernel data for :func:`collides_moving`: the checker specialised to postures that differ from ``q_ref``
     only in the joints ``moving_q`` (indices into q).
 
-    Layout: (poses at q_ref, joints to recompute, parent, jtype, qidx, origin, axis, capsule link, a, b, radius,
-    env capsules, pair mask, the obstacle arrays (13, as CollisionChecker.kernel_args), pairs, margin,
-    static part collides).
+    Layout: (poses at q_ref, joints the check recomputes, parent, jtype, qidx, origin, axis, capsule link, a, b,
+    radius, env capsules, pair mask, the obstacle arrays (13, as CollisionChecker.kernel_args), pairs, margin,
+    static part collides, every joint whose child link moves). The check skips the moving fixed joints (their
+    products are folded into the parent and origin arrays); the last list computes every moving link's pose with
+    the same arrays (for :func:`link_positions`).
     """
     robot, o = checker.robot, checker.obstacle_set
     tree, caps = robot.tree, robot.capsules
@@ -176,12 +202,12 @@ def moving_kernel_args(checker: CollisionChecker, q_ref: np.ndarray, moving_q: n
                                            o.world_to_local, o.param, o.center, o.radius, o.margin, o.grid_index,
                                            o.grid_origin, o.grid_cell, o.grid_dims, o.grid_offset, o.grid_data,
                                            o.grid_band, st.static_pairs, float(margin_m))
-    return (poses, st.fk_joints, tree.parent_link, tree.joint_type, tree.q_index, tree.origin, tree.axis,
-            np.ascontiguousarray(caps.link[sel]), np.ascontiguousarray(caps.a_in_link[sel]),
-            np.ascontiguousarray(caps.b_in_link[sel]), np.ascontiguousarray(caps.radius_m[sel]), env_new,
+    return (poses, st.check_joints, st.parent, tree.joint_type, tree.q_index, st.origin, tree.axis,
+            np.ascontiguousarray(st.cap_link[sel]), np.ascontiguousarray(st.cap_a[sel]),
+            np.ascontiguousarray(st.cap_b[sel]), np.ascontiguousarray(caps.radius_m[sel]), env_new,
             mask, o.kind, o.world_to_local, o.param, o.center, o.radius, o.margin,
             o.grid_index, o.grid_origin, o.grid_cell, o.grid_dims, o.grid_offset, o.grid_data, o.grid_band,
-            pairs, float(margin_m), bool(static_clearance < margin_m))
+            pairs, float(margin_m), bool(static_clearance < margin_m), st.fk_joints)
 
 
 @njit(cache=True, inline="always")
@@ -199,8 +225,9 @@ def collides_moving(q, c, poses, A):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def link_positions(Q, c, link, out):  # pragma: no cover - compiled
-    """out[i] = position of ``link`` for posture Q[i] (c from :func:`moving_kernel_args`; the link must be one
-    that moves, or lie on the static body, whose pose c[0] holds)."""
+    """out[i] = position of ``link`` for posture Q[i] (c from :func:`moving_kernel_args`, with c[1] a list of
+    joints that computes the link: c[29] or those of it above the link; or the link lies on the static body, whose
+    pose c[0] holds)."""
     poses = c[0].copy()
     A = np.empty((3, 4))
     for i in range(Q.shape[0]):
