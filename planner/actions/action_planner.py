@@ -210,7 +210,8 @@ _EYES: IdentityCache[np.ndarray] = IdentityCache()  # the camera's position by s
 
 def _motion_layout(motions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The examples frame-major, only the joints that vary across them (T, E, n_v), those joints' indices into q,
-    and every joint's value where it does not (kept per motions array: a database is loaded once and planned with many times)."""
+    and every joint's value where it does not (kept per motions array: a database is loaded once and planned with
+    many times)."""
 
     def build() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         spread = np.ptp(motions, axis=(0, 1))
