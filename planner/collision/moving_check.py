@@ -101,7 +101,7 @@ def _build_structure(robot: Robot, pairs: np.ndarray, moving_q: np.ndarray) -> _
     folded = [int(j) for j in fk_joints if tree.joint_type[j] == JOINT_FIXED]
     for f in folded:
         k = f + 1
-        for j in np.nonzero(tree.parent_link == k)[0]:
+        for j in np.nonzero(tree.parent_link == k)[0].tolist():
             parent[j], origin[j] = parent[f], origin[f] @ tree.origin[j]
         on_k = cap_link == k
         cap_link[on_k] = parent[f]
