@@ -60,7 +60,8 @@ def arms_nearest_first(robot: planner.Robot, scene: planner.Scene) -> list[str]:
     """The robot's arms by the distance from their shoulder (the robot at rest at its start) to the target."""
     poses = robot.tree.fk(robot.home(), robot.base_pose(scene.start.x_m, scene.start.y_m, scene.start.yaw_rad))
     target = scene.target.position_in_world_m
-    return sorted(robot.arms, key=lambda a: float(np.linalg.norm(poses[robot.arm(a).shoulder_link, :3, 3] - target)))
+    # (the shoulder's centre: ArmSpec.shoulder_link is the body link the arm hangs from, the same for both arms)
+    return sorted(robot.arms, key=lambda a: float(np.linalg.norm(poses[robot.shoulder_centre_link(a), :3, 3] - target)))
 
 
 def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0, params: WholeBodyParams | None = None,

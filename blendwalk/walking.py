@@ -33,6 +33,9 @@ ARM_SWING_RAD = 0.25
 WALK_HIP_HEIGHT_M = 0.915  # slightly crouched so the knee never locks
 STANCE_STAGGER_M = 0.04  # standing feet are not exactly side by side (keeps the crossing test unambiguous)
 PIVOT_RADIUS_M, PIVOT_SPEED_M_S, PIVOT_STEP_LENGTH_M = 0.2, 0.25, 0.28  # a turn on the spot: 0.7 rad per stride
+# side-steps: the leading foot steps out this far, at this sideways speed, each landing this far ahead of the other
+# foot, after and before standing this long
+SIDE_STEP_M, SIDE_SPEED_M_S, SIDE_ADVANCE_M, SIDE_STAND_S = 0.25, 0.3, 0.03, 0.3
 
 
 @dataclass(frozen=True)
@@ -42,12 +45,13 @@ class WalkSpec:
     radius_m: float  # signed: > 0 turns left, 0 means straight
     duration_s: float
     profile: str  # "steady", "start" or "stop"
-    step_length_m: float
+    step_length_m: float  # a stride's length (sideways: how far the leading foot steps out)
+    sideways: float = 0.0  # +1 side-steps to the left, -1 to the right (speed is then the body's, sideways)
 
 
 def walking_specs(seed: int = 2011) -> list[WalkSpec]:
-    """Straight walks at three speeds, left and right turns of three radii, starts and stops, and turns on the
-    spot either way."""
+    """Straight walks at three speeds, left and right turns of three radii, starts and stops, turns on the spot
+    and side-steps either way."""
     rng = np.random.default_rng([seed, 99])
     out = []
     for v in (0.8, 1.1, 1.4):
@@ -63,6 +67,10 @@ def walking_specs(seed: int = 2011) -> list[WalkSpec]:
     for side, sgn in (("left", 1.0), ("right", -1.0)):
         out.append(WalkSpec(f"walk_pivot_{side}", PIVOT_SPEED_M_S, sgn * PIVOT_RADIUS_M, 3.0, "steady",
                             PIVOT_STEP_LENGTH_M))
+    # side-steps either way: the same four steps from standing to standing
+    for side, sgn in (("left", 1.0), ("right", -1.0)):
+        out.append(WalkSpec(f"walk_side_{side}", SIDE_SPEED_M_S, 0.0, 4 * SIDE_STEP_M / SIDE_SPEED_M_S, "steady",
+                            SIDE_STEP_M, sgn))
     return out
 
 
@@ -87,10 +95,9 @@ def _leg(hip: np.ndarray, ankle: np.ndarray, forward: np.ndarray) -> np.ndarray:
     return hip + a * THIGH_M * cos_al + perp * THIGH_M * sin_al
 
 
-def generate_walk(spec: WalkSpec) -> tuple[BvhMotion, list[tuple[str, float, np.ndarray]]]:
-    """The clip and its footsteps (side, landing time s, position in the floor plane (x, y))."""
-    n = int(round(spec.duration_s * FPS)) + 1
-    t = np.arange(n) / FPS
+def _forward_path(spec: WalkSpec, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                                          list[tuple[str, float, np.ndarray]]]:
+    """A walk along a path of constant curvature: speed, heading, root x and y per frame, and its footsteps."""
     v = _speed(spec, t)
     dist = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) / FPS)])
     kappa = 0.0 if spec.radius_m == 0 else 1.0 / spec.radius_m
@@ -126,11 +133,43 @@ def generate_walk(spec: WalkSpec) -> tuple[BvhMotion, list[tuple[str, float, np.
         off = HIP_HALF_WIDTH_M * np.array([-np.sin(h), np.cos(h)]) * (1 if side == "left" else -1)
         steps.append((side, land_t, p + off))
         side = "right" if side == "left" else "left"
-    # foot trajectories
+    return v, heading, hx, hy, steps
+
+
+def _side_path(spec: WalkSpec, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                                       list[tuple[str, float, np.ndarray]]]:
+    """Side-stepping from standing to standing: the leading foot steps out by ``step_length_m``, the trailing
+    foot closes by as much, facing +x all along. Each foot lands SIDE_ADVANCE_M ahead of the other, so the feet
+    pass each other front to back at every step, as the foot-crossing segmentation of the motion graph needs (a
+    side-step drifts forward a little, as a person's does when it leads somewhere)."""
+    sgn = 1.0 if spec.sideways > 0 else -1.0
+    lead, trail = ("left", "right") if sgn > 0 else ("right", "left")
+    y = {lead: sgn * HIP_HALF_WIDTH_M, trail: -sgn * HIP_HALF_WIDTH_M}
+    x = {lead: -SIDE_ADVANCE_M, trail: 0.0}  # the leading foot starts behind: its first step lands ahead
+    steps: list[tuple[str, float, np.ndarray]] = [(s, -1.0, np.array([x[s], y[s]])) for s in ("right", "left")]
+    step_s = 0.5 * spec.step_length_m / spec.speed_m_s  # a stride (out and in) moves the body one step length
+    land_t = SIDE_STAND_S + step_s
+    side = lead
+    while land_t <= spec.duration_s - SIDE_STAND_S + 1e-9 or side == trail:  # (ends with the feet closed)
+        other = trail if side == lead else lead
+        x[side] = x[other] + SIDE_ADVANCE_M
+        y[side] += sgn * spec.step_length_m
+        steps.append((side, land_t, np.array([x[side], y[side]])))
+        side = other
+        land_t += step_s
+    feet = _foot_tracks(steps, t)
+    middle = 0.5 * (feet["left"][:, :2] + feet["right"][:, :2])
+    hx, hy = middle[:, 0] - middle[0, 0], middle[:, 1] - middle[0, 1]
+    v = np.concatenate([[0.0], np.hypot(np.diff(hx), np.diff(hy)) * FPS])
+    return v, np.zeros_like(t), hx, hy, steps
+
+
+def _foot_tracks(steps: list[tuple[str, float, np.ndarray]], t: np.ndarray) -> dict[str, np.ndarray]:
+    """Each ankle's position per frame: planted, then swinging to its next landing along a raised min-jerk arc."""
     feet = {}
     for s in ("left", "right"):
         mine = [st for st in steps if st[0] == s]
-        pos = np.zeros((n, 3))
+        pos = np.zeros((len(t), 3))
         pos[:, :2] = mine[0][2]
         pos[:, 2] = ANKLE_HEIGHT_M
         for prev, nxt in itertools.pairwise(mine):
@@ -144,10 +183,19 @@ def generate_walk(spec: WalkSpec) -> tuple[BvhMotion, list[tuple[str, float, np.
             pos[moving, :2] = xy[moving]
             pos[moving, 2] = ANKLE_HEIGHT_M + FOOT_LIFT_M * np.sin(np.pi * tau[moving])
         feet[s] = pos
+    return feet
+
+
+def generate_walk(spec: WalkSpec) -> tuple[BvhMotion, list[tuple[str, float, np.ndarray]]]:
+    """The clip and its footsteps (side, landing time s, position in the floor plane (x, y))."""
+    n = int(round(spec.duration_s * FPS)) + 1
+    t = np.arange(n) / FPS
+    v, heading, hx, hy, steps = _side_path(spec, t) if spec.sideways else _forward_path(spec, t)
+    feet = _foot_tracks(steps, t)
     landings = np.array([st[1] for st in steps[2:]])
     # continuous step count: 0 before the first landing, k at the k-th landing
     phase = np.interp(t, landings, np.arange(1, len(landings) + 1), left=0.0) if len(landings) else np.zeros(n)
-    moving_share = np.clip(v / max(spec.speed_m_s, 1e-9), 0.0, 1.0)
+    moving_share = np.clip(v / max(float(v.max()) if spec.sideways else spec.speed_m_s, 1e-9), 0.0, 1.0)
     bob = -BOB_M * np.cos(2 * np.pi * phase) * moving_share
     sway = SWAY_M * np.sin(np.pi * phase) * moving_share
     lateral = np.stack([-np.sin(heading), np.cos(heading)], axis=1)

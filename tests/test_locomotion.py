@@ -100,6 +100,27 @@ def test_a_corner_in_the_route_is_walked_without_a_step_behind_the_other_foot(hu
     assert steps[0].yaw_rad == yaw[0] and abs(steps[-1].yaw_rad - yaw[-1]) < 1e-9  # the ends' headings are kept
 
 
+def test_a_route_sideways_is_side_stepped_within_the_width_limits(humanoid: planner.Robot) -> None:
+    """A side-step route (the root moves left, facing ahead): the leading foot steps out and the other closes in,
+    each as far as the stance width allows; without the width bound the steps were clamped and the walk ended short
+    of its route."""
+    n = 60
+    path = np.zeros((n, 4))
+    path[:, 0] = np.linspace(0.0, 3.0, n)
+    path[:, 2] = np.linspace(0.0, 0.15, n)  # 15 cm to the left
+    limits = humanoid.steps
+    steps = footsteps_along(path, limits)
+    assert step_limit_violations(steps, limits) == []
+    rel = [relative_step(a, b) for a, b in itertools.pairwise(steps)]
+    assert max(abs(r[0]) for r in rel) < 1e-6 and max(abs(r[2]) for r in rel) < 1e-6  # no step forward, no turn
+    slack = limits.max_width_m - limits.min_width_m
+    out = [r[1] for r, b in zip(rel, steps[1:], strict=True) if b.side == "left"][1:-1]
+    assert min(out) > limits.max_width_m - 0.1 * slack  # stepping out: near the widest stance each time
+    end = 0.5 * (steps[-1].xy + steps[-2].xy)
+    assert np.linalg.norm(end - path[-1, 1:3]) < 1e-6  # it ends where the route does
+    assert len(steps) <= 2 + 2 * int(np.ceil(0.15 / (0.9 * 0.5 * slack))) + 1  # (two steps move it half the slack)
+
+
 def test_feet_land_on_the_footsteps_and_the_zmp_stays_in_the_support_polygon(humanoid: planner.Robot) -> None:
     s = np.linspace(0.0, 1.0, 200)
     path = np.column_stack([s * 5, 0.8 * s, 0.25 * np.sin(2.5 * s), 0.5 * np.cos(2.5 * s) * 0.5])

@@ -28,6 +28,7 @@ EXPECTED: dict[str, dict[str, str]] = {
     "lwall_switch": dict.fromkeys(ROBOTS, "solved:right"),
     "pour_vase": dict.fromkeys(ROBOTS, "solved"),  # before session 9, op3: out of reach by 8-9 mm
     "shelf_cubby": dict.fromkeys(ROBOTS, "solved"),
+    "side_step_switch": dict.fromkeys(ROBOTS, "solved"),  # before session 12 (no side-steps): no walk reached it
     "start_in_wall": dict.fromkeys(ROBOTS, "fails:stands inside obstacle 'wall': move the start"),
     "table_button_pillar": dict.fromkeys(ROBOTS, "solved"),
     "too_high": dict.fromkeys(ROBOTS, "fails:the target is 0.90 m above the floor; the right arm's press examples "
@@ -85,14 +86,45 @@ def test_a_start_facing_away_turns_on_the_spot_first() -> None:
     assert turned >= np.radians(100.0), np.degrees(turned)
     assert max(float(np.hypot(s.x_m - start[0], s.y_m - start[1])) for s in steps[:12]) <= 0.12
     # the turn-on-the-spot clips are in the motion graph, with transitions in and out of them
+    _assert_in_the_graph_with_transitions("walk_pivot")
+
+
+def _assert_in_the_graph_with_transitions(clip_prefix: str) -> None:
+    """The clips ``<prefix>_left`` and ``<prefix>_right`` have segments in the motion graph's strongly connected
+    part, with transitions from and to other clips."""
     from blendwalk.locomotion import cached_graph
 
     graph = cached_graph()
     names = [c.name for c in graph.clips]
     for side in ("left", "right"):
-        pivot = names.index(f"walk_pivot_{side}")
-        kept = [i for i in graph.kept.tolist() if graph.segments[i].clip == pivot]
+        clip = names.index(f"{clip_prefix}_{side}")
+        kept = [i for i in graph.kept.tolist() if graph.segments[i].clip == clip]
         assert kept
-        ins = [t for t in graph.kept_transitions() if t.target in kept and graph.segments[t.source].clip != pivot]
-        outs = [t for t in graph.kept_transitions() if t.source in kept and graph.segments[t.target].clip != pivot]
+        ins = [t for t in graph.kept_transitions() if t.target in kept and graph.segments[t.source].clip != clip]
+        outs = [t for t in graph.kept_transitions() if t.source in kept and graph.segments[t.target].clip != clip]
         assert ins and outs
+
+
+def test_a_wall_just_ahead_is_side_stepped_along() -> None:
+    """The switch is on the wall right in front of the robot, 25 cm to its left: the robot side-steps (feet out and
+    in, no step forward or round) instead of walking, which the wall leaves no room for."""
+    import itertools
+
+    import numpy as np
+
+    from planner.locomotion.footsteps import relative_step
+
+    scene = planner.load_scene(SUITE / "side_step_switch.toml")
+    robot = load_robot_config("bw_humanoid").robot
+    placed = plan_scene_action(scene, robot, seed=0)
+    assert placed is not None and placed.plan.success, placed.plan.reason if placed else ""
+    steps = placed.whole_body.footsteps
+    rel = [relative_step(a, b) for a, b in itertools.pairwise(steps)]
+    limits = robot.steps
+    wide = limits.max_width_m - 0.15 * (limits.max_width_m - limits.min_width_m)
+    side_steps = [r for r in rel if abs(r[0]) < 0.01 and r[1] > wide]
+    assert len(side_steps) >= 2, np.round(rel, 3)
+    end = 0.5 * (steps[-1].xy + steps[-2].xy)
+    assert end[1] > 0.1 and abs(end[0]) < 0.1  # it went left, along the wall
+    assert abs(float(np.degrees(steps[-1].yaw_rad))) < 15.0  # still facing the wall
+    _assert_in_the_graph_with_transitions("walk_side")

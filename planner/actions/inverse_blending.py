@@ -127,7 +127,7 @@ def inverse_blend(db: ActionDatabase, robot: Robot, target_in_root_m: np.ndarray
     success = bool(res <= tolerance_m)
     reason = REASON_OK
     if not success:
-        shoulder = tree.fk(robot.home())[robot.arm(db.arm).shoulder_link, :3, 3]
+        shoulder = tree.fk(robot.home())[robot.shoulder_centre_link(db.arm), :3, 3]
         reach = np.linalg.norm(db.reached_m - shoulder, axis=1).max()
         outside = np.linalg.norm(target - shoulder) > reach + tolerance_m
         reason = REASON_OUT_OF_REACH if outside or res > 0.5 * d.min() else REASON_LOCAL_MINIMUM

@@ -24,6 +24,9 @@ __all__ = ["Footstep", "footsteps_along", "rounded_heading", "step_limit_violati
 
 # the heading is rounded with a Gaussian over the arc length of this many step lengths (its standard deviation)
 ROUNDING_STEPS = 1.0
+# a step going sideways stays this share of the width range inside it; the advance is found by bisection, and is at
+# least this share of a step length (the limits then clamp the foot)
+WIDTH_MARGIN, WIDTH_BISECTIONS, MIN_ADVANCE_SHARE = 0.05, 12, 0.05
 
 
 @dataclass(frozen=True)
@@ -100,8 +103,9 @@ def footsteps_along(root_path: np.ndarray, limits: StepLimits, t0_s: float = 0.0
     Each step moves the swing foot to the path point reached after at most ``max_length_m``
     of arc length (less where the heading turns faster than ``max_turn_rad`` per step, and
     shorter while turning, in proportion to the turn, down to half the step length at the
-    turn limit, so the feet stay inside the width limits), offset sideways by half the
-    stance width; a step takes ``period_s``. The heading is rounded first (:func:`rounded_heading`, over
+    turn limit, so the feet stay inside the width limits; and, going sideways, no further than the
+    width limits let the foot step out or close in), offset sideways by half the stance width; a
+    step takes ``period_s``. The heading is rounded first (:func:`rounded_heading`, over
     ``ROUNDING_STEPS`` step lengths); the first and the last pose are kept.
     """
     xy = root_path[:, 1:3]
@@ -123,6 +127,13 @@ def footsteps_along(root_path: np.ndarray, limits: StepLimits, t0_s: float = 0.0
         sign = 1.0 if side == "left" else -1.0
         return x - sign * half * math.sin(h), y + sign * half * math.cos(h), h
 
+    lo_width = limits.min_width_m + WIDTH_MARGIN * (limits.max_width_m - limits.min_width_m)
+    hi_width = limits.max_width_m - WIDTH_MARGIN * (limits.max_width_m - limits.min_width_m)
+
+    def width_ok(prev: Footstep, side: str, i_s: float) -> bool:
+        away = relative_step(prev, Footstep(side, *foot_at(side, i_s), 0.0))[1]
+        return lo_width <= away <= hi_width
+
     other = {"left": "right", "right": "left"}
     t = t0_s
     steps = [Footstep(other[first_side], *foot_at(other[first_side], 0.0), t),
@@ -139,6 +150,13 @@ def footsteps_along(root_path: np.ndarray, limits: StepLimits, t0_s: float = 0.0
         # turning: shorter steps keep the inner foot clear, the sharper the turn the shorter (half at the turn limit)
         turn = abs(float(np.interp(nxt, s, yaw)) - h0)
         nxt = min(nxt, pos + max_len * (1.0 - 0.5 * min(turn / max_turn, 1.0)))
+        # going sideways (a side-step): no further than the stance width's slack lets the foot go out or in
+        if not width_ok(steps[-1], side, nxt):
+            lo, hi = pos, nxt
+            for _ in range(WIDTH_BISECTIONS):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if width_ok(steps[-1], side, mid) else (lo, mid)
+            nxt = max(lo, pos + MIN_ADVANCE_SHARE * max_len)  # (always some progress; the limits clamp the rest)
         t += limits.period_s
         steps.append(within_step_limits(steps[-1], Footstep(side, *foot_at(side, nxt), t), limits))
         pos = nxt
