@@ -45,6 +45,7 @@ from .locomotion.astar import (
     UnrollStats,
     WalkNode,
     on_the_spot_segments,
+    sideways_segments,
     unroll,
     walk_root_path,
 )
@@ -55,6 +56,7 @@ from .locomotion.leg_ik import leg_geometry, solve_leg_batch
 from .locomotion.motion_graph import MotionGraph
 from .locomotion.walking_pattern import Gait, WalkingPattern, generate_walk
 from .model.drive import JointDrive
+from .model.memo import IdentityCache
 from .model.robot import Robot
 from .model.timing import path_bounds, retime
 from .model.transforms import invert_transform, make_transform, planar_poses, transform_points
@@ -658,6 +660,13 @@ def hand_approach_error_deg(robot: Robot, arm: str, plan: ActionPlan, base: np.n
 
 
 TURN_ON_THE_SPOT_RAD = math.radians(90.0)  # a walk may start by turning on the spot when its target is further round
+SIDE_STEP_NEAR_M = 0.5  # a walk side-steps only within this of where it may stand (planner.locomotion.astar.unroll)
+_SIDEWAYS: IdentityCache[set[int]] = IdentityCache()
+
+
+def _sideways(paths: list[SegmentPath]) -> set[int]:
+    """The side-stepping segments among ``paths`` (kept per list)."""
+    return _SIDEWAYS.get((paths,), None, lambda: sideways_segments(paths))
 
 
 def _start_segments(robot: Robot, graph: MotionGraph, paths: list[SegmentPath], start: tuple[float, float, float],
@@ -907,7 +916,8 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
     node: WalkNode
     for node in unroll(graph, paths, transforms, start, region, sweep_collides, max_expansions=p.max_expansions,
                        stats=ustats, deadline=lambda: time.perf_counter() > deadline_at, guide=guide,
-                       successors=successors, start_segments=_start_segments(robot, graph, paths, start, target)):
+                       successors=successors, start_segments=_start_segments(robot, graph, paths, start, target),
+                       near_only=_sideways(paths), near_m=SIDE_STEP_NEAR_M):
         stats["ms_walk_search"] += (time.perf_counter() - t_search) * 1e3
         root_path = walk_root_path(node, paths)
         steps = footsteps_along(root_path, robot.steps)

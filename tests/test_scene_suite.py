@@ -128,3 +128,11 @@ def test_a_wall_just_ahead_is_side_stepped_along() -> None:
     assert end[1] > 0.1 and abs(end[0]) < 0.1  # it went left, along the wall
     assert abs(float(np.degrees(steps[-1].yaw_rad))) < 15.0  # still facing the wall
     _assert_in_the_graph_with_transitions("walk_side")
+    # the search tells side-steps by their paths (it walks them only near where the robot may stand)
+    from blendwalk.locomotion import walking_for
+    from planner.locomotion.astar import sideways_segments
+
+    walking = walking_for(robot)
+    assert walking is not None
+    names = {walking.graph.clips[walking.graph.segments[i].clip].name for i in sideways_segments(walking.paths)}
+    assert names == {"walk_side_left", "walk_side_right"}

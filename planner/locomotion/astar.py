@@ -24,7 +24,8 @@ import numpy as np
 from .motion_graph import MotionGraph, WalkClip, _heading
 
 __all__ = ["SegmentPath", "WalkNode", "ReachRegion", "segment_paths", "transition_transforms", "unroll",
-           "distinct_successors", "on_the_spot_segments", "ON_THE_SPOT_RADIUS_LEGS",
+           "distinct_successors", "on_the_spot_segments", "ON_THE_SPOT_RADIUS_LEGS", "sideways_segments",
+           "SIDEWAYS_RATIO", "SIDEWAYS_MAX_TURN_RAD",
            "walk_root_path", "se2", "se2_xyyaw"]
 
 SWEEP_STRIDE = 2  # root poses checked along a segment: every SWEEP_STRIDE-th frame and the last
@@ -34,6 +35,7 @@ DEFAULT_GREED = 2.0
 
 
 ON_THE_SPOT_RADIUS_LEGS = 0.5  # a segment turning around a circle smaller than this (in leg lengths) turns on the spot
+SIDEWAYS_RATIO, SIDEWAYS_MAX_TURN_RAD = 2.0, math.radians(10.0)  # a segment going mostly across its heading side-steps
 
 
 def se2(x: float, y: float, yaw: float) -> np.ndarray:
@@ -187,6 +189,19 @@ def on_the_spot_segments(paths: list[SegmentPath], leg_m: float) -> set[int]:
     return out
 
 
+def sideways_segments(paths: list[SegmentPath]) -> set[int]:
+    """The segments that side-step: the root goes more than SIDEWAYS_RATIO times further across its heading than
+    along it, turning less than SIDEWAYS_MAX_TURN_RAD."""
+    out = set()
+    for p in paths:
+        d = p.root_xy_m[-1] - p.root_xy_m[0]
+        c, s = math.cos(float(p.yaw_rad[0])), math.sin(float(p.yaw_rad[0]))
+        along, across = c * d[0] + s * d[1], -s * d[0] + c * d[1]
+        if abs(across) > SIDEWAYS_RATIO * abs(along) and abs(float(p.yaw_rad[-1] - p.yaw_rad[0])) < SIDEWAYS_MAX_TURN_RAD:
+            out.add(p.segment)
+    return out
+
+
 def distinct_successors(graph: MotionGraph, paths: list[SegmentPath], transforms: dict[tuple[int, int], np.ndarray],
                         start_only: set[int] | frozenset[int] = frozenset()) -> dict[int, list[int]]:
     """For each segment, its successors with one per distinct outcome: successors whose segment ends in the same
@@ -212,7 +227,8 @@ def unroll(graph: MotionGraph, paths: list[SegmentPath], transforms: dict[tuple[
            start_xyyaw: tuple[float, float, float], region: ReachRegion, sweep_collides: Callable[[np.ndarray], bool],
            start_segments: list[int] | None = None, max_expansions: int = 20000, stats: UnrollStats | None = None,
            deadline: Callable[[], bool] | None = None, guide: Callable[[float, float], float] | None = None,
-           greed: float = DEFAULT_GREED, successors: dict[int, list[int]] | None = None) -> Iterator[WalkNode]:
+           greed: float = DEFAULT_GREED, successors: dict[int, list[int]] | None = None,
+           near_only: set[int] | frozenset[int] = frozenset(), near_m: float = math.inf) -> Iterator[WalkNode]:
     """A* over (segment, placement); yields nodes whose end placement lies in ``region``, best first.
 
     ``sweep_collides(root_poses_world (n, 3))`` decides whether a segment placed in the world may be walked;
@@ -220,6 +236,8 @@ def unroll(graph: MotionGraph, paths: list[SegmentPath], transforms: dict[tuple[
     replaces the straight-line distance. ``greed`` > 1 weights the cost-to-go (weighted A*: walks at most
     ``greed`` times longer than the shortest, found with far fewer expansions). Placements are merged per
     crossing phase and floor cell, so two segments ending in the same place on the same foot count once.
+    Segments in ``near_only`` (side-steps) are walked only from within ``near_m`` of the region: they adjust a
+    placement, and on the way there they would only add sideways variants of every place to the search.
     """
     st = stats or UnrollStats()
     speed = max((float(np.linalg.norm(p.end[:2, 2])) / p.duration_s for p in paths if p.duration_s > 0), default=1.0)
@@ -266,7 +284,10 @@ def unroll(graph: MotionGraph, paths: list[SegmentPath], transforms: dict[tuple[
             return None
         return WalkNode(segment, W, se2_xyyaw(W @ end), t0 + duration_s, parent)
 
+    near_start = region.distance_to(start_xyyaw[0], start_xyyaw[1]) <= near_m
     for s in starts:
+        if s in near_only and not near_start:
+            continue
         node = place(s, W0, 0.0, None)
         if node is not None:
             push(node)
@@ -283,7 +304,10 @@ def unroll(graph: MotionGraph, paths: list[SegmentPath], transforms: dict[tuple[
         if region.contains(x, y, yaw):
             st.candidates += 1
             yield node
+        near = region.distance_to(x, y) <= near_m
         for t in successors.get(node.segment, []):
+            if t in near_only and not near:
+                continue
             child = place(t, node.frame_to_world @ transforms[(node.segment, t)], node.time_s, node)
             if child is not None:
                 push(child)
