@@ -60,6 +60,7 @@ from .action_spec import action_spec
 from .blend_search import (
     STATUS_EXHAUSTED,
     STATUS_FOUND,
+    blend_motion,
     blend_postures,
     chain_samples,
     collisions_along,
@@ -277,6 +278,13 @@ class _Search:
         out = np.empty((len(t), self.db.motions.shape[2]))
         blend_postures(self.motion_data(), np.ascontiguousarray(w, dtype=np.float64),
                        np.ascontiguousarray(t, dtype=np.float64), out)
+        return out
+
+    def motion(self, w: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """q(w, t_i) for one weight vector at fractional frames (N,): M(w) over t (the start offset faded in)."""
+        out = np.empty((len(t), self.db.motions.shape[2]))
+        blend_motion(self.motion_data(), np.ascontiguousarray(w, dtype=np.float64),
+                     np.ascontiguousarray(t, dtype=np.float64), out)
         return out
 
     def reference_posture(self) -> np.ndarray:
@@ -556,6 +564,17 @@ def _gaze_ramp(n: int) -> np.ndarray:
     return ramp
 
 
+def _frame_grid(t_goal: float, n: int) -> np.ndarray:
+    """np.linspace(0, t_goal, n): frames of n samples over the reach (a copy of the one kept per t_goal and n; the
+    compiled code is never handed read-only arrays, which numba would compile once more for)."""
+    return _frame_grid_kept(t_goal, n).copy()
+
+
+@functools.cache  # (a database's stroke frame, a few sample counts)
+def _frame_grid_kept(t_goal: float, n: int) -> np.ndarray:
+    return np.linspace(0.0, t_goal, n)
+
+
 @functools.cache
 def _unit_column(n: int) -> np.ndarray:
     """np.linspace(0, 1, n) as a column (read-only)."""
@@ -690,7 +709,7 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     def goal_collides(res: InverseBlendResult) -> bool:
         """M(w_g)(t_g) collides (checked as the initial motion's last sample will be, by the search's checker)."""
         s, at = search_for(res), np.array([t_goal])
-        return bool(s.collides(s.postures(res.weights[None], at), at)[0])
+        return bool(s.collides(s.motion(res.weights, at), at)[0])
 
     if spec.points:  # a point is judged by its direction: back along the ray when blocked or out of the blends' reach
         for share in POINTING_REACH_SHARES[1:]:
@@ -715,8 +734,8 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     t1 = time.perf_counter()
     search = search_for(ib)
     n_samples = int(round(t_goal * p.samples_per_frame)) + 1
-    T = np.linspace(0.0, t_goal, n_samples)
-    initial = search.postures(np.tile(ib.weights, (n_samples, 1)), T)
+    T = _frame_grid(t_goal, n_samples)
+    initial = search.motion(ib.weights, T)
     collisions = search.collides(initial, T)
     stats.ms_initial_check = (time.perf_counter() - t1) * 1e3
     fallback_reason = ""
@@ -780,7 +799,7 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     options += [(planned, False, p.gaze), (planned, False, False)]
     reach = None
     retimed = False
-    out_t = np.linspace(0.0, t_goal, len(planned))
+    out_t = _frame_grid(t_goal, len(planned))
     for motion, is_retimed, use_gaze in options:
         candidate = finish(motion, use_gaze)
         if not search.collides(candidate, out_t, first_only=True).any():

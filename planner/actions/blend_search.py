@@ -24,8 +24,8 @@ from numba import njit
 
 from ..collision.moving_check import collides_moving
 
-__all__ = ["search_kernel", "sample_weight_time", "seed_rng", "blend_postures", "collisions_along", "chain_samples",
-           "edge_sample_count", "first_blocked_time", "STATUS_FOUND", "STATUS_EXHAUSTED"]
+__all__ = ["search_kernel", "sample_weight_time", "seed_rng", "blend_postures", "blend_motion", "collisions_along",
+           "chain_samples", "edge_sample_count", "first_blocked_time", "STATUS_FOUND", "STATUS_EXHAUSTED"]
 
 STATUS_EXHAUSTED = 0
 STATUS_FOUND = 1
@@ -367,6 +367,13 @@ def blend_postures(md, W, T, out):  # pragma: no cover - compiled
     """out[i] = q(W[i], T[i]) (see _posture) for weights (N, E) and fractional frames (N,)."""
     for i in range(W.shape[0]):
         _posture(md, W[i], T[i], out[i])
+
+
+@njit(cache=True)
+def blend_motion(md, w, T, out):  # pragma: no cover - compiled
+    """out[i] = q(w, T[i]): one blend's postures at fractional frames (N,)."""
+    for i in range(T.shape[0]):
+        _posture(md, w, T[i], out[i])
 
 
 @njit(cache=True)

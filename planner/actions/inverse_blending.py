@@ -49,6 +49,9 @@ class InverseBlendResult:
     reached_m: np.ndarray  # end effector at the stroke for the weights
 
 
+_IDENTITY = np.eye(4)  # the root frame (read by the compiled forward kinematics, never written)
+
+
 @njit(cache=True)
 def _solve(Qg, target, w, max_iter, tol, base, parent, jtype, qidx, origin, axis, n_links, eef):  # pragma: no cover
     k = Qg.shape[0]
@@ -105,7 +108,7 @@ def _solve(Qg, target, w, max_iter, tol, base, parent, jtype, qidx, origin, axis
         if not improved:
             _fk_into(w @ Qg, base, parent, jtype, qidx, origin, axis, poses)
             break
-    return w, res, it
+    return w, res, it, target - r  # (r: the residual at w, so the last term is where the hand is)
 
 
 def inverse_blend(db: ActionDatabase, robot: Robot, target_in_root_m: np.ndarray, k: int = DEFAULT_K,
@@ -119,11 +122,10 @@ def inverse_blend(db: ActionDatabase, robot: Robot, target_in_root_m: np.ndarray
     tree = robot.tree
     eef = robot.arm(db.arm).end_effector_link
     Qg = np.ascontiguousarray(db.stroke_postures[used])
-    w, res, it = _solve(Qg, target, w0, max_iterations, tolerance_m, np.eye(4), tree.parent_link, tree.joint_type,
-                        tree.q_index, tree.origin, tree.axis, tree.n_links, eef)
+    w, res, it, reached = _solve(Qg, target, w0, max_iterations, tolerance_m, _IDENTITY, tree.parent_link,
+                                 tree.joint_type, tree.q_index, tree.origin, tree.axis, tree.n_links, eef)
     weights = np.zeros(db.n_examples)
     weights[used] = w
-    reached = target - _residual_vector(robot, db, weights, target)
     success = bool(res <= tolerance_m)
     reason = REASON_OK
     if not success:
@@ -132,8 +134,3 @@ def inverse_blend(db: ActionDatabase, robot: Robot, target_in_root_m: np.ndarray
         outside = np.linalg.norm(target - shoulder) > reach + tolerance_m
         reason = REASON_OUT_OF_REACH if outside or res > 0.5 * d.min() else REASON_LOCAL_MINIMUM
     return InverseBlendResult(weights, float(res), success, reason, int(it), used, reached)
-
-
-def _residual_vector(robot: Robot, db: ActionDatabase, weights: np.ndarray, target: np.ndarray) -> np.ndarray:
-    q = weights @ db.stroke_postures
-    return target - robot.tree.fk(q)[robot.arm(db.arm).end_effector_link, :3, 3]
