@@ -163,6 +163,7 @@ def test_every_expanded_segment_is_collision_free(humanoid: planner.Robot, walki
                        stats=stats), None)
     assert node is not None and blocked > 0  # the wall was met and walked around
     path = walk_root_path(node, walking.paths)
+    np.testing.assert_allclose(path[-1, 1:], node.end_in_world, atol=1e-9)  # it ends where the search placed it
     bases = np.stack([humanoid.base_pose(x, y, a) for _, x, y, a in path])
     assert body.first_collision_at(q, bases) == -1
     exact = np.array([body.at(b).exact_clearance(q[None])[0] for b in bases[::3]])
@@ -174,6 +175,25 @@ def test_every_expanded_segment_is_collision_free(humanoid: planner.Robot, walki
     exact_all = np.array([body.at(b).exact_clearance(q[None])[0] for b in every[picks]])
     assert exact_all.min() > 0.0
     assert np.abs(path[:, 2]).max() > 0.4  # around the end of the wall, not through it
+
+
+def test_the_demo_walk_goes_on_without_a_jump_back_or_a_step_on_the_spot() -> None:
+    """The light switch's walk passes several transitions, whose alignment put the next segment's root up to 27 mm
+    behind the previous one's: laid along that path, a step landed 8 mm behind the other foot. The offsets are now
+    faded out over the next segment's first frames (Kovar's blend)."""
+    from blendwalk.config import shipped_scene
+
+    scene = planner.load_scene(shipped_scene("light_switch"))
+    robot = planner.load_robot(scene.robot_path)
+    placed = plan_scene_action(scene, robot, seed=0)
+    assert placed.plan.success, placed.plan.reason
+    wb = placed.whole_body
+    path = wb.root_path
+    step = np.diff(path[:, 1:3], axis=0)
+    forward = step[:, 0] * np.cos(path[:-1, 3]) + step[:, 1] * np.sin(path[:-1, 3])
+    assert forward.min() > -0.002, forward.min()  # (before: -27 mm at a transition)
+    advance = [relative_step(a, b)[0] for a, b in itertools.pairwise(wb.footsteps)][1:-1]
+    assert min(advance) > 0.015, np.round(advance, 3)  # every step but the first and the closing one moves on
 
 
 def test_a_target_behind_a_wall_is_reached_by_walking_around_it() -> None:

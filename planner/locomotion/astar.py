@@ -29,6 +29,7 @@ __all__ = ["SegmentPath", "WalkNode", "ReachRegion", "segment_paths", "transitio
            "walk_root_path", "se2", "se2_xyyaw"]
 
 SWEEP_STRIDE = 2  # root poses checked along a segment: every SWEEP_STRIDE-th frame and the last
+TRANSITION_BLEND_FRAMES = 8  # a transition's root offset is faded out over this many frames (walk_root_path)
 _CELL_M = 0.03  # closed-set resolution of the search (position)
 _CELL_RAD = math.pi / 12  # (heading)
 DEFAULT_GREED = 2.0
@@ -314,18 +315,33 @@ def unroll(graph: MotionGraph, paths: list[SegmentPath], transforms: dict[tuple[
 
 
 def walk_root_path(node: WalkNode, paths: list[SegmentPath]) -> np.ndarray:
-    """(n, 4) rows of (t_s, x_m, y_m, yaw_rad) along the chain of segments ending at ``node`` (world)."""
+    """(n, 4) rows of (t_s, x_m, y_m, yaw_rad) along the chain of segments ending at ``node`` (world).
+
+    A transition's alignment matches the two clips' poses over a window, not their roots exactly: the next
+    segment's first root lies up to a few centimetres off the previous one's last (on the shipped graph mostly
+    behind it, which laid a step on the spot or behind the other foot). As Kovar blends the motions at a
+    transition, the offset is faded out over the next segment's first TRANSITION_BLEND_FRAMES frames (fewer in a
+    shorter segment), so the root path is continuous and every segment still ends where the search placed it.
+    """
     rows = []
     t0 = 0.0
+    prev_end: tuple[np.ndarray, float] | None = None
     for k, n in enumerate(node.chain()):
         p = paths[n.segment]
         W = n.frame_to_world
         xy = (W[:2, :2] @ p.root_xy_m.T).T + W[:2, 2]
         yaw = p.yaw_rad + math.atan2(W[1, 0], W[0, 0])
+        if prev_end is not None and len(yaw) > 1:
+            m = min(TRANSITION_BLEND_FRAMES, len(yaw) - 1)
+            u = np.clip(np.arange(len(yaw)) / m, 0.0, 1.0)
+            fade = 1.0 - u * u * (3.0 - 2.0 * u)  # 1 at the first frame, 0 from frame m on
+            xy = xy + fade[:, None] * (prev_end[0] - xy[0])
+            yaw = yaw + fade * ((prev_end[1] - float(yaw[0]) + math.pi) % (2 * math.pi) - math.pi)
         t = t0 + np.arange(len(yaw)) * p.frame_time_s
         first = 0 if k == 0 else 1  # a segment's first frame continues the previous one's last
         rows.append(np.column_stack([t, xy, yaw])[first:])
         t0 = float(t[-1])
+        prev_end = (xy[-1].copy(), float(yaw[-1]))
     out = np.concatenate(rows)
     out[:, 3] = np.unwrap(out[:, 3])
     return out
