@@ -660,7 +660,7 @@ def hand_approach_error_deg(robot: Robot, arm: str, plan: ActionPlan, base: np.n
 
 
 TURN_ON_THE_SPOT_RAD = math.radians(90.0)  # a walk may start by turning on the spot when its target is further round
-SIDE_STEP_NEAR_M = 0.5  # a walk side-steps only within this of where it may stand (planner.locomotion.astar.unroll)
+SIDE_STEP_NEAR_M = 0.25  # a walk side-steps only within this of where it may stand (planner.locomotion.astar.unroll)
 _SIDEWAYS: IdentityCache[set[int]] = IdentityCache()
 
 
