@@ -113,6 +113,27 @@ def test_self_collision_hand_into_torso(humanoid: planner.Robot) -> None:
     assert not planner.CollisionChecker(humanoid, [], self_collision=False).collides(bad)
 
 
+def test_self_clearance_is_the_smallest_over_every_pair_whatever_the_culling(humanoid: planner.Robot,
+                                                                             rng: np.random.Generator) -> None:
+    """The fast checker skips capsule pairs by bounding spheres and by their axis-aligned boxes before it takes an
+    exact segment distance; on random postures its smallest self-clearance equals the brute-force one over every
+    pair, and its yes/no answer at margins around it agrees."""
+    from planner.model.geometry import segment_segment_distance_xyz
+
+    checker = planner.CollisionChecker(humanoid, [])
+    tree, caps = humanoid.tree, humanoid.capsules
+    pairs = humanoid.self_collision_pairs
+    Q = rng.uniform(tree.lower, tree.upper, size=(200, tree.n_q))
+    fast = checker.clearance(Q)
+    for q, got in zip(Q, fast, strict=True):
+        a, b = caps.world_segments(tree.fk(q))
+        brute = min(segment_segment_distance_xyz(*a[i], *b[i], *a[j], *b[j]) - caps.radius_m[i] - caps.radius_m[j]
+                    for i, j in pairs)
+        assert got == pytest.approx(brute, abs=1e-12)
+        for margin in (brute - 1e-6, brute + 1e-6):
+            assert checker.collides(q, margin) == (brute < margin)
+
+
 def test_arm_only_checker_and_placement(humanoid: planner.Robot) -> None:
     base = humanoid.base_pose(0.0, 0.0, 0.0)
     wall = planner.BoxObstacle("wall", planner.make_transform(np.array([0.22, 0.0, 0.4])), np.array([0.02, 1.0, 1.0]))

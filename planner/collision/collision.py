@@ -237,6 +237,16 @@ def _clearance_of_poses(poses, cap_link, cap_a, cap_b, cap_r, env_caps, pair_mas
         d2 = dx * dx + dy * dy + dz * dz
         if lim <= 0.0 or d2 >= lim * lim:
             continue  # (a yes/no answer then says only "not below stop_below", as documented)
+        # the capsules' boxes (each segment's axis-aligned box grown by its radius) bound them too: long capsules
+        # side by side (a hanging forearm beside the torso) pass the spheres' test but not this one
+        gap2 = 0.0
+        for r in range(3):
+            g = max(min(wa[j, r], wb[j, r]) - max(wa[i, r], wb[i, r]), min(wa[i, r], wb[i, r]) - max(wa[j, r], wb[j, r]))
+            g -= cap_r[i] + cap_r[j]
+            if g > 0.0:
+                gap2 += g * g
+        if cut >= 0.0 and gap2 >= cut * cut and gap2 > 0.0:
+            continue
         d = segment_segment_distance_xyz(wa[i, 0], wa[i, 1], wa[i, 2], wb[i, 0], wb[i, 1], wb[i, 2], wa[j, 0],
                                          wa[j, 1], wa[j, 2], wb[j, 0], wb[j, 1], wb[j, 2]) - cap_r[i] - cap_r[j]
         if d < best:
