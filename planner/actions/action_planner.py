@@ -690,19 +690,19 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
     stats.ms_inverse_blending = (time.perf_counter() - t0) * 1e3
     t_goal = float(db.stroke_frame)
     kernel_cache: dict[bytes, tuple[tuple, tuple]] = {}  # type: ignore[type-arg]  # (shared by the plan's searches)
-    contact_of_plan: list[CollisionChecker | None] = []
+    contact: CollisionChecker | None = None
     searches: list[tuple[InverseBlendResult, _Search]] = []
 
     def search_for(res: InverseBlendResult) -> _Search:
         """The search from q_a with res's weights as w_g (one per inverse-blending result)."""
+        nonlocal contact
         for known, search in searches:
             if known is res:
                 return search
-        if not searches:  # (the contact checker once, and only for a plan that gets this far)
-            contact_of_plan.append(contact_checker(robot, db, checker, target) if spec.contact else None)
+        if not searches and spec.contact:  # (the contact checker once, and only for a plan that gets this far)
+            contact = contact_checker(robot, db, checker, target)
         offset = None if q_a is None else np.asarray(q_a, dtype=float) - res.weights @ db.motions[:, 0]
-        search = _Search(db, checker, p, stats, t_goal, res.used, res.weights, contact_of_plan[0], seed, offset,
-                         kernel_cache)
+        search = _Search(db, checker, p, stats, t_goal, res.used, res.weights, contact, seed, offset, kernel_cache)
         searches.append((res, search))
         return search
 
