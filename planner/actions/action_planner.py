@@ -331,7 +331,6 @@ class _Search:
             return out
         return tree.fk_batch(Q, self.checker.base_pose)[:, link, :3, 3]
 
-
     def blocked_time(self, T: np.ndarray) -> int:
         """Index of the first frame of T at which every example's own posture collides (-1: none is blocked)."""
         cA, cB = self.kernels()

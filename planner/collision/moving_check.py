@@ -99,6 +99,7 @@ def _build_structure(robot: Robot, pairs: np.ndarray, moving_q: np.ndarray) -> _
     parent, origin = tree.parent_link.copy(), tree.origin.copy()
     cap_link, cap_a, cap_b = caps.link.copy(), caps.a_in_link.copy(), caps.b_in_link.copy()
     folded = [int(j) for j in fk_joints if tree.joint_type[j] == JOINT_FIXED]
+    folded_set = set(folded)
     for f in folded:
         k = f + 1
         for j in np.nonzero(tree.parent_link == k)[0].tolist():
@@ -107,7 +108,7 @@ def _build_structure(robot: Robot, pairs: np.ndarray, moving_q: np.ndarray) -> _
         cap_link[on_k] = parent[f]
         cap_a[on_k] = cap_a[on_k] @ origin[f][:3, :3].T + origin[f][:3, 3]
         cap_b[on_k] = cap_b[on_k] @ origin[f][:3, :3].T + origin[f][:3, 3]
-    check_joints = np.array([j for j in fk_joints if int(j) not in set(folded)], dtype=np.int64)
+    check_joints = np.array([j for j in fk_joints if int(j) not in folded_set], dtype=np.int64)
     return _MovingStructure(fk_joints, check_joints, parent, origin, cap_link, cap_a, cap_b, cap_moves,
                             np.where(cap_moves, anchor[caps.link], 0), cap_reach,
                             np.ascontiguousarray(pairs[any_moving]).reshape(-1, 2),

@@ -305,7 +305,7 @@ def unroll(graph: MotionGraph, paths: list[SegmentPath], transforms: dict[tuple[
         if region.contains(x, y, yaw):
             st.candidates += 1
             yield node
-        near = region.distance_to(x, y) <= near_m
+        near = not near_only or region.distance_to(x, y) <= near_m
         for t in successors.get(node.segment, []):
             if t in near_only and not near:
                 continue
