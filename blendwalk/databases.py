@@ -19,7 +19,7 @@ import numpy as np
 import planner
 from planner.actions.action_db import DATABASE_SCHEMA, ActionDatabase, ExampleClip, build_action_database
 from planner.model.config_fields import read_utf8
-from retarget import BvhMotion, SkeletonMap, acting_arm, lateral_axis, mirror_motion
+from retarget import RETARGET_VERSION, BvhMotion, SkeletonMap, acting_arm, lateral_axis, mirror_motion
 from retarget.bvh import read_bvh
 from retarget.human_to_robot import load_skeleton_map, retarget_arms
 
@@ -88,7 +88,8 @@ def read_stroke_index(folder: Path) -> dict[str, int]:
 def _hash(paths: list[Path], robot: planner.Robot, skeleton_map: Path | None, arm: str) -> str:
     from .skeletons import shipped_map_paths
 
-    h = hashlib.sha256(f"schema{DATABASE_SCHEMA}:{arm}:mirrored-when-the-other-arm-acts".encode())
+    h = hashlib.sha256(f"schema{DATABASE_SCHEMA}:retarget{RETARGET_VERSION}:{arm}:mirrored-when-the-other-arm-acts"
+                       .encode())
     for p in [*paths, *([skeleton_map] if skeleton_map is not None else shipped_map_paths())]:
         h.update(p.name.encode())
         h.update(p.read_bytes())

@@ -27,15 +27,26 @@ from planner.model.robot import Robot
 from .bvh import BvhMotion
 from .errors import RetargetError
 
-__all__ = ["SkeletonMap", "SkeletonFit", "fit_skeleton", "UNITS_M",
+__all__ = ["RETARGET_VERSION", "SkeletonMap", "SkeletonFit", "fit_skeleton", "UNITS_M",
            "load_skeleton_map", "LimbRetarget", "retarget_arms", "body_frames", "retarget_legs",
            "RootPath", "retarget_root", "to_z_up", "recognise_skeleton"]
 
 UP_AXES = ("x", "y", "z")
+# Raised whenever the same clip would retarget differently (caches of retargeted clips are keyed by it).
+# 2: a 4-joint arm puts the hand first where the human elbow is out of its reach
+RETARGET_VERSION = 2
 # IK: iterations per frame, damping, weight of the elbow target against the hand's.
 _IK_ITERATIONS = 12
 _IK_DAMPING = 1e-4
 _ELBOW_WEIGHT = 0.5
+# Where the hand misses by more than _HAND_FIRST_FROM_M with both targets (the human elbow lies where the robot's
+# cannot go: a 3-joint arm, a shoulder's yaw limit), the elbow's weight falls, down to _HAND_FIRST_ELBOW_WEIGHT at a
+# miss of _HAND_FIRST_FULL_M: the hand's path comes first. The fall is gradual so that the arm moves continuously.
+_HAND_FIRST_ELBOW_WEIGHT = 0.05
+_HAND_FIRST_FROM_M, _HAND_FIRST_FULL_M = 0.005, 0.015
+# Only an arm of this many joints or more (a 3-joint shoulder and an elbow) can put its elbow and hand both where the
+# human's are, joint limits aside; a shorter one (OP3's) always misses one of them and keeps the even compromise.
+_HAND_FIRST_MIN_JOINTS = 4
 _IK_TOLERANCE_M = 1e-5
 # A frame whose hand misses its target by more than this restarts from the rest posture.
 _IK_RESTART_M = 0.005
@@ -206,7 +217,7 @@ class LimbRetarget:
 
 @njit(cache=True)
 def _ik_solve(q, e_goal, h_goal, iterations, Rt, t0, elbow_link, hand_link, idx, lo, hi, parent, jtype, qidx, origin,
-              axis, poses, Je, Jh):  # pragma: no cover - compiled
+              axis, poses, Je, Jh, w_elbow):  # pragma: no cover - compiled
     """Damped least squares on the two targets from ``q`` (updated in place); returns the hand residual."""
     m = idx.shape[0]
     base = np.eye(4)
@@ -215,7 +226,7 @@ def _ik_solve(q, e_goal, h_goal, iterations, Rt, t0, elbow_link, hand_link, idx,
         pe = Rt @ (poses[elbow_link, :3, 3] - t0)
         ph = Rt @ (poses[hand_link, :3, 3] - t0)
         err = np.empty(6)
-        err[:3] = _ELBOW_WEIGHT * (e_goal - pe)
+        err[:3] = w_elbow * (e_goal - pe)
         err[3:] = h_goal - ph
         if np.sqrt(np.sum(err * err)) < _IK_TOLERANCE_M:
             break
@@ -225,7 +236,7 @@ def _ik_solve(q, e_goal, h_goal, iterations, Rt, t0, elbow_link, hand_link, idx,
         for c in range(m):
             ic = idx[c]
             for r in range(3):
-                J[r, c] = _ELBOW_WEIGHT * (Rt[r, 0] * Je[0, ic] + Rt[r, 1] * Je[1, ic] + Rt[r, 2] * Je[2, ic])
+                J[r, c] = w_elbow * (Rt[r, 0] * Je[0, ic] + Rt[r, 1] * Je[1, ic] + Rt[r, 2] * Je[2, ic])
                 J[3 + r, c] = Rt[r, 0] * Jh[0, ic] + Rt[r, 1] * Jh[1, ic] + Rt[r, 2] * Jh[2, ic]
         A = J.T @ J + _IK_DAMPING * np.eye(m)
         dq = np.linalg.solve(A, J.T @ err)
@@ -238,7 +249,7 @@ def _ik_solve(q, e_goal, h_goal, iterations, Rt, t0, elbow_link, hand_link, idx,
 
 @njit(cache=True)
 def _ik_frames(q0, u, f, l1, l2, torso, shoulder_link, elbow_link, hand_link, idx, lo, hi, parent, jtype, qidx, origin,
-               axis, n_links, q_arm, hands, targets, residual):  # pragma: no cover - compiled
+               axis, n_links, q_arm, hands, targets, residual, hand_first):  # pragma: no cover - compiled
     n = u.shape[0]
     m = idx.shape[0]
     q = q0.copy()
@@ -255,14 +266,23 @@ def _ik_frames(q0, u, f, l1, l2, torso, shoulder_link, elbow_link, hand_link, id
         e_goal = s + l1 * u[k]
         h_goal = e_goal + l2 * f[k]
         res = _ik_solve(q, e_goal, h_goal, _IK_ITERATIONS, Rt, t0, elbow_link, hand_link, idx, lo, hi, parent, jtype,
-                        qidx, origin, axis, poses, Je, Jh)
+                        qidx, origin, axis, poses, Je, Jh, _ELBOW_WEIGHT)
         if res > _IK_RESTART_M:  # stuck against a limit: start again from the rest posture
             q2 = q0.copy()
             res2 = _ik_solve(q2, e_goal, h_goal, _IK_RESTART_ITERATIONS, Rt, t0, elbow_link, hand_link, idx, lo, hi,
-                             parent, jtype, qidx, origin, axis, poses, Je, Jh)
+                             parent, jtype, qidx, origin, axis, poses, Je, Jh, _ELBOW_WEIGHT)
             if res2 < res:
                 q[:] = q2
                 res = res2
+        if hand_first and res > _HAND_FIRST_FROM_M:  # the human elbow is out of the robot's reach: the hand comes first
+            share = min((res - _HAND_FIRST_FROM_M) / (_HAND_FIRST_FULL_M - _HAND_FIRST_FROM_M), 1.0)
+            w = _ELBOW_WEIGHT + share * (_HAND_FIRST_ELBOW_WEIGHT - _ELBOW_WEIGHT)
+            q3 = q.copy()
+            res3 = _ik_solve(q3, e_goal, h_goal, _IK_RESTART_ITERATIONS, Rt, t0, elbow_link, hand_link, idx, lo, hi,
+                             parent, jtype, qidx, origin, axis, poses, Je, Jh, w)
+            if res3 < res:
+                q[:] = q3
+                res = res3
         _fk_into(q, base, parent, jtype, qidx, origin, axis, poses)
         at_limit = False
         for c in range(m):
@@ -339,7 +359,7 @@ def retarget_arms(motion: BvhMotion, smap: SkeletonMap, robot: Robot, arms: list
         q_arm = np.zeros((n, len(idx)))
         clamped = _ik_frames(q0, u, f, l1, l2, torso_of[arm], shoulder_link, elbow_link, hand_link, idx, lo, hi,
                              tree.parent_link, tree.joint_type, tree.q_index, tree.origin, tree.axis, tree.n_links,
-                             q_arm, hands, targets, residual)
+                             q_arm, hands, targets, residual, len(idx) >= _HAND_FIRST_MIN_JOINTS)
         Q[:, idx] = q_arm
         results[arm] = LimbRetarget(arm, q_arm, hands, targets, residual, int(clamped))
     return Q, results
@@ -418,7 +438,7 @@ def retarget_legs(motion: BvhMotion, smap: SkeletonMap, robot: Robot, q_start: n
         residual = np.zeros(n)
         clamped = _ik_frames(Q[0].copy(), u, f, l1, l2, 0, hip_link, knee_link, ankle_link, idx, lo, hi,
                              tree.parent_link, tree.joint_type, tree.q_index, tree.origin, tree.axis, tree.n_links,
-                             q_leg4, ankles, targets, residual)
+                             q_leg4, ankles, targets, residual, False)  # a leg keeps its knee where the human's is
         Q[:, idx] = q_leg4
         # level sole: ankle pitch (about the ankle frame's axis) then roll
         ip, ir = spec.q_indices[4], spec.q_indices[5]
