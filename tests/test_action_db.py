@@ -111,7 +111,8 @@ def test_generated_clips_retarget_closely_and_within_limits(humanoid: planner.Ro
             motion, _ = generate_clip(spec)
             Q, results = retarget_arms(motion, smap, humanoid)
             assert np.all(Q >= humanoid.tree.lower - 1e-12) and np.all(Q <= humanoid.tree.upper + 1e-12)
-            # (13 mm at most: a tucked point far to the right meets the shoulder's yaw limit on its way)
+            # (11 mm at most: far to the right and high, the shoulder's yaw limit leaves the elbow where the human's is
+            # not, and the retarget puts the hand first)
             assert results["right"].residual_m.max() < 0.015, (spec.name, results["right"].residual_m.max())
             assert results["right"].residual_m.mean() < 0.002
 
@@ -194,6 +195,30 @@ def test_inverse_blending_fails_out_of_reach(point_db: tuple[planner.Robot, plan
     for target in ([0.6, -0.1, 0.1], [0.0, -0.6, 0.1], [0.1, -0.1, 0.8]):
         res = planner.inverse_blend(db, robot, np.array(target))
         assert not res.success and res.reason == "out of reach" and res.residual_m > 0.1
+
+
+@pytest.mark.parametrize("arm", ["right", "left"])
+def test_pointing_covers_ninety_degrees_to_the_side_and_minus_thirty_to_sixty_up(arm: str, tmp_path: Path) -> None:
+    """Issue 15 item 3: each arm points from straight ahead to 90 deg out to its own side, and from 30 deg below the
+    shoulder to 60 deg above it (the right arm's examples reach +92 deg of azimuth, the left's mirrored ones -92)."""
+    robot = planner.load_robot(ROBOTS / "bw_humanoid.toml")
+    db = load_action_database(robot, "point", arm, cache_dir=tmp_path)
+    checker = planner.CollisionChecker(robot, planner.ObstacleSet.from_obstacles([]))
+    tree = robot.tree
+    shoulder = tree.fk(robot.home())[robot.shoulder_centre_link(arm), :3, 3]
+    out = -1.0 if arm == "right" else 1.0  # the body's y axis points left
+    for azimuth_deg in (0.0, 45.0, 90.0):
+        for elevation_deg in (-30.0, 0.0, 30.0, 60.0):
+            az, el = np.radians(azimuth_deg), np.radians(elevation_deg)
+            ray = np.array([np.cos(el) * np.cos(az), out * np.cos(el) * np.sin(az), np.sin(el)])
+            target = shoulder + 1.5 * ray
+            plan = planner.plan_action(robot, db, checker, target, seed=1)
+            assert plan.success, (azimuth_deg, elevation_deg, plan.reason)
+            poses = tree.fk(plan.q[plan.stroke_index])
+            tip = poses[robot.arm(arm).end_effector_link, :3, 3]
+            centre = poses[robot.shoulder_centre_link(arm), :3, 3]
+            pointing = (tip - centre) / np.linalg.norm(tip - centre)
+            assert np.degrees(np.arccos(min(1.0, float(pointing @ ray)))) < 2.0, (azimuth_deg, elevation_deg)
 
 
 def test_cli_examples_and_database(tmp_path: Path) -> None:
