@@ -221,6 +221,29 @@ def test_pointing_covers_ninety_degrees_to_the_side_and_minus_thirty_to_sixty_up
             assert np.degrees(np.arccos(min(1.0, float(pointing @ ray)))) < 2.0, (azimuth_deg, elevation_deg)
 
 
+@pytest.mark.parametrize("action", ["press", "reach"])
+def test_press_and_reach_blend_out_to_97_percent_of_the_arms_reach(action: str, tmp_path: Path) -> None:
+    """Issue 15 item 3: inverse blending reaches targets at 97 % of the arm's geometric reach (the fingertip's
+    farthest from the shoulder over postures within the limits), in directions across the examples' span."""
+    robot = planner.load_robot(ROBOTS / "bw_humanoid.toml")
+    db = load_action_database(robot, action, "right", cache_dir=tmp_path)
+    tree, spec = robot.tree, robot.arm("right")
+    shoulder = tree.fk(robot.home())[robot.shoulder_centre_link("right"), :3, 3]
+    idx = list(spec.q_indices)
+    Q = np.tile(robot.home(), (20000, 1))
+    Q[:, idx] = np.random.default_rng(0).uniform(tree.lower[idx], tree.upper[idx], (len(Q), len(idx)))
+    reach_m = float(np.linalg.norm(tree.fk_batch(Q)[:, spec.end_effector_link, :3, 3] - shoulder, axis=1).max())
+    for azimuth_deg in (-10.0, 10.0, 30.0, 50.0):  # toward the right
+        for elevation_deg in (-40.0, -15.0, 15.0, 40.0):
+            az, el = np.radians(azimuth_deg), np.radians(elevation_deg)
+            ray = np.array([np.cos(el) * np.cos(az), -np.cos(el) * np.sin(az), np.sin(el)])
+            res = planner.inverse_blend(db, robot, shoulder + 0.97 * reach_m * ray)
+            assert res.success, (azimuth_deg, elevation_deg, res.reason, res.residual_m)
+    # and no farther than the arm: beyond it inverse blending says so
+    res = planner.inverse_blend(db, robot, shoulder + 1.05 * reach_m * np.array([1.0, 0.0, 0.0]))
+    assert not res.success and res.reason == "out of reach"
+
+
 def test_cli_examples_and_database(tmp_path: Path) -> None:
     import subprocess
     import sys

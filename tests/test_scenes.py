@@ -110,7 +110,7 @@ def test_a_target_above_every_example_fails_at_once_naming_the_examples_reach() 
     placed = plan_scene_action(high, load_robot_config("bw_humanoid").robot, seed=0)
     assert placed is not None and not placed.plan.success
     why = placed.plan.reason
-    assert "0.85 m above the floor; the right arm's press examples reach from 0.26 to 0.55 m" in why, why
+    assert "0.85 m above the floor; the right arm's press examples reach from 0.25 to 0.55 m" in why, why
     assert placed.whole_body.placements_tried == 0  # nothing was searched
 
 
