@@ -32,7 +32,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .actions.action_db import ActionDatabase
-from .actions.action_planner import ActionPlan, PlannerParams, plan_action, shoulder_and_reach
+from .actions.action_planner import BODY_FORWARD, ActionPlan, PlannerParams, plan_action, shoulder_and_reach
 from .actions.action_spec import action_spec
 from .actions.joint_rrt import joint_path
 from .actions.metrics import approach_error_deg
@@ -542,13 +542,17 @@ def enclosing_obstacles(obstacles: Sequence[Obstacle], target: np.ndarray, lengt
 
 
 COVERAGE_SLACK_M = 0.05  # how far beyond its examples' strokes a blend may still reach (blends are not hulls)
+# A blend's fingertip is no farther from the shoulder's centre than the farthest example's (the shoulder's axes meet
+# there, so the distance is set by the elbow alone, whose blended angle lies between the examples'); this much is
+# left for the rest of the arm's joints.
+RADIAL_SLACK_M = 0.005
 
 
 def coverage_conflict(robot: Robot, db: ActionDatabase, target_in_world_m: np.ndarray, base_z_m: float,
                       start: tuple[float, float, float] | None = None) -> str:
     """Why no placement can bring the target within the examples' reach, or "": a press or reach target higher or
     lower than every example's stroke (the robot moves over the floor, not up or down); for a robot that cannot
-    walk (``start`` given), one farther than COVERAGE_SLACK_M from every stroke."""
+    walk (``start`` given), one farther from the shoulder than every stroke (by RADIAL_SLACK_M)."""
     if not action_spec(db.action).contact or len(db.reached_m) == 0:
         return ""
     z = float(target_in_world_m[2]) - base_z_m
@@ -561,10 +565,14 @@ def coverage_conflict(robot: Robot, db: ActionDatabase, target_in_world_m: np.nd
         base = robot.base_pose(*start)
         base[2, 3] = base_z_m
         local = transform_points(invert_transform(base), np.asarray(target_in_world_m, dtype=float)[None])[0]
-        d = np.linalg.norm(db.reached_m - local, axis=1).min()
-        if d > COVERAGE_SLACK_M:
-            return (f"the target is {d * 1000:.0f} mm from the nearest of the {db.arm} arm's {db.action} strokes and "
-                    "the robot cannot walk: move the target or the robot")
+        aim = local + action_spec(db.action).contact_depth_m * BODY_FORWARD  # (where a contact action aims)
+        shoulder = shoulder_and_reach(robot, db)[0]
+        farthest = float(np.linalg.norm(db.reached_m - shoulder, axis=1).max())
+        d = float(np.linalg.norm(aim - shoulder))
+        if d > farthest + RADIAL_SLACK_M:
+            return (f"the target is {d * 1000:.0f} mm from the {db.arm} shoulder, {(d - farthest) * 1000:.0f} mm "
+                    f"beyond the farthest of its {db.action} strokes ({farthest * 1000:.0f} mm), and the robot cannot "
+                    "walk: move the target or the robot")
     return ""
 
 

@@ -311,3 +311,36 @@ def test_where_to_stand_comes_from_the_examples_reach() -> None:
     assert np.degrees(np.arctan2(h, near[2] - shoulder[0])) <= np.degrees(steepest) + 1e-9
     at_shoulder = stance_from_coverage(robot, point, np.array([1.0, 0.0, 0.6]), base_z)
     assert np.allclose(at_shoulder, planner.action_spec("point").stance_m)  # near shoulder height: the file's ring
+
+
+@pytest.mark.parametrize("action", ["press", "reach"])
+def test_a_robot_on_a_stand_acts_at_95_percent_of_its_arms_reach(action: str) -> None:
+    """Issue 15 item 3: bw_upper, which cannot walk closer, presses a switch (reaches a spot) on a wall 95 % of its
+    arm's reach ahead of its shoulder (a press aims 3 mm deeper; before the examples reached 97 % of the arm, 90 %)."""
+    from blendwalk.action import plan_scene_action
+    from blendwalk.config import load_robot_config
+
+    robot = load_robot_config("bw_upper").robot
+    base = robot.base_pose(0.0, 0.0, 0.0)
+    shoulder = planner.transform_points(base, robot.tree.fk(robot.home())[robot.shoulder_centre_link("right"), :3, 3]
+                                        [None])[0]
+    reach_m = 0.2150  # the fingertip's farthest from the shoulder over postures within the limits (BENCHMARKS.md)
+    target = shoulder + np.array([0.95 * reach_m, 0.0, 0.0])
+    wall = planner.BoxObstacle("wall", planner.make_transform(target + np.array([0.011, 0.0, 0.0])),
+                               size_m=np.array([0.02, 0.6, 0.6]))
+    scene = planner.Scene("arms_length", (wall,), planner.Target(action, target, None, "right"),
+                          planner.Placement(0.0, 0.0, 0.0))
+    placed = plan_scene_action(scene, robot, seed=0)
+    assert placed is not None and placed.plan.success, None if placed is None else placed.plan.reason
+    plan = placed.plan
+    tip = planner.transform_points(base, robot.tree.fk(plan.q[plan.stroke_index])[robot.arm("right").end_effector_link,
+                                                                                  :3, 3][None])[0]
+    # the hand at the switch (a press aims its contact depth past it, into the wall)
+    aim = target + planner.action_spec(action).contact_depth_m * np.array([1.0, 0.0, 0.0])
+    assert np.linalg.norm(tip - aim) <= planner.action_spec(action).tolerance_m + 1e-9
+    # beyond the arm it fails at once, saying by how much
+    far = replace(scene, target=replace(scene.target, position_in_world_m=shoulder + np.array([1.05 * reach_m, 0, 0])))
+    placed = plan_scene_action(far, robot, seed=0)
+    assert placed is not None and not placed.plan.success
+    assert f"beyond the farthest of its {action} strokes" in placed.plan.reason, placed.plan.reason
+    assert "the robot cannot walk" in placed.plan.reason and placed.whole_body.placements_tried == 0

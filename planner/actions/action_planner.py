@@ -71,7 +71,7 @@ from .inverse_blending import DEFAULT_K, InverseBlendResult, inverse_blend
 from .joint_rrt import joint_path, resample_by_arc_length
 
 __all__ = ["PlannerParams", "BLOCKED_CHECK_AFTER", "Node", "PlanStats", "ActionPlan", "plan_action", "ease",
-           "pointing_goal", "contact_checker", "POINTING_REACH_SHARES", "shoulder_and_reach"]
+           "pointing_goal", "contact_checker", "POINTING_REACH_SHARES", "shoulder_and_reach", "BODY_FORWARD"]
 
 # Target precision by action (m): a press must land on the button; a point is judged by direction.
 # Actions whose hand touches what the target sits on, and how near the target an obstacle must be to count.
