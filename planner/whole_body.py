@@ -542,9 +542,9 @@ def enclosing_obstacles(obstacles: Sequence[Obstacle], target: np.ndarray, lengt
 
 
 COVERAGE_SLACK_M = 0.05  # how far beyond its examples' strokes a blend may still reach (blends are not hulls)
-# A blend's fingertip is no farther from the shoulder's centre than the farthest example's (the shoulder's axes meet
-# there, so the distance is set by the elbow alone, whose blended angle lies between the examples'); this much is
-# left for the rest of the arm's joints.
+# A blend's fingertip is no farther from the shoulder's centre than the farthest example's where the shoulder's axes
+# meet there (as on the shipped robots): the distance is then set by the elbow alone, whose blended angle lies between
+# the examples'. This much is left for shoulders whose axes are a little apart.
 RADIAL_SLACK_M = 0.005
 
 
