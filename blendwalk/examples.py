@@ -113,7 +113,7 @@ def action_specs(action: str, seed: int = 2011) -> list[ExampleSpec]:
     hand drawn back along its ray, past something in the way): 80 examples, where the paper's database has 36.
     Press and reach: -45 to +45 deg of elevation at two reaches, the farther at 97 % of the arm's length (so that
     blends reach 97 % of a robot arm's geometric reach), from a table's height to above the head of the shipped
-    robots (0.25-0.55 m on bw_humanoid, whose head is at 0.46 m). Pour: -50 to +10 deg."""
+    robots (0.25-0.55 m on bw_humanoid, whose head is at 0.46 m). Pour: -50 to +10 deg, at 75 and 97 %."""
     rng = np.random.default_rng([seed, ACTION_FAMILIES.index(action)])
     if action == "point":
         return _strategy_grid(action, [-20, 8, 36, 64, 92], [-40, -7, 27, 60],
@@ -125,7 +125,7 @@ def action_specs(action: str, seed: int = 2011) -> list[ExampleSpec]:
         return _spec_grid(action, [-15, 10, 35, 60], [-45, -15, 15, 45], [0.72, 0.97], ["straight", "over"], 0.25, 8.0,
                           rng)
     if action == "pour":
-        return _spec_grid(action, [-10, 20, 50], [-50, -30, -10, 10], [0.75, 0.9], ["straight", "over", "around"],
+        return _spec_grid(action, [-10, 20, 50], [-50, -30, -10, 10], [0.75, 0.97], ["straight", "over", "around"],
                           1.0, 30.0, rng)
     raise ValueError(f"unknown action {action!r}; choose one of {', '.join(ACTION_FAMILIES)}")
 
