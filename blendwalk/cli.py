@@ -19,6 +19,9 @@ from .errors import USER_ERRORS, UserError
 __all__ = ["build_parser", "main"]
 
 EXIT_USER_ERROR = 2
+# `retarget` counts the frames at which an arm joint turns faster than this from the frame before: ten times what the
+# shipped servos do (4.8 rad/s, configs/robots/*.urdf), and rare in everyday human motion
+ARM_JUMP_RAD_S = 50.0
 
 
 def _say(quiet: bool) -> Callable[[str], None]:
@@ -200,6 +203,8 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         q, arms = retarget_arms(motion, smap, robot)
         row = {f"{name}_arm_mean_mm": r.mean_deviation_m * 1e3 for name, r in arms.items()}
         row.update({f"{name}_arm_max_mm": float(r.residual_m.max() * 1e3) for name, r in arms.items()})
+        jump_rad = ARM_JUMP_RAD_S * motion.frame_time_s
+        row.update({f"{name}_arm_jumps": len(r.jump_frames(jump_rad)) for name, r in arms.items()})
         if robot.legged and smap.legs:
             q_legs, legs = retarget_legs(motion, smap, robot, q_start=None)
             leg_joints = sorted(j for leg in robot.legs.values() for j in leg.q_indices)
@@ -216,11 +221,16 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         print(json.dumps(report, indent=2))
         return 0
     keys = sorted({k for row in report.values() for k in row if k.endswith("_mm")})
-    print(f"{'clip':<28}{'frames':>8}{'up':>4}{'unit':>20}" + "".join(f"{k:>20}" for k in keys))
+    jumps = sorted({k for row in report.values() for k in row if k.endswith("_jumps")})
+    print(f"{'clip':<28}{'frames':>8}{'up':>4}{'unit':>20}" + "".join(f"{k:>20}" for k in keys + jumps))
     for name, row in report.items():
         print(f"{name:<28}{int(row['frames']):>8}{row['up_axis']:>4}{row['unit']:>20}"
-              + "".join(f"{row.get(k, float('nan')):>20.2f}" for k in keys))
+              + "".join(f"{row.get(k, float('nan')):>20.2f}" for k in keys)
+              + "".join(f"{int(row.get(k, 0)):>20d}" for k in jumps))
     print("deviation: distance between the robot's hand (or ankle) and the human's path scaled to the robot's limbs")
+    print(f"jumps: frames at which an arm joint turns faster than {ARM_JUMP_RAD_S:g} rad/s from the frame before (the "
+          "arm switching between its inverse-kinematics branches where its joint limits leave no other way, or a "
+          "jump in the clip itself, as CMU's T-pose first frame); a plan slows such a jump to the servos' speed")
     return 0
 
 

@@ -212,6 +212,13 @@ class LimbRetarget:
     def mean_deviation_m(self) -> float:
         return float(self.residual_m.mean())
 
+    def jump_frames(self, step_rad: float) -> np.ndarray:
+        """Frames at which some joint of the limb is more than ``step_rad`` from where it was the frame before (a
+        switch between the limb's inverse-kinematics branches, or a jump in the clip itself)."""
+        if len(self.q) < 2:
+            return np.zeros(0, dtype=np.int64)
+        return np.nonzero(np.abs(np.diff(self.q, axis=0)).max(axis=1) > step_rad)[0] + 1
+
 
 
 
