@@ -95,7 +95,7 @@ def _strategy_grid(action: str, azimuths: list[float], elevations: list[float],
     return out
 
 
-TUCK_MAX_AZIMUTH_DEG, TUCK_MAX_ELEVATION_DEG = 70.0, 45.0
+TUCK_MAX_AZIMUTH_DEG, TUCK_MAX_ELEVATION_DEG = 60.0, 45.0
 
 
 def _pointing_vias(azimuth_deg: float, elevation_deg: float) -> list[str]:
@@ -107,8 +107,8 @@ def _pointing_vias(azimuth_deg: float, elevation_deg: float) -> list[str]:
 
 
 def action_specs(action: str, seed: int = 2011) -> list[ExampleSpec]:
-    """The example family of one action. Pointing: 20 directions from the right shoulder, -20 to +92 deg of azimuth
-    (toward the right; the left arm's mirrored examples cover -92 to +20) and -40 to +60 deg of elevation, each
+    """The example family of one action. Pointing: 20 directions from the right shoulder, -20 to +80 deg of azimuth
+    (toward the right; the left arm's mirrored examples cover -80 to +20) and -40 to +60 deg of elevation, each
     reached three ways with the arm outstretched (see _pointing_vias), and straight with the elbow bent (a pointing
     hand drawn back along its ray, past something in the way): 80 examples, where the paper's database has 36.
     Press and reach: -45 to +45 deg of elevation at two reaches, the farther at 97 % of the arm's length (so that
@@ -116,7 +116,7 @@ def action_specs(action: str, seed: int = 2011) -> list[ExampleSpec]:
     robots (0.25-0.55 m on bw_humanoid, whose head is at 0.46 m). Pour: -50 to +10 deg, at 75 and 97 %."""
     rng = np.random.default_rng([seed, ACTION_FAMILIES.index(action)])
     if action == "point":
-        return _strategy_grid(action, [-20, 8, 36, 64, 92], [-40, -7, 27, 60],
+        return _strategy_grid(action, [-20, 5, 30, 55, 80], [-40, -7, 27, 60],
                               [(0.97, _pointing_vias), (0.75, lambda az, el: ["straight"])], 0.35, 12.0, rng)
     if action == "reach":
         return _spec_grid(action, [-15, 10, 35, 60], [-45, -15, 15, 45], [0.7, 0.97], ["straight", "around", "below"],
