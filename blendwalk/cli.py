@@ -1141,7 +1141,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("retarget", help="retarget BVH clips onto a robot and report how closely it follows",
                        description="Map the arms (and legs, for a legged robot) of BVH clips onto a robot; print the "
                                    "mean and max deviation of the robot's hands from the human's hand paths scaled "
-                                   "to the robot's limbs.",
+                                   "to the robot's limbs, and each arm's jumps: frames at which an arm joint turns "
+                                   f"faster than {ARM_JUMP_RAD_S:g} rad/s (the arm changing inverse-kinematics branch "
+                                   "where its limits leave no other way; such a clip makes a jerky example).",
                        epilog="example:\n  blendwalk retarget ../shared/mocap/cmu_amc2bvh/14_24.bvh --robot op3",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("files", nargs="+", help="BVH files")

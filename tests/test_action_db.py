@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -440,3 +441,15 @@ def test_stroke_is_the_hold_not_a_via_passing_farther_out() -> None:
     # a straight reach that turns back at once: its farthest point
     straight = np.concatenate([np.zeros((5, 3)), go * [1, 1, 0], go[::-1] * [1, 1, 0]])
     assert abs(detect_stroke_frame(straight) - (5 + 40)) <= 3
+
+
+def test_retarget_counts_the_frames_at_which_an_arm_jumps(capsys: pytest.CaptureFixture[str]) -> None:
+    """CMU 14_24 twice switches bw_humanoid's right arm to its other inverse-kinematics branch (the upper arm's
+    twist at its limit); 16_15 starts with CMU's T-pose, from which the left arm drops in one frame."""
+    from blendwalk.cli import main
+
+    clips = {p.name: p for p in _shared_clips()}
+    assert main(["retarget", "--json", str(clips["14_24.bvh"]), str(clips["16_15.bvh"])]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert (report["14_24.bvh"]["right_arm_jumps"], report["14_24.bvh"]["left_arm_jumps"]) == (2, 0)
+    assert (report["16_15.bvh"]["right_arm_jumps"], report["16_15.bvh"]["left_arm_jumps"]) == (0, 1)
