@@ -77,14 +77,15 @@ def reachable_tilt(robot: planner.Robot, arm: str, offset_m: np.ndarray, starts:
         r = minimize(lambda x: -forearm_tilt_deg(robot, arm, poses(x)), rng.uniform(lo, hi), method="SLSQP",
                      bounds=list(zip(lo, hi, strict=True)), options={"maxiter": 200},
                      constraints=[{"type": "eq", "fun": lambda x: poses(x)[spec.end_effector_link, :3, 3] - goal}])
-        if np.linalg.norm(poses(r.x)[spec.end_effector_link, :3, 3] - goal) > REACHED_M:
+        reached = poses(r.x)
+        if np.linalg.norm(reached[spec.end_effector_link, :3, 3] - goal) > REACHED_M:
             continue
-        tilt = forearm_tilt_deg(robot, arm, poses(r.x))
+        tilt = forearm_tilt_deg(robot, arm, reached)
         if best is None or tilt > best[0]:
             best = (tilt, r.x)
     if best is None:
         return {"offset_m": offset_m.tolist(), "reached": False}
-    names = [spec.joint_names[i] for i in range(len(idx))]
+    names = list(spec.joint_names)
     at_limit = [n for n, v, a, b in zip(names, best[1], lo, hi, strict=True)
                 if v <= a + AT_LIMIT_RAD or v >= b - AT_LIMIT_RAD]
     return {"offset_m": offset_m.tolist(), "reached": True, "max_tilt_deg": best[0],
@@ -130,8 +131,8 @@ def main() -> None:
         summary = {"min": min(tilts), "median": float(np.median(tilts)), "max": max(tilts),
                    "pointing_down": sum(t > 0 for t in tilts), "n": len(tilts)}
         out["robots"][name] = {"pour_table": table, "example_tilt_deg": summary, "reachable": grid}
-        print(f"{name}: {len(tilts)} pour examples, forearm tilt at the stroke {min(tilts):.1f} to {max(tilts):.1f} "
-              f"deg (median {np.median(tilts):.1f}; {sum(t > 0 for t in tilts)} point down)")
+        print(f"{name}: {summary['n']} pour examples, forearm tilt at the stroke {summary['min']:.1f} to "
+              f"{summary['max']:.1f} deg (median {summary['median']:.1f}; {summary['pointing_down']} point down)")
         if table["success"]:
             print(f"  pour_table planned: forearm tilt {table['tilt_deg']:.1f} deg at the stroke, the target "
                   f"{table['target_above_shoulder_m'] * 100:+.1f} cm from the shoulder's height")
