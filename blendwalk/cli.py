@@ -20,7 +20,9 @@ __all__ = ["build_parser", "main"]
 
 EXIT_USER_ERROR = 2
 # `retarget` counts the frames at which an arm joint turns faster than this from the frame before: ten times what the
-# shipped servos do (4.8 rad/s, configs/robots/*.urdf), and rare in everyday human motion
+# shipped servos do (4.8 rad/s, configs/robots/*.urdf), and rare in everyday human motion. The same figure as
+# planner.MAX_EXAMPLE_JOINT_SPEED_RAD_S, above which a database leaves a clip out (kept here so that --help need not
+# import the planner; a test checks that they agree)
 ARM_JUMP_RAD_S = 50.0
 
 
@@ -165,6 +167,12 @@ def cmd_database(args: argparse.Namespace) -> int:
     say = _say(args.quiet)
     say(f"{db.action} database for {robot.name} ({db.arm} arm): {db.n_examples} examples, {db.n_frames} frames, "
         f"stroke at frame {db.stroke_frame}")
+    if db.left_out:
+        n_out = len(db.left_out)
+        say(f"{n_out} clip{'s' if n_out > 1 else ''} left out: retargeted onto {robot.name}, some joint turns faster than "
+            f"{planner.MAX_EXAMPLE_JOINT_SPEED_RAD_S:g} rad/s between two frames (the arm swapping between its "
+            "inverse-kinematics branches where its joint limits leave no other way; `blendwalk retarget` shows "
+            f"where): {', '.join(db.left_out)}")
     if args.png:
         # a target inside the examples' reach: the hand of an even blend of one example and its 3 neighbours
         near = db.nearest(db.reached_m[db.n_examples // 2], 4)
@@ -230,7 +238,7 @@ def cmd_retarget(args: argparse.Namespace) -> int:
     print("deviation: distance between the robot's hand (or ankle) and the human's path scaled to the robot's limbs")
     print(f"jumps: frames at which an arm joint turns faster than {ARM_JUMP_RAD_S:g} rad/s from the frame before (the "
           "arm switching between its inverse-kinematics branches where its joint limits leave no other way, or a "
-          "jump in the clip itself, as CMU's T-pose first frame); a plan slows such a jump to the servos' speed")
+          "jump in the clip itself, as CMU's T-pose first frame); a database leaves such a clip out")
     return 0
 
 
@@ -1143,7 +1151,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "mean and max deviation of the robot's hands from the human's hand paths scaled "
                                    "to the robot's limbs, and each arm's jumps: frames at which an arm joint turns "
                                    f"faster than {ARM_JUMP_RAD_S:g} rad/s (the arm changing inverse-kinematics branch "
-                                   "where its limits leave no other way; such a clip makes a jerky example).",
+                                   "where its limits leave no other way; a database leaves such a clip out).",
                        epilog="example:\n  blendwalk retarget ../shared/mocap/cmu_amc2bvh/14_24.bvh --robot op3",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("files", nargs="+", help="BVH files")

@@ -10,6 +10,7 @@ to hardware and imports none of the other blendwalk packages.
 """
 
 from .actions import (
+    MAX_EXAMPLE_JOINT_SPEED_RAD_S,
     ActionDatabase,
     ActionPlan,
     ActionSpec,
@@ -20,6 +21,7 @@ from .actions import (
     action_names,
     action_spec,
     build_action_database,
+    example_jumps,
     inverse_blend,
     load_action_spec,
     plan_action,
@@ -85,6 +87,7 @@ __all__ = [
     "ActionSpec", "action_names", "action_spec", "load_action_spec", "register_action", "unregister_action",
     "ActionPlan", "PlanStats", "PlannerParams", "plan_action",
     "ActionDatabase", "ExampleClip", "InverseBlendResult", "build_action_database", "inverse_blend",
+    "MAX_EXAMPLE_JOINT_SPEED_RAD_S", "example_jumps",
     "ArmSpec", "BoxObstacle", "CapsuleSet", "CollisionChecker", "CollisionError", "ConfigError",
     "CylinderObstacle", "HeadSpec", "KinematicTree", "LegSpec", "MeshObstacle", "Obstacle", "ObstacleSet",
     "Placement", "PlannerError", "PointCloudObstacle", "Robot", "RobotModelError", "Scene", "SceneError", "SdfGrid",

@@ -238,6 +238,31 @@ def test_no_generated_example_jumps_between_inverse_kinematics_branches(robot_na
                 assert len(res.jump_frames(50.0 * motion.frame_time_s)) == 0, (spec.name, arm)
 
 
+def test_a_clip_that_jumps_is_left_out_of_a_database_and_named(humanoid: planner.Robot) -> None:
+    """build_action_database takes in clips that move no joint faster than MAX_EXAMPLE_JOINT_SPEED_RAD_S, names the
+    others in ``left_out``, and refuses when every clip jumps."""
+    frames = 40
+    t = np.linspace(0.0, 1.0, frames)
+    q = np.tile(humanoid.home(), (frames, 1))
+    j = humanoid.arm("right").q_indices[1]
+    q[:, j] = humanoid.tree.lower[j] + 1.0 * np.sin(np.pi * t)  # out to the side and back
+    smooth = planner.ExampleClip("smooth", q, 1 / 30)
+    jumpy_q = q.copy()
+    jumpy_q[20:, humanoid.arm("right").q_indices[0]] += 2.0  # 2 rad in one frame: 60 rad/s
+    jumpy = planner.ExampleClip("jumpy", jumpy_q, 1 / 30)
+    db = planner.build_action_database("point", "right", humanoid, [smooth, jumpy])
+    assert db.example_names == ("smooth",) and db.left_out == ("jumpy",)
+    assert planner.example_jumps(jumpy) and not planner.example_jumps(smooth)
+    with pytest.raises(planner.PlannerError, match="every example clip of action 'point' jumps.*jumpy"):
+        planner.build_action_database("point", "right", humanoid, [jumpy])
+
+
+def test_the_cli_jump_threshold_is_the_databases() -> None:
+    from blendwalk.cli import ARM_JUMP_RAD_S
+
+    assert ARM_JUMP_RAD_S == planner.MAX_EXAMPLE_JOINT_SPEED_RAD_S
+
+
 @pytest.mark.parametrize("action", ["press", "reach"])
 def test_press_and_reach_blend_out_to_97_percent_of_the_arms_reach(action: str, tmp_path: Path) -> None:
     """Issue 15 item 3: inverse blending reaches targets at 97 % of the arm's geometric reach (the fingertip's

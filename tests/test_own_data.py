@@ -27,7 +27,9 @@ def test_a_long_recording_is_segmented_into_a_database_that_plans(tmp_path: Path
     assert set(strokes) == {p.stem for p in written}
     robot = load_robot_config("bw_upper").robot
     db = load_action_database(robot, "point", "right", folder=clips, cache_dir=None)
-    assert db.n_examples == len(written)
+    # one gesture is left out: there the arm swaps between its IK branches (14_24 jumps at frame 1424, the upper
+    # arm's twist at its limit), and an example that jumps would make every blend of it jump
+    assert db.n_examples + len(db.left_out) == len(written) and len(db.left_out) == 1
     # the database takes its strokes from the index: a person moving one there moves what that example reaches
     index = out / "index.csv"
     lines = index.read_text(encoding="utf-8").splitlines()
@@ -152,7 +154,9 @@ def test_a_new_action_defined_in_a_file(tmp_path: Path, capsys: pytest.CaptureFi
         encoding="utf-8")
     assert main(["segment", str(MOCAP / "14_24.bvh"), "--action", "wave", "--out", str(clips / "wave")]) == 0
     assert main(["database", "wave", "--clips", str(clips), "--robot", "bw_upper"]) == 0
-    assert "wave database for bw_upper (right arm): 11 examples" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "wave database for bw_upper (right arm): 10 examples" in out
+    assert "1 clip left out: retargeted onto bw_upper, some joint turns faster than 50 rad/s" in out, out
     import planner
 
     assert planner.action_spec("wave").stance_m == (0.2, 0.6)

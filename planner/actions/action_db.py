@@ -24,9 +24,15 @@ from numba import njit
 from ..errors import PlannerError
 from ..model.robot import Robot
 
-__all__ = ["ExampleClip", "ActionDatabase", "build_action_database", "detect_stroke_frame", "DATABASE_SCHEMA"]
+__all__ = ["ExampleClip", "ActionDatabase", "build_action_database", "detect_stroke_frame", "DATABASE_SCHEMA",
+           "MAX_EXAMPLE_JOINT_SPEED_RAD_S", "example_jumps"]
 
-DATABASE_SCHEMA = 2  # 2: strokes at the farthest hold, not at a via passing farther out
+DATABASE_SCHEMA = 3  # 2: strokes at the farthest hold, not at a via passing farther out; 3: the examples left out
+# An example in which some joint turns faster than this from one frame to the next jumps: a retargeted arm swapping
+# between its inverse-kinematics branches where its joint limits leave it no other way to follow the human (the
+# shipped servos turn at 4.8 rad/s). A blend would carry the jump, and the collision check, which samples the blend
+# a few times a frame, would not see the arm's way across it: such an example is left out of the database.
+MAX_EXAMPLE_JOINT_SPEED_RAD_S = 50.0
 SAME_SPOT_M = 0.01  # strokes ending this close reach one spot (one target, several strategies)
 # A stroke is the first frame within this share of the farthest excursion from the rest posture.
 _STROKE_SHARE = 0.995
@@ -86,6 +92,8 @@ class ActionDatabase:
     frame_time_s: float  # of the aligned motions (mean original duration / T)
     source_hash: str
 
+    left_out: tuple[str, ...] = ()  # clips given but not taken in: they jump (MAX_EXAMPLE_JOINT_SPEED_RAD_S)
+
     @property
     def n_examples(self) -> int:
         return int(self.motions.shape[0])
@@ -131,7 +139,8 @@ class ActionDatabase:
         np.savez(tmp, schema=DATABASE_SCHEMA, action=self.action, arm=self.arm, robot_name=self.robot_name,
                  joint_names=np.array(self.joint_names), example_names=np.array(self.example_names),
                  motions=self.motions, stroke_frame=self.stroke_frame, reached_m=self.reached_m,
-                 durations_s=self.durations_s, frame_time_s=self.frame_time_s, source_hash=self.source_hash)
+                 durations_s=self.durations_s, frame_time_s=self.frame_time_s, source_hash=self.source_hash,
+                 left_out=np.array(self.left_out, dtype=str))
         tmp.replace(p)
         return p
 
@@ -143,7 +152,8 @@ class ActionDatabase:
             return ActionDatabase(str(z["action"]), str(z["arm"]), str(z["robot_name"]),
                                   tuple(str(x) for x in z["joint_names"]), tuple(str(x) for x in z["example_names"]),
                                   z["motions"], int(z["stroke_frame"]), z["reached_m"], z["durations_s"],
-                                  float(z["frame_time_s"]), str(z["source_hash"]))
+                                  float(z["frame_time_s"]), str(z["source_hash"]),
+                                  tuple(str(x) for x in z["left_out"]))
 
 
 @njit(cache=True)
@@ -175,15 +185,24 @@ def _nearest_spots(reached, spots, position, k):  # pragma: no cover - compiled
 
 def build_action_database(action: str, arm: str, robot: Robot, clips: Sequence[ExampleClip],
                           n_frames: int | None = None, source_hash: str = "") -> ActionDatabase:
-    """Time-align the clips, find strokes, record what each example reaches."""
+    """Time-align the clips, find strokes, record what each example reaches. A clip that jumps (a joint faster than
+    MAX_EXAMPLE_JOINT_SPEED_RAD_S between two frames) is left out and named in the database's ``left_out``."""
     if not clips:
         raise PlannerError(f"no example clips for action {action!r}")
     spec = robot.arm(arm)
     tree = robot.tree
-    strokes, lengths = [], []
     for c in clips:
         if c.q.ndim != 2 or c.q.shape[1] != tree.n_q or c.q.shape[0] < 3:
             raise PlannerError(f"example {c.name!r}: expected (frames >= 3, {tree.n_q}) joint values, got {c.q.shape}")
+    jumps = [example_jumps(c) for c in clips]
+    if all(jumps):
+        raise PlannerError(f"every example clip of action {action!r} jumps (some joint faster than "
+                           f"{MAX_EXAMPLE_JOINT_SPEED_RAD_S:g} rad/s between two frames; the arm cannot follow them "
+                           f"without swapping inverse-kinematics branches): {', '.join(c.name for c in clips)}")
+    left_out = tuple(c.name for c, j in zip(clips, jumps, strict=True) if j)
+    clips = [c for c, j in zip(clips, jumps, strict=True) if not j]
+    strokes, lengths = [], []
+    for c in clips:
         if c.stroke_frame is None:
             eef = tree.fk_batch(c.q)[:, spec.end_effector_link, :3, 3]
             strokes.append(detect_stroke_frame(eef))
@@ -203,4 +222,10 @@ def build_action_database(action: str, arm: str, robot: Robot, clips: Sequence[E
             h.update(np.ascontiguousarray(c.q).tobytes())
         source_hash = h.hexdigest()
     return ActionDatabase(action, arm, robot.name, tree.joint_names, tuple(c.name for c in clips), motions, common,
-                          reached, durations, float(durations.mean() / (T - 1)), source_hash)
+                          reached, durations, float(durations.mean() / (T - 1)), source_hash, left_out)
+
+
+def example_jumps(clip: ExampleClip) -> bool:
+    """Whether some joint of ``clip`` turns faster than MAX_EXAMPLE_JOINT_SPEED_RAD_S between two of its frames."""
+    step_rad = float(np.abs(np.diff(clip.q, axis=0)).max()) if len(clip.q) > 1 else 0.0
+    return step_rad > MAX_EXAMPLE_JOINT_SPEED_RAD_S * clip.frame_time_s
