@@ -95,7 +95,7 @@ def _strategy_grid(action: str, azimuths: list[float], elevations: list[float],
     return out
 
 
-TUCK_MAX_AZIMUTH_DEG, TUCK_MAX_ELEVATION_DEG = 60.0, 45.0
+TUCK_MAX_AZIMUTH_DEG, TUCK_MAX_ELEVATION_DEG = 70.0, 45.0
 
 
 def _pointing_vias(azimuth_deg: float, elevation_deg: float) -> list[str]:
@@ -107,8 +107,8 @@ def _pointing_vias(azimuth_deg: float, elevation_deg: float) -> list[str]:
 
 
 def action_specs(action: str, seed: int = 2011) -> list[ExampleSpec]:
-    """The example family of one action. Pointing: 20 directions from the right shoulder, -20 to +80 deg of azimuth
-    (toward the right; the left arm's mirrored examples cover -80 to +20) and -40 to +60 deg of elevation, each
+    """The example family of one action. Pointing: 20 directions from the right shoulder, -20 to +92 deg of azimuth
+    (toward the right; the left arm's mirrored examples cover -92 to +20) and -40 to +60 deg of elevation, each
     reached three ways with the arm outstretched (see _pointing_vias), and straight with the elbow bent (a pointing
     hand drawn back along its ray, past something in the way): 80 examples, where the paper's database has 36.
     Press and reach: -45 to +45 deg of elevation at two reaches, the farther at 97 % of the arm's length (so that
@@ -116,7 +116,7 @@ def action_specs(action: str, seed: int = 2011) -> list[ExampleSpec]:
     robots (0.25-0.55 m on bw_humanoid, whose head is at 0.46 m). Pour: -50 to +10 deg, at 75 and 97 %."""
     rng = np.random.default_rng([seed, ACTION_FAMILIES.index(action)])
     if action == "point":
-        return _strategy_grid(action, [-20, 5, 30, 55, 80], [-40, -7, 27, 60],
+        return _strategy_grid(action, [-20, 8, 36, 64, 92], [-40, -7, 27, 60],
                               [(0.97, _pointing_vias), (0.75, lambda az, el: ["straight"])], 0.35, 12.0, rng)
     if action == "reach":
         return _spec_grid(action, [-15, 10, 35, 60], [-45, -15, 15, 45], [0.7, 0.97], ["straight", "around", "below"],
@@ -177,8 +177,22 @@ def _rot_y_body(angle: np.ndarray) -> np.ndarray:
     return R
 
 
-def _elbow(shoulder: np.ndarray, wrist: np.ndarray, side: float) -> tuple[np.ndarray, np.ndarray]:
-    """Analytic two-link arm with a natural swivel: elbow down, a little out and back."""
+# The elbow's swivel: down, a little out, and back by ELBOW_BACK for targets ahead. Toward the side the elbow hangs
+# straight down (back fades to 0 from ELBOW_BACK_FADE_DEG to 90 deg of azimuth): an elbow drawn back behind an arm
+# that points sideways needs the upper arm twisted past 90 deg, beyond the shipped robots' shoulder yaw (1.6 rad),
+# and the retargeted arm would swap between its inverse-kinematics branches to follow it.
+ELBOW_DOWN, ELBOW_OUT, ELBOW_BACK = 1.0, 0.45, 0.25
+ELBOW_BACK_FADE_DEG = 65.0
+
+
+def elbow_preference(azimuth_deg: float, side: float) -> np.ndarray:
+    """The direction (body frame) the elbow swings toward, for a target at ``azimuth_deg`` toward the arm's side."""
+    back = ELBOW_BACK * float(np.clip((90.0 - azimuth_deg) / (90.0 - ELBOW_BACK_FADE_DEG), 0.0, 1.0))
+    return np.array([-back, side * ELBOW_OUT, -ELBOW_DOWN])
+
+
+def _elbow(shoulder: np.ndarray, wrist: np.ndarray, pref_dir: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Analytic two-link arm with a natural swivel: the elbow toward ``pref_dir`` (see elbow_preference)."""
     d = wrist - shoulder
     D = np.linalg.norm(d, axis=-1, keepdims=True)
     D_c = np.minimum(D, MAX_REACH_SHARE * ARM_REACH_M)
@@ -186,7 +200,7 @@ def _elbow(shoulder: np.ndarray, wrist: np.ndarray, side: float) -> tuple[np.nda
     a = d / D
     cos_al = (UPPER_ARM_M**2 + D_c**2 - FOREARM_M**2) / (2 * UPPER_ARM_M * D_c)
     sin_al = np.sqrt(np.clip(1 - cos_al**2, 0.0, 1.0))
-    pref = np.broadcast_to(np.array([-0.25, side * 0.45, -1.0]), a.shape)
+    pref = np.broadcast_to(pref_dir, a.shape)
     perp = pref - np.sum(pref * a, axis=-1, keepdims=True) * a
     perp /= np.linalg.norm(perp, axis=-1, keepdims=True)
     elbow = shoulder + a * UPPER_ARM_M * cos_al + perp * UPPER_ARM_M * sin_al
@@ -275,7 +289,8 @@ def generate_clip(spec: ExampleSpec) -> tuple[BvhMotion, int]:
     R_chest = to_bvh(R_lean)
     set_rotation("Spine", R_chest)
     for side, s, wrist in (("Left", 1.0, wrist_l), ("Right", -1.0, wrist_r)):
-        elbow, wrist_c = _elbow(shoulders[s], wrist, s)
+        # the acting (right) arm's swivel follows its target; the other arm hangs, swinging back
+        elbow, wrist_c = _elbow(shoulders[s], wrist, elbow_preference(spec.azimuth_deg if s < 0 else 0.0, s))
         u = (elbow - shoulders[s]) @ BODY_TO_BVH.T
         f = (wrist_c - elbow) @ BODY_TO_BVH.T
         n_axis = np.cross(u, f)

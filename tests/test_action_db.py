@@ -113,9 +113,11 @@ def test_generated_clips_retarget_closely_and_within_limits(humanoid: planner.Ro
             Q, results = retarget_arms(motion, smap, humanoid)
             assert np.all(Q >= humanoid.tree.lower - 1e-12) and np.all(Q <= humanoid.tree.upper + 1e-12)
             # (13.8 mm at most before the retarget put the hand first where the shoulder's yaw limit leaves the elbow
-            # where the human's is not: 10.2 mm)
+            # where the human's is not: 10.2 mm; 11.4 mm with examples out to 92 deg)
             assert results["right"].residual_m.max() < 0.015, (spec.name, results["right"].residual_m.max())
-            assert results["right"].residual_m.mean() < 0.002
+            # (2.1 mm on average at 93 deg out and shoulder height, where the hand is on the shoulder's lateral axis and
+            # the elbow, bent, needs the upper arm twisted to its 1.6 rad limit; below 1.4 mm elsewhere)
+            assert results["right"].residual_m.mean() < 0.0025, (spec.name, results["right"].residual_m.mean())
 
 
 def test_generated_motion_is_humanlike(humanoid: planner.Robot) -> None:
@@ -199,18 +201,19 @@ def test_inverse_blending_fails_out_of_reach(point_db: tuple[planner.Robot, plan
 
 
 @pytest.mark.parametrize("arm", ["right", "left"])
-def test_pointing_covers_eighty_degrees_to_the_side(arm: str, tmp_path: Path) -> None:
-    """Issue 15 item 3, as far as it goes: each arm points from straight ahead to 80 deg out to its own side from 30
-    deg below the shoulder to 30 deg above it, and to 45 deg out at 60 deg above it (70 deg out is beyond the
-    examples there). The right arm's examples reach +80 deg of azimuth, the left's mirrored ones -80; at 92 deg the
-    retargeted examples jump between inverse-kinematics branches (see the test below)."""
+def test_pointing_covers_ninety_degrees_to_the_side_and_minus_thirty_to_sixty_up(arm: str, tmp_path: Path) -> None:
+    """Issue 15 item 3: each arm points from straight ahead to 90 deg out to its own side, every 15 deg from 30 deg
+    below the shoulder to 45 deg above it, and at 60 deg above it straight ahead, 45 and 90 deg out (the right arm's
+    examples reach +92 deg of azimuth, the left's mirrored ones -92). At 60 deg up, 65-85 deg out lies between two
+    columns of examples whose postures differ too much for their blends to reach it (BENCHMARKS.md, session 14)."""
     robot = planner.load_robot(ROBOTS / "bw_humanoid.toml")
     db = load_action_database(robot, "point", arm, cache_dir=tmp_path)
+    assert db.left_out == ()
     checker = planner.CollisionChecker(robot, planner.ObstacleSet.from_obstacles([]))
     tree = robot.tree
     shoulder = tree.fk(robot.home())[robot.shoulder_centre_link(arm), :3, 3]
     out = -1.0 if arm == "right" else 1.0  # the body's y axis points left
-    directions = [(a, e) for a in (0.0, 45.0, 80.0) for e in (-30.0, 0.0, 30.0)] + [(0.0, 60.0), (45.0, 60.0)]
+    directions = [(a, e) for a in range(0, 91, 15) for e in range(-30, 46, 15)] + [(0, 60), (45, 60), (90, 60)]
     for azimuth_deg, elevation_deg in directions:
         az, el = np.radians(azimuth_deg), np.radians(elevation_deg)
         ray = np.array([np.cos(el) * np.cos(az), out * np.cos(el) * np.sin(az), np.sin(el)])
@@ -223,19 +226,36 @@ def test_pointing_covers_eighty_degrees_to_the_side(arm: str, tmp_path: Path) ->
         assert np.degrees(np.arccos(min(1.0, float(pointing @ ray)))) < 2.0, (azimuth_deg, elevation_deg)
 
 
-@pytest.mark.parametrize("robot_name", ["bw_humanoid", "op3"])
-def test_no_generated_example_jumps_between_inverse_kinematics_branches(robot_name: str) -> None:
-    """Retargeted onto either robot, no generated clip moves an arm joint faster than 50 rad/s from one frame to the
-    next (the shipped servos turn at 4.8 rad/s). Pointing examples at 92 deg of azimuth did (up to 3.2 rad in one
-    frame: the upper arm's twist at its limit, the arm over to the other branch); a blend would carry such a jump."""
-    robot = planner.load_robot(ROBOTS / f"{robot_name}.toml")
+def test_no_generated_example_jumps_on_a_four_joint_arm(humanoid: planner.Robot) -> None:
+    """Retargeted onto bw_humanoid (a 3-joint shoulder and an elbow), no generated clip moves an arm joint faster than
+    MAX_EXAMPLE_JOINT_SPEED_RAD_S from one frame to the next: every example goes into its databases. Before the
+    elbow hung straight down toward the side (examples.elbow_preference), pointing examples at 92 deg jumped by up to
+    3.2 rad in one frame (the upper arm's twist at its limit, the arm over to its other branch)."""
     smap = load_skeleton_map(DEFAULT_SKELETON_MAP)
     for action in ("point", "reach", "press", "pour"):
         for spec in action_specs(action):
             motion, _ = generate_clip(spec)
-            _, results = retarget_arms(motion, smap, robot)
+            _, results = retarget_arms(motion, smap, humanoid)
             for arm, res in results.items():
-                assert len(res.jump_frames(50.0 * motion.frame_time_s)) == 0, (spec.name, arm)
+                assert len(res.jump_frames(planner.MAX_EXAMPLE_JOINT_SPEED_RAD_S * motion.frame_time_s)) == 0, \
+                    (spec.name, arm)
+
+
+def test_op3_leaves_out_the_side_pointing_examples_its_three_joint_arm_follows_only_by_jumping(tmp_path: Path) -> None:
+    """OP3's arm (shoulder pitch and roll, elbow; no upper-arm twist) bends its forearm only across the lines of its
+    pitch axis: with the elbow bent it cannot put the hand on the shoulder's lateral axis, nor follow a human elbow
+    that hangs below an arm pointing sideways. The examples it follows only by jumping between its IK branches are
+    left out of its databases, and named; the rest of every family goes in."""
+    robot = planner.load_robot(ROBOTS / "op3.toml")
+    specs = {s.name: s for s in action_specs("point")}
+    for arm in ("right", "left"):
+        db = load_action_database(robot, "point", arm, cache_dir=tmp_path)
+        assert 0 < len(db.left_out) <= 12 and db.n_examples + len(db.left_out) == len(specs)
+        assert all(specs[name].azimuth_deg > 60.0 for name in db.left_out), db.left_out  # far out to the arm's side
+        assert not set(db.left_out) & set(db.example_names)
+        assert load_action_database(robot, "point", arm, cache_dir=tmp_path).left_out == db.left_out  # (cached)
+    for action in ("reach", "press", "pour"):
+        assert load_action_database(robot, action, "right", cache_dir=tmp_path).left_out == ()
 
 
 def test_a_clip_that_jumps_is_left_out_of_a_database_and_named(humanoid: planner.Robot) -> None:
