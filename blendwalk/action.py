@@ -79,14 +79,22 @@ def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0,
         params = replace(params or WholeBodyParams(), gait=gait_for(robot, drive))
     target = scene.target.position_in_world_m
     if scene.target.arm is None and len(robot.arms) > 1:  # the arm nearer the target first, then the other
-        placed = None
+        failed: list[tuple[str, PlacedPlan]] = []
         allowed = planner.action_spec(scene.target.action).arms  # an action defined for some arms only
         for arm in [a for a in arms_nearest_first(robot, scene) if not allowed or a in allowed]:
             placed = plan_scene_action(replace(scene, target=replace(scene.target, arm=arm)), robot, seed, params,
                                        progress, drive, clips, skeleton_map, walks, walk_threshold)
             if placed is not None and placed.plan.success:
                 return placed
-        return placed
+            if placed is not None:
+                failed.append((arm, placed))
+        if len(failed) < 2:
+            return failed[0][1] if failed else None
+        # the nearer arm's attempt, with why each arm failed
+        nearer = failed[0][1]
+        why = "; ".join(f"the {arm} arm: {p.plan.reason}" for arm, p in failed)
+        return replace(nearer, plan=replace(nearer.plan, reason=why),
+                       whole_body=replace(nearer.whole_body, reason=why))
     arm = scene.target.arm or next(iter(robot.arms))
     db = load_action_database(robot, scene.target.action, arm, clips,
                               skeleton_map=skeleton_map if clips is not None else DEFAULT_SKELETON_MAP)

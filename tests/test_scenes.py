@@ -344,3 +344,35 @@ def test_a_robot_on_a_stand_acts_at_95_percent_of_its_arms_reach(action: str) ->
     assert placed is not None and not placed.plan.success
     assert f"beyond the farthest of its {action} strokes" in placed.plan.reason, placed.plan.reason
     assert "the robot cannot walk" in placed.plan.reason and placed.whole_body.placements_tried == 0
+
+
+def _stand_point_scene(tmp_path: Path, azimuth_deg: float) -> planner.Scene:
+    """bw_upper (on a stand: it cannot turn) points at a spot 1.5 m away, ``azimuth_deg`` to its right; no arm named."""
+    from tests.conftest import ROBOTS
+
+    az = np.radians(azimuth_deg)
+    path = tmp_path / f"point_{azimuth_deg:.0f}.toml"
+    path.write_text(f'[scene]\nname = "side_point"\ndescription = "point to the side from a stand"\n'
+                    f'robot = "{ROBOTS}/bw_upper.toml"\n\n[start]\nxy_m = [0.0, 0.0]\nyaw_deg = 0.0\n\n'
+                    f'[target]\naction = "point"\nposition_m = [{1.5 * np.cos(az):.4f}, {-1.5 * np.sin(az):.4f}, 0.4]\n',
+                    encoding="utf-8")
+    return planner.load_scene(path)
+
+
+def test_a_robot_on_a_stand_points_ninety_degrees_to_its_side_and_says_why_it_cannot_point_behind(
+        tmp_path: Path) -> None:
+    from blendwalk.action import plan_scene_action
+    from blendwalk.config import load_robot_config
+
+    robot = load_robot_config("bw_upper").robot
+    side = plan_scene_action(_stand_point_scene(tmp_path, 90.0), robot, seed=0)
+    assert side is not None and side.plan.success and side.database.arm == "right", side.plan.reason if side else None
+    behind = plan_scene_action(_stand_point_scene(tmp_path, 150.0), robot, seed=0)
+    assert behind is not None and not behind.plan.success
+    why = behind.plan.reason
+    # both arms tried, each failure named, the nearer arm's first, with how far its examples point from the target
+    right, left = why.split("; the left arm: ")
+    assert right.startswith("the right arm: ") and "inverse blending: out of reach" in right, why
+    gap = float(right.split("the nearest example points ")[1].split(" deg")[0])
+    assert 50.0 < gap < 70.0, why  # the examples reach 92 deg out; the target is 150 deg out, 13 deg below
+    assert "the nearest example points" in left and behind.whole_body.reason == why

@@ -71,7 +71,8 @@ from .inverse_blending import DEFAULT_K, InverseBlendResult, inverse_blend
 from .joint_rrt import joint_path, resample_by_arc_length
 
 __all__ = ["PlannerParams", "BLOCKED_CHECK_AFTER", "Node", "PlanStats", "ActionPlan", "plan_action", "ease",
-           "pointing_goal", "contact_checker", "POINTING_REACH_SHARES", "shoulder_and_reach", "BODY_FORWARD"]
+           "pointing_goal", "pointing_gap_deg", "contact_checker", "POINTING_REACH_SHARES", "shoulder_and_reach",
+           "BODY_FORWARD"]
 
 # Target precision by action (m): a press must land on the button; a point is judged by direction.
 # Actions whose hand touches what the target sits on, and how near the target an obstacle must be to count.
@@ -657,6 +658,17 @@ def pointing_goal(robot: Robot, db: ActionDatabase, target: np.ndarray, reach_sh
     return target.copy() if dist <= reach or dist < 1e-9 else shoulder + d * (reach / dist)
 
 
+def pointing_gap_deg(robot: Robot, db: ActionDatabase, target: np.ndarray) -> float:
+    """The angle (deg) between the ray from the shoulder to ``target`` and the nearest of the examples' stroke rays
+    (where their fingertips point): how far outside the pointing examples' span a target lies."""
+    shoulder, _ = shoulder_and_reach(robot, db)
+    rays = db.reached_m - shoulder
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    d = np.asarray(target, dtype=float) - shoulder
+    cosines = rays @ (d / max(float(np.linalg.norm(d)), 1e-12))
+    return float(np.degrees(np.arccos(np.clip(cosines.max(), -1.0, 1.0))))
+
+
 def contact_checker(robot: Robot, db: ActionDatabase, checker: CollisionChecker, target: np.ndarray,
                     ) -> CollisionChecker | None:
     """A checker that lets the hand touch the obstacles the target sits on (within CONTACT_RADIUS_M)."""
@@ -729,7 +741,10 @@ def plan_action(robot: Robot, db: ActionDatabase, checker: CollisionChecker, tar
                           search, used_examples=ib.used, hand_goal_m=hand_goal, search_failed=search_failed)
 
     if not ib.success:
-        return failure(f"inverse blending: {ib.reason} (residual {ib.residual_m * 1000:.1f} mm)")
+        why = f"inverse blending: {ib.reason} (residual {ib.residual_m * 1000:.1f} mm)"
+        if spec.points:  # a point misses by its direction: say how far the examples' directions are from the target's
+            why += f"; the nearest example points {pointing_gap_deg(robot, db, target):.0f} deg from the target"
+        return failure(why)
     t1 = time.perf_counter()
     search = search_for(ib)
     n_samples = int(round(t_goal * p.samples_per_frame)) + 1
