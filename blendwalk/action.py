@@ -64,6 +64,15 @@ def arms_nearest_first(robot: planner.Robot, scene: planner.Scene) -> list[str]:
     return sorted(robot.arms, key=lambda a: float(np.linalg.norm(poses[robot.shoulder_centre_link(a), :3, 3] - target)))
 
 
+# A scene that names no arm: each arm is first planned with this share of the whole-body work budgets
+FIRST_PASS_BUDGET_SHARE = 0.25
+
+
+def _ran_out(wb: WholeBodyPlan, params: WholeBodyParams) -> bool:
+    """Whether a failed whole-body search stopped on its work budgets (not for want of places to try)."""
+    return (wb.stats.get("expansions", 0) >= params.max_expansions or wb.placements_tried >= params.max_placements)
+
+
 def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0, params: WholeBodyParams | None = None,
                       progress: Callable[[str], None] | None = None,
                       drive: JointDrive | None = None, clips: Path | None = None,
@@ -79,20 +88,30 @@ def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0,
         params = replace(params or WholeBodyParams(), gait=gait_for(robot, drive))
     target = scene.target.position_in_world_m
     if scene.target.arm is None and len(robot.arms) > 1:  # the arm nearer the target first, then the other
-        failed: list[tuple[str, PlacedPlan]] = []
         allowed = planner.action_spec(scene.target.action).arms  # an action defined for some arms only
-        for arm in [a for a in arms_nearest_first(robot, scene) if not allowed or a in allowed]:
-            placed = plan_scene_action(replace(scene, target=replace(scene.target, arm=arm)), robot, seed, params,
-                                       progress, drive, clips, skeleton_map, walks, walk_threshold)
-            if placed is not None and placed.plan.success:
-                return placed
-            if placed is not None:
-                failed.append((arm, placed))
+        arms = [a for a in arms_nearest_first(robot, scene) if not allowed or a in allowed]
+        full = params or WholeBodyParams()
+        # each arm first with a share of the work budgets, so that an arm that cannot act there (the nearer shoulder
+        # may be the wrong side once the body faces the target) does not spend them all before the other is tried;
+        # then, with the whole budgets, the arms whose first search ran out of them
+        first = replace(full, max_expansions=max(1, int(FIRST_PASS_BUDGET_SHARE * full.max_expansions)),
+                        max_placements=max(1, int(FIRST_PASS_BUDGET_SHARE * full.max_placements)))
+        failed: dict[str, PlacedPlan] = {}
+        for budget in (first, full):
+            for arm in arms:
+                if arm in failed and (budget is first or not _ran_out(failed[arm].whole_body, first)):
+                    continue
+                placed = plan_scene_action(replace(scene, target=replace(scene.target, arm=arm)), robot, seed,
+                                           budget, progress, drive, clips, skeleton_map, walks, walk_threshold)
+                if placed is not None and placed.plan.success:
+                    return placed
+                if placed is not None:
+                    failed[arm] = placed
         if len(failed) < 2:
-            return failed[0][1] if failed else None
+            return next(iter(failed.values()), None)
         # the nearer arm's attempt, with why each arm failed
-        nearer = failed[0][1]
-        why = "; ".join(f"the {arm} arm: {p.plan.reason}" for arm, p in failed)
+        nearer = failed[arms[0]]
+        why = "; ".join(f"the {arm} arm: {failed[arm].plan.reason}" for arm in arms)
         return replace(nearer, plan=replace(nearer.plan, reason=why),
                        whole_body=replace(nearer.whole_body, reason=why))
     arm = scene.target.arm or next(iter(robot.arms))
