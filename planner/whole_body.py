@@ -975,4 +975,6 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
     if stats["placements_tried"] == 0:
         return failure(f"no collision-free walk reaches within {lo:.2f}-{hi:.2f} m of the target "
                        f"({ustats.expansions} walk expansions, {ustats.swept_rejected} segments blocked)", last)
-    return failure(f"the action failed at all {int(stats['placements_tried'])} placements within reach{why}", last)
+    searched = (f" the walk search found within its {p.max_expansions} expansions (the budget, --max-expansions)"
+                if ustats.expansions >= p.max_expansions else " within reach")
+    return failure(f"the action failed at all {int(stats['placements_tried'])} placements{searched}{why}", last)

@@ -376,3 +376,19 @@ def test_a_robot_on_a_stand_points_ninety_degrees_to_its_side_and_says_why_it_ca
     gap = float(right.split("the nearest example points ")[1].split(" deg")[0])
     assert 50.0 < gap < 70.0, why  # the examples reach 92 deg out; the target is 150 deg out, 13 deg below
     assert "the nearest example points" in left and behind.whole_body.reason == why
+
+
+def test_a_search_stopped_by_its_expansion_budget_says_so() -> None:
+    """OP3's left arm cannot press the elevator button from where its body can stand: the walk search finds
+    placements until its expansion budget is spent, and the failure names that budget and the CLI option."""
+    from blendwalk.action import plan_scene_action
+    from blendwalk.config import load_robot_config
+    from planner.whole_body import WholeBodyParams
+    from tests.conftest import ROOT
+
+    scene = planner.load_scene(ROOT / "tests" / "data" / "scenes" / "elevator_button.toml")
+    left = replace(scene, target=replace(scene.target, arm="left"))
+    placed = plan_scene_action(left, load_robot_config("op3").robot, seed=0, params=WholeBodyParams(max_expansions=2000))
+    assert placed is not None and not placed.plan.success
+    assert "placements the walk search found within its 2000 expansions (the budget, --max-expansions)" in \
+        placed.plan.reason, placed.plan.reason
