@@ -851,6 +851,13 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
         return body_checker.first_collision_on_floor(q_stand, poses_xyyaw[:, :2], poses_xyyaw[:, 2], base_z,
                                                      margins) >= 0
 
+    def sweeps_collide(poses_xyyaw: np.ndarray, starts: np.ndarray) -> np.ndarray:
+        """sweep_collides for several segments at once (unroll's successors of one node)."""
+        near = region.distances_to(poses_xyyaw[:, :2]) < APPROACH_M
+        margins = np.where(near, approach_margin, route_margin)
+        return body_checker.first_collisions_on_floor(q_stand, poses_xyyaw[:, :2], poses_xyyaw[:, 2], base_z,
+                                                      margins, starts) >= 0
+
     last: ActionPlan | None = None
     # placements where the action failed in the blending space (for the fallback): place, steps, root path, segments
     fallback_places: list[tuple[tuple[float, float, float], list[Footstep], np.ndarray, list[int]]] = []
@@ -925,7 +932,7 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
     for node in unroll(graph, paths, transforms, start, region, sweep_collides, max_expansions=p.max_expansions,
                        stats=ustats, deadline=lambda: time.perf_counter() > deadline_at, guide=guide,
                        successors=successors, start_segments=_start_segments(robot, graph, paths, start, target),
-                       near_only=_sideways(paths), near_m=SIDE_STEP_NEAR_M):
+                       near_only=_sideways(paths), near_m=SIDE_STEP_NEAR_M, sweeps_collide=sweeps_collide):
         stats["ms_walk_search"] += (time.perf_counter() - t_search) * 1e3
         root_path = walk_root_path(node, paths)
         steps = footsteps_along(root_path, robot.steps)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -188,6 +190,15 @@ def test_placements_on_the_floor_agree_with_base_poses(humanoid: planner.Robot, 
     assert first == (int(np.argmax(each)) if each.any() else -1)
     with pytest.raises(planner.CollisionError, match="one of each per placement"):
         checker.first_collision_on_floor(q, xy, yaw[:-1], humanoid.base_height_m)
+    # several sweeps in one call (the walk search's successors of a node): each as if checked alone, an empty one free
+    starts = np.array([0, 7, 7, 40, 41, 150, 300])
+    firsts = checker.first_collisions_on_floor(q, xy, yaw, humanoid.base_height_m, margins, starts)
+    for j, (a, b) in enumerate(itertools.pairwise(starts)):
+        alone = checker.first_collision_on_floor(q, xy[a:b], yaw[a:b], humanoid.base_height_m, margins[a:b])
+        assert firsts[j] == alone, j
+    assert firsts[1] == -1 and (firsts >= 0).any()
+    with pytest.raises(planner.CollisionError, match="starts must ascend from 0 to the 300 placements"):
+        checker.first_collisions_on_floor(q, xy, yaw, humanoid.base_height_m, margins, np.array([0, 50, 40, 300]))
 
 
 @pytest.mark.parametrize("contact", [False, True])

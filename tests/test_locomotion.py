@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import time
 
@@ -175,6 +176,25 @@ def test_every_expanded_segment_is_collision_free(humanoid: planner.Robot, walki
     exact_all = np.array([body.at(b).exact_clearance(q[None])[0] for b in every[picks]])
     assert exact_all.min() > 0.0
     assert np.abs(path[:, 2]).max() > 0.4  # around the end of the wall, not through it
+    # the successors of a node checked in one call (sweeps_collide, as the whole-body planner does) give the same
+    # search, node for node, as the segments checked one by one
+    z = humanoid.base_height_m
+
+    def on_floor(poses: np.ndarray) -> bool:
+        return body.first_collision_on_floor(q, poses[:, :2], poses[:, 2], z, 0.01) >= 0
+
+    def on_floor_batch(poses: np.ndarray, starts: np.ndarray) -> np.ndarray:
+        return body.first_collisions_on_floor(q, poses[:, :2], poses[:, 2], z, 0.01, starts) >= 0
+
+    one, many = UnrollStats(), UnrollStats()
+    beside = ReachRegion((0.7, 0.55), 0.1, 0.25)  # past the wall's end: 850 expansions, a fifth of the segments blocked
+    searches = [list(itertools.islice(unroll(walking.graph, walking.paths, walking.transforms, (0.0, 0.0, 0.0), beside,
+                                             on_floor, stats=st, successors=walking.successors, sweeps_collide=batch), 2))
+                for st, batch in ((one, None), (many, on_floor_batch))]
+    assert len(searches[0]) == 2 and one.swept_rejected > 1000
+    assert [(n.segment, n.end_in_world, n.time_s) for n in searches[0]] == \
+        [(n.segment, n.end_in_world, n.time_s) for n in searches[1]]
+    assert dataclasses.astuple(one) == dataclasses.astuple(many)
 
 
 def test_the_demo_walk_goes_on_without_a_jump_back_or_a_step_on_the_spot() -> None:

@@ -19,6 +19,7 @@ capsules; negative means penetration.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -291,13 +292,15 @@ def _collisions_at_bases(q, bases, parent, jtype, qidx, origin, axis, n_links, c
 
 
 @njit(cache=True)
-def _first_collision_on_floor(q, xy, yaw, z, margins, parent, jtype, qidx, origin, axis, n_links, cap_link, cap_a,
-                              cap_b, cap_r, env_caps, pair_mask, o_kind, o_inv, o_param, o_center, o_radius, o_margin,
-                              gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band, pairs):  # pragma: no cover
-    """The first i at which configuration q comes closer than margins[i] with the root at (xy[i], z) turned by
-    yaw[i] about z (-1: none). The link poses are computed once in the root's frame and moved per pose; a pose
-    whose body (the capsules' reach from the root on the floor) is farther from every obstacle's bounding sphere
-    than its margin is not checked further (without self-collision pairs)."""
+def _first_collisions_on_floor(q, xy, yaw, z, margins, starts, parent, jtype, qidx, origin, axis, n_links, cap_link,
+                               cap_a, cap_b, cap_r, env_caps, pair_mask, o_kind, o_inv, o_param, o_center, o_radius,
+                               o_margin, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band, pairs,
+                               ):  # pragma: no cover
+    """For each sweep j (the poses starts[j] to starts[j + 1]), the first i of it, counted from its start, at which
+    configuration q comes closer than margins[i] with the root at (xy[i], z) turned by yaw[i] about z (-1: none).
+    The link poses are computed once in the root's frame and moved per pose; a pose whose body (the capsules'
+    reach from the root on the floor) is farther from every obstacle's bounding sphere than its margin is not
+    checked further (without self-collision pairs)."""
     rel = np.empty((n_links, 4, 4))
     _fk_into(q, np.eye(4), parent, jtype, qidx, origin, axis, rel)
     bearing = np.zeros(n_links, dtype=np.bool_)
@@ -311,7 +314,13 @@ def _first_collision_on_floor(q, xy, yaw, z, margins, parent, jtype, qidx, origi
             reach = max(reach, math.sqrt(px * px + py * py) + cap_r[c])
     links = np.nonzero(bearing)[0]
     poses = rel.copy()
+    first = np.full(starts.shape[0] - 1, -1, dtype=np.int64)
+    j = 0
     for i in range(xy.shape[0]):
+        while i >= starts[j + 1]:  # (into the sweep that holds pose i)
+            j += 1
+        if first[j] >= 0:  # this sweep is decided
+            continue
         far = pairs.shape[0] == 0  # (a self-collision does not depend on where the body stands)
         for k in range(o_center.shape[0] if far else 0):
             dx = xy[i, 0] - o_center[k, 0]
@@ -337,8 +346,8 @@ def _first_collision_on_floor(q, xy, yaw, z, margins, parent, jtype, qidx, origi
                                 o_center, o_radius, o_margin, gidx, g_origin, g_cell, g_dims, g_off, g_data, g_band,
                                 pairs, margins[i])
         if d < margins[i]:
-            return i
-    return -1
+            first[j] = i - starts[j]
+    return first
 
 
 @njit(cache=True)
@@ -529,6 +538,15 @@ class CollisionChecker:
         root_yaw_rad[i] about the vertical, at which configuration ``q`` comes closer than its margin (one per
         placement, or one for all); -1 when none does. As :meth:`first_collision_at` with those base poses, for a
         body swept along a walk, without its forward kinematics per pose."""
+        n = np.size(root_yaw_rad)
+        return int(self.first_collisions_on_floor(q, root_xy_m, root_yaw_rad, root_z_m, margins_m,
+                                                  np.array([0, n]))[0])
+
+    def first_collisions_on_floor(self, q: np.ndarray, root_xy_m: np.ndarray, root_yaw_rad: np.ndarray,
+                                  root_z_m: float, margins_m: np.ndarray | float, starts: np.ndarray) -> np.ndarray:
+        """:meth:`first_collision_on_floor` for several sweeps at once: sweep j holds the placements starts[j] to
+        starts[j + 1] - 1 (``starts`` ascending from 0 to N); (len(starts) - 1,) indices counted from each sweep's
+        start, -1 where the sweep is free."""
         tree, caps, o = self.robot.tree, self.robot.capsules, self.obstacle_set
         xy = np.ascontiguousarray(root_xy_m, dtype=np.float64).reshape(-1, 2)
         yaw = np.ascontiguousarray(root_yaw_rad, dtype=np.float64).reshape(-1)
@@ -537,13 +555,18 @@ class CollisionChecker:
         if margins.shape != yaw.shape or xy.shape[0] != len(yaw):
             raise CollisionError(f"first_collision_on_floor: {xy.shape[0]} positions, {len(yaw)} headings and "
                                  f"{margins.size} margins; give one of each per placement")
-        return int(_first_collision_on_floor(np.ascontiguousarray(q, dtype=np.float64), xy, yaw, float(root_z_m),
-                                             margins, tree.parent_link, tree.joint_type, tree.q_index, tree.origin,
-                                             tree.axis, tree.n_links, caps.link, caps.a_in_link, caps.b_in_link,
-                                             caps.radius_m, self.env_capsules, self.pair_mask, o.kind,
-                                             o.world_to_local, o.param, o.center, o.radius, o.margin, o.grid_index,
-                                             o.grid_origin, o.grid_cell, o.grid_dims, o.grid_offset, o.grid_data,
-                                             o.grid_band, self._pairs))
+        bounds = np.ascontiguousarray(starts, dtype=np.int64)
+        b = bounds.tolist()  # (a handful: checked in Python, cheaper than numpy on so few)
+        if bounds.ndim != 1 or len(b) < 2 or b[0] != 0 or b[-1] != len(yaw) or any(x > y for x, y in itertools.pairwise(b)):
+            raise CollisionError(f"first_collisions_on_floor: starts must ascend from 0 to the {len(yaw)} "
+                                 f"placements, got {b}")
+        return _first_collisions_on_floor(np.ascontiguousarray(q, dtype=np.float64), xy, yaw, float(root_z_m),
+                                          margins, bounds, tree.parent_link, tree.joint_type, tree.q_index,
+                                          tree.origin, tree.axis, tree.n_links, caps.link, caps.a_in_link,
+                                          caps.b_in_link, caps.radius_m, self.env_capsules, self.pair_mask, o.kind,
+                                          o.world_to_local, o.param, o.center, o.radius, o.margin, o.grid_index,
+                                          o.grid_origin, o.grid_cell, o.grid_dims, o.grid_offset, o.grid_data,
+                                          o.grid_band, self._pairs)
 
     def collides_at_each(self, q: np.ndarray, base_poses: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
         """Boolean (N,): configuration ``q`` collides with the robot at each base pose (N, 4, 4)."""

@@ -229,10 +229,14 @@ def unroll(graph: MotionGraph, paths: list[SegmentPath], transforms: dict[tuple[
            start_segments: list[int] | None = None, max_expansions: int = 20000, stats: UnrollStats | None = None,
            deadline: Callable[[], bool] | None = None, guide: Callable[[float, float], float] | None = None,
            greed: float = DEFAULT_GREED, successors: dict[int, list[int]] | None = None,
-           near_only: set[int] | frozenset[int] = frozenset(), near_m: float = math.inf) -> Iterator[WalkNode]:
+           near_only: set[int] | frozenset[int] = frozenset(), near_m: float = math.inf,
+           sweeps_collide: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None) -> Iterator[WalkNode]:
     """A* over (segment, placement); yields nodes whose end placement lies in ``region``, best first.
 
     ``sweep_collides(root_poses_world (n, 3))`` decides whether a segment placed in the world may be walked;
+    ``sweeps_collide(root_poses_world (N, 3), starts (k + 1,))``, when given, decides it for the k successors of a
+    node at once (successor j's poses are starts[j] to starts[j + 1] - 1; (k,) bool), as ``sweep_collides`` would
+    one by one;
     ``guide(x, y)``, when given, is the cost-to-go in metres along a floor-plan path (paper Fig. 2) and
     replaces the straight-line distance. ``greed`` > 1 weights the cost-to-go (weighted A*: walks at most
     ``greed`` times longer than the shortest, found with far fewer expansions). Placements are merged per
@@ -306,12 +310,30 @@ def unroll(graph: MotionGraph, paths: list[SegmentPath], transforms: dict[tuple[
             st.candidates += 1
             yield node
         near = not near_only or region.distance_to(x, y) <= near_m
-        for t in successors.get(node.segment, []):
-            if t in near_only and not near:
+        children = [t for t in successors.get(node.segment, []) if near or t not in near_only]
+        if sweeps_collide is None or not children:
+            for t in children:
+                child = place(t, node.frame_to_world @ transforms[(node.segment, t)], node.time_s, node)
+                if child is not None:
+                    push(child)
+            continue
+        # all the successors' sweeps in one check
+        frames = [node.frame_to_world @ transforms[(node.segment, t)] for t in children]
+        sweeps = [swept_path(t) for t in children]
+        starts = np.zeros(len(children) + 1, dtype=np.int64)
+        np.cumsum([len(sw[1]) for sw in sweeps], out=starts[1:])
+        poses = np.empty((int(starts[-1]), 3))
+        for k, (W, sw) in enumerate(zip(frames, sweeps, strict=True)):
+            rows = slice(int(starts[k]), int(starts[k + 1]))
+            poses[rows, :2] = sw[0] @ W[:2, :2].T + W[:2, 2]
+            poses[rows, 2] = sw[1] + math.atan2(W[1, 0], W[0, 0])
+        hits = sweeps_collide(poses, starts)
+        for t, W, sw, hit in zip(children, frames, sweeps, hits, strict=True):
+            st.generated += 1
+            if hit:
+                st.swept_rejected += 1
                 continue
-            child = place(t, node.frame_to_world @ transforms[(node.segment, t)], node.time_s, node)
-            if child is not None:
-                push(child)
+            push(WalkNode(t, W, se2_xyyaw(W @ sw[2]), node.time_s + sw[3], node))
 
 
 def walk_root_path(node: WalkNode, paths: list[SegmentPath]) -> np.ndarray:
