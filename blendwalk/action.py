@@ -99,7 +99,7 @@ def plan_scene_action(scene: planner.Scene, robot: planner.Robot, seed: int = 0,
         failed: dict[str, PlacedPlan] = {}
         for budget in (first, full):
             for arm in arms:
-                if arm in failed and (budget is first or not _ran_out(failed[arm].whole_body, first)):
+                if budget is full and not _ran_out(failed[arm].whole_body, first):
                     continue
                 placed = plan_scene_action(replace(scene, target=replace(scene.target, arm=arm)), robot, seed,
                                            budget, progress, drive, clips, skeleton_map, walks, walk_threshold)

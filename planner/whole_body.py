@@ -843,20 +843,17 @@ def plan_whole_body(robot: Robot, db: ActionDatabase, body_checker: CollisionChe
 
     base_z = robot.base_height_m
 
-    def sweep_collides(poses_xyyaw: np.ndarray) -> bool:
+    def sweeps_collide(poses_xyyaw: np.ndarray, bounds: np.ndarray) -> np.ndarray:
+        """Whether each segment's sweep (poses bounds[j] to bounds[j + 1] - 1) collides."""
         # (the check skips poses whose body is farther from every obstacle's bounding sphere than the margin)
         # the final approach may pass closer (slow steps next to the action's obstacles); the walk is checked anyway
         near = region.distances_to(poses_xyyaw[:, :2]) < APPROACH_M
         margins = np.where(near, approach_margin, route_margin)
-        return body_checker.first_collision_on_floor(q_stand, poses_xyyaw[:, :2], poses_xyyaw[:, 2], base_z,
-                                                     margins) >= 0
-
-    def sweeps_collide(poses_xyyaw: np.ndarray, starts: np.ndarray) -> np.ndarray:
-        """sweep_collides for several segments at once (unroll's successors of one node)."""
-        near = region.distances_to(poses_xyyaw[:, :2]) < APPROACH_M
-        margins = np.where(near, approach_margin, route_margin)
         return body_checker.first_collisions_on_floor(q_stand, poses_xyyaw[:, :2], poses_xyyaw[:, 2], base_z,
-                                                      margins, starts) >= 0
+                                                      margins, bounds) >= 0
+
+    def sweep_collides(poses_xyyaw: np.ndarray) -> bool:
+        return bool(sweeps_collide(poses_xyyaw, np.array([0, len(poses_xyyaw)]))[0])
 
     last: ActionPlan | None = None
     # placements where the action failed in the blending space (for the fallback): place, steps, root path, segments

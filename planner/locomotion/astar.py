@@ -15,6 +15,7 @@ search goes on when the caller asks for more.
 from __future__ import annotations
 
 import heapq
+import itertools
 import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -234,8 +235,8 @@ def unroll(graph: MotionGraph, paths: list[SegmentPath], transforms: dict[tuple[
     """A* over (segment, placement); yields nodes whose end placement lies in ``region``, best first.
 
     ``sweep_collides(root_poses_world (n, 3))`` decides whether a segment placed in the world may be walked;
-    ``sweeps_collide(root_poses_world (N, 3), starts (k + 1,))``, when given, decides it for the k successors of a
-    node at once (successor j's poses are starts[j] to starts[j + 1] - 1; (k,) bool), as ``sweep_collides`` would
+    ``sweeps_collide(root_poses_world (N, 3), bounds (k + 1,))``, when given, decides it for the k successors of a
+    node at once (successor j's poses are bounds[j] to bounds[j + 1] - 1; (k,) bool), as ``sweep_collides`` would
     one by one;
     ``guide(x, y)``, when given, is the cost-to-go in metres along a floor-plan path (paper Fig. 2) and
     replaces the straight-line distance. ``greed`` > 1 weights the cost-to-go (weighted A*: walks at most
@@ -278,24 +279,34 @@ def unroll(graph: MotionGraph, paths: list[SegmentPath], transforms: dict[tuple[
             hit = swept[segment] = (p.root_xy_m[idx], p.yaw_rad[idx], p.end, p.duration_s)
         return hit
 
-    def place(segment: int, W: np.ndarray, t0: float, parent: WalkNode | None) -> WalkNode | None:
-        xy_local, yaw_local, end, duration_s = swept_path(segment)
-        st.generated += 1
-        poses = np.empty((len(yaw_local), 3))
-        poses[:, :2] = xy_local @ W[:2, :2].T + W[:2, 2]
-        poses[:, 2] = yaw_local + math.atan2(W[1, 0], W[0, 0])
-        if sweep_collides(poses):
-            st.swept_rejected += 1
-            return None
-        return WalkNode(segment, W, se2_xyyaw(W @ end), t0 + duration_s, parent)
+    def one_by_one(poses: np.ndarray, bounds: np.ndarray) -> np.ndarray:
+        return np.array([sweep_collides(poses[a:b]) for a, b in itertools.pairwise(bounds.tolist())], dtype=bool)
+
+    check = one_by_one if sweeps_collide is None else sweeps_collide
+
+    def place(segments: list[int], frames: list[np.ndarray], t0: float, parent: WalkNode | None) -> None:
+        """Place each segment at its frame (after ``parent``, at ``t0``), check their sweeps in one call and push
+        those that may be walked."""
+        sweeps = [swept_path(t) for t in segments]
+        bounds = np.zeros(len(segments) + 1, dtype=np.int64)
+        np.cumsum([len(sw[1]) for sw in sweeps], out=bounds[1:])
+        poses = np.empty((int(bounds[-1]), 3))
+        for k, (W, sw) in enumerate(zip(frames, sweeps, strict=True)):
+            rows = slice(int(bounds[k]), int(bounds[k + 1]))
+            poses[rows, :2] = sw[0] @ W[:2, :2].T + W[:2, 2]
+            poses[rows, 2] = sw[1] + math.atan2(W[1, 0], W[0, 0])
+        hits = check(poses, bounds)
+        for t, W, sw, hit in zip(segments, frames, sweeps, hits, strict=True):
+            st.generated += 1
+            if hit:
+                st.swept_rejected += 1
+            else:
+                push(WalkNode(t, W, se2_xyyaw(W @ sw[2]), t0 + sw[3], parent))
 
     near_start = region.distance_to(start_xyyaw[0], start_xyyaw[1]) <= near_m
-    for s in starts:
-        if s in near_only and not near_start:
-            continue
-        node = place(s, W0, 0.0, None)
-        if node is not None:
-            push(node)
+    first = [s for s in starts if near_start or s not in near_only]
+    if first:
+        place(first, [W0] * len(first), 0.0, None)
     while heap and st.expansions < max_expansions:
         if deadline is not None and deadline():
             return
@@ -311,29 +322,8 @@ def unroll(graph: MotionGraph, paths: list[SegmentPath], transforms: dict[tuple[
             yield node
         near = not near_only or region.distance_to(x, y) <= near_m
         children = [t for t in successors.get(node.segment, []) if near or t not in near_only]
-        if sweeps_collide is None or not children:
-            for t in children:
-                child = place(t, node.frame_to_world @ transforms[(node.segment, t)], node.time_s, node)
-                if child is not None:
-                    push(child)
-            continue
-        # all the successors' sweeps in one check
-        frames = [node.frame_to_world @ transforms[(node.segment, t)] for t in children]
-        sweeps = [swept_path(t) for t in children]
-        starts = np.zeros(len(children) + 1, dtype=np.int64)
-        np.cumsum([len(sw[1]) for sw in sweeps], out=starts[1:])
-        poses = np.empty((int(starts[-1]), 3))
-        for k, (W, sw) in enumerate(zip(frames, sweeps, strict=True)):
-            rows = slice(int(starts[k]), int(starts[k + 1]))
-            poses[rows, :2] = sw[0] @ W[:2, :2].T + W[:2, 2]
-            poses[rows, 2] = sw[1] + math.atan2(W[1, 0], W[0, 0])
-        hits = sweeps_collide(poses, starts)
-        for t, W, sw, hit in zip(children, frames, sweeps, hits, strict=True):
-            st.generated += 1
-            if hit:
-                st.swept_rejected += 1
-                continue
-            push(WalkNode(t, W, se2_xyyaw(W @ sw[2]), node.time_s + sw[3], node))
+        if children:
+            place(children, [node.frame_to_world @ transforms[(node.segment, t)] for t in children], node.time_s, node)
 
 
 def walk_root_path(node: WalkNode, paths: list[SegmentPath]) -> np.ndarray:
